@@ -1,0 +1,286 @@
+// The batchnav command-line program. Every command accepts config overrides as trailing
+// key=value words (`batchnav config` lists the keys).
+#include <CLI/CLI.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include "app/render.hpp"
+#include "bench/bench_lib.hpp"
+#include "core/atomic_file.hpp"
+#include "core/parallel.hpp"
+#include "core/rng.hpp"
+#include "envs/env.hpp"
+
+using namespace batchnav;
+
+namespace {
+
+struct Common {
+  std::string world;
+  std::string config_file;
+  std::vector<std::string> overrides;
+  int threads = -1;
+};
+
+void add_common(CLI::App* cmd, Common& c, bool with_world = true) {
+  if (with_world) cmd->add_option("--world", c.world, "world preset (see `batchnav worlds`)");
+  cmd->add_option("--config", c.config_file, "YAML config file")->check(CLI::ExistingFile);
+  cmd->add_option("--threads", c.threads, "thread budget (0 = all hardware threads)");
+  cmd->add_option("overrides", c.overrides, "config overrides, key=value");
+}
+
+Settings settings_of(const Common& c) {
+  std::vector<std::string> ov = c.overrides;
+  if (c.threads >= 0) ov.push_back("run.threads=" + std::to_string(c.threads));
+  return resolve_settings(c.world, c.config_file, ov);
+}
+
+// Actions from a CSV file: rows "step,env,a0,a1" (a header line is allowed), one per step and
+// env for every step of the rollout.
+std::vector<float> read_actions(const std::string& path, int steps, int envs) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open the actions file");
+  std::vector<float> a(size_t(steps) * envs * 2, 0.0f);
+  std::vector<uint8_t> seen(size_t(steps) * envs, 0);
+  std::string line;
+  int lineno = 0;
+  while (std::getline(in, line)) {
+    ++lineno;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    if (lineno == 1 && !(std::isdigit(uint8_t(line[0])) || line[0] == '-' || line[0] == '+')) continue;
+    std::stringstream ss(line);
+    std::string f[4], extra;
+    for (auto& x : f)
+      if (!std::getline(ss, x, ',')) x.clear();
+    const std::string where = path + ":" + std::to_string(lineno) + ": ";
+    if (std::getline(ss, extra, ',') || f[3].empty())
+      throw std::runtime_error(where + "expected 4 fields step,env,a0,a1, got '" + line + "'");
+    char* end;
+    const long step = std::strtol(f[0].c_str(), &end, 10);
+    if (*end || f[0].empty()) throw std::runtime_error(where + "step '" + f[0] + "' is not an integer");
+    const long env = std::strtol(f[1].c_str(), &end, 10);
+    if (*end || f[1].empty()) throw std::runtime_error(where + "env '" + f[1] + "' is not an integer");
+    float v[2];
+    for (int k = 0; k < 2; ++k) {
+      v[k] = std::strtof(f[2 + k].c_str(), &end);
+      if (*end) throw std::runtime_error(where + "a" + std::to_string(k) + " '" + f[2 + k] + "' is not a number");
+    }
+    if (step < 0 || env < 0 || env >= envs)
+      throw std::runtime_error(where + "env " + std::to_string(env) + " is outside [0, " +
+                               std::to_string(envs - 1) + "] or step is negative");
+    if (step >= steps) continue;  // beyond --steps: not used
+    const size_t k = size_t(step) * envs + size_t(env);
+    if (seen[k]) throw std::runtime_error(where + "duplicate row for step " + f[0] + ", env " + f[1]);
+    seen[k] = 1;
+    a[2 * k] = v[0];
+    a[2 * k + 1] = v[1];
+  }
+  for (size_t k = 0; k < seen.size(); ++k)
+    if (!seen[k])
+      throw std::runtime_error(path + ": no action for step " + std::to_string(k / envs) + ", env " +
+                               std::to_string(k % envs) + " (every step of --steps needs a row per env)");
+  return a;
+}
+
+void random_actions(uint64_t seed, int step, int envs, float* out) {
+  for (int i = 0; i < envs; ++i) {
+    CounterRng rng(stream_key(seed, uint64_t(i), uint64_t(RngPurpose::kPolicy), uint64_t(step)));
+    out[2 * i] = rng.uniform();
+    out[2 * i + 1] = rng.uniform(-1.0f, 1.0f);
+  }
+}
+
+// Runs `steps` steps with actions from a file or a random policy, calling row(step) after each.
+template <class Row>
+void run_rollout(BatchEnv& env, const std::string& actions, int steps, Row row) {
+  const int n = env.n_envs();
+  std::vector<float> file;
+  if (actions != "random") file = read_actions(actions, steps, n);
+  for (int t = 0; t < steps; ++t) {
+    if (file.empty())
+      random_actions(env.seed(), t, n, env.action_block());
+    else
+      std::copy_n(file.data() + size_t(t) * n * 2, size_t(n) * 2, env.action_block());
+    env.step();
+    row(t);
+  }
+}
+
+int cmd_worlds() {
+  for (const auto& p : world_presets()) std::printf("%-18s %s\n", p.name.c_str(), p.description.c_str());
+  return 0;
+}
+
+int cmd_config(const Common& c, bool help) {
+  Settings s = settings_of(c);
+  std::cout << bind_settings(s).to_yaml(help);
+  return 0;
+}
+
+struct RolloutArgs {
+  std::string actions = "random", out;
+  int steps = 100, envs = 4;
+  int64_t seed = -1;
+};
+
+Settings rollout_settings(const Common& c, const RolloutArgs& r) {
+  std::vector<std::string> ov = c.overrides;
+  ov.insert(ov.begin(), "run.n_envs=" + std::to_string(r.envs));
+  if (r.seed >= 0) ov.insert(ov.begin(), "run.seed=" + std::to_string(r.seed));
+  if (c.threads >= 0) ov.push_back("run.threads=" + std::to_string(c.threads));
+  return resolve_settings(c.world, c.config_file, ov);
+}
+
+int cmd_rollout(const Common& c, const RolloutArgs& r) {
+  const Settings s = rollout_settings(c, r);
+  set_thread_budget(s.threads);
+  BatchEnv env(s);
+  AtomicFile f(r.out);
+  auto& os = f.stream();
+  os << "step,env,x,y,yaw";
+  for (int k = 0; k < env.state().n_readings; ++k) os << ",r" << k;
+  os << ",reward,terminated,truncated,target_x,target_y,outcome\n";
+  os.precision(7);
+  const BatchState& st = env.state();
+  long arrivals = 0, collisions = 0, timeouts = 0;
+  run_rollout(env, r.actions, r.steps, [&](int t) {
+    for (int i = 0; i < st.n; ++i) {
+      os << t << ',' << i << ',' << st.x[i] << ',' << st.y[i] << ',' << st.yaw[i];
+      for (int k = 0; k < st.n_readings; ++k) os << ',' << st.ranges[size_t(i) * st.n_readings + k];
+      os << ',' << st.reward[i] << ',' << int(st.terminated[i]) << ',' << int(st.truncated[i]) << ','
+         << st.target_x[i] << ',' << st.target_y[i] << ',' << int(st.outcome[i]) << '\n';
+      arrivals += st.outcome[i] == kArrival;
+      collisions += st.outcome[i] == kCollision;
+      timeouts += st.outcome[i] == kTimeout;
+    }
+  });
+  f.commit();
+  std::fprintf(stderr, "rollout: %s, %d envs x %d steps -> %s (%ld arrivals, %ld collisions, %ld timeouts)\n",
+               s.world.c_str(), r.envs, r.steps, r.out.c_str(), arrivals, collisions, timeouts);
+  return 0;
+}
+
+int cmd_render(const Common& c, const RolloutArgs& r) {
+  const Settings s = rollout_settings(c, r);
+  set_thread_budget(s.threads);
+  BatchEnv env(s);
+  const BatchState& st = env.state();
+  Scene scene;
+  scene.world = &env.world();
+  scene.start = {s.start_x, s.start_y};
+  scene.robot_radius = s.radius;
+  std::vector<Path> open(st.n);
+  for (int i = 0; i < st.n; ++i) {
+    open[i].env = i;
+    open[i].points.push_back({st.x[i], st.y[i]});
+    scene.targets.push_back({st.target_x[i], st.target_y[i]});
+  }
+  run_rollout(env, r.actions, r.steps, [&](int) {
+    for (int i = 0; i < st.n; ++i) {
+      if (st.outcome[i] == kCollision || st.outcome[i] == kTimeout) {
+        scene.paths.push_back(std::move(open[i]));
+        open[i] = Path{{}, i};
+      }
+      open[i].points.push_back({st.x[i], st.y[i]});
+      if (st.outcome[i] != kNoOutcome) scene.targets.push_back({st.target_x[i], st.target_y[i]});
+    }
+  });
+  for (auto& p : open) scene.paths.push_back(std::move(p));
+  for (int j = 0; j < st.n_moving; ++j) scene.moving.push_back({st.moving_x[j], st.moving_y[j]});
+  render_scene(scene, r.out);
+  std::fprintf(stderr, "render: %s, %d envs x %d steps -> %s\n", s.world.c_str(), r.envs, r.steps,
+               r.out.c_str());
+  return 0;
+}
+
+int cmd_bench(bool quick, const std::string& json, double seconds) {
+  const auto grid = bench_grid(quick);
+  if (seconds <= 0) seconds = quick ? 0.25 : 0.5;
+  std::map<std::pair<std::string, int>, double> baseline;
+  std::vector<BenchRow> rows;
+  std::fprintf(stderr, "bench: %zu cases, %.2f s each, baseline once per world and ray count\n",
+               grid.size(), seconds);
+  for (size_t k = 0; k < grid.size(); ++k) {
+    const BenchCase& c = grid[k];
+    const auto key = std::make_pair(c.world, c.n_rays);
+    if (!baseline.count(key)) baseline[key] = measure_box2d_baseline(c.world, c.n_rays, 64, seconds);
+    BenchRow row;
+    row.c = c;
+    row.seconds = seconds;
+    row.steps_per_s = measure_env(c, seconds, &row.colliders);
+    row.box2d_steps_per_s = baseline[key];
+    rows.push_back(row);
+    std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
+  }
+  std::fprintf(stderr, "\n");
+  set_thread_budget(1);
+  std::cout << "machine: " << machine_description() << "\n" << bench_table(rows);
+  if (!json.empty()) {
+    write_file_atomic(json, bench_json(rows, machine_description()));
+    std::fprintf(stderr, "bench: wrote %s\n", json.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"batchnav: batch LiDAR navigation simulator"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "batchnav 0.1.0");
+
+  Common common;
+  RolloutArgs ra;
+
+  app.add_subcommand("worlds", "list the world presets");
+
+  auto* config = app.add_subcommand("config", "print the resolved configuration as YAML");
+  bool config_help = false;
+  add_common(config, common);
+  config->add_flag("--describe", config_help, "add each key's help and allowed range");
+
+  auto* rollout = app.add_subcommand("rollout", "step a batch and write one CSV row per env per step");
+  add_common(rollout, common);
+  rollout->add_option("--seed", ra.seed, "seed (default: run.seed)");
+  rollout->add_option("--actions", ra.actions, "CSV of step,env,a0,a1 rows, or 'random'");
+  rollout->add_option("--steps", ra.steps, "steps")->check(CLI::Range(1, 100000000));
+  rollout->add_option("--envs", ra.envs, "instances")->check(CLI::Range(1, 1 << 24));
+  rollout->add_option("--out", ra.out, "output CSV")->required();
+
+  auto* render = app.add_subcommand("render", "draw the map, robot paths and targets (.svg or .png)");
+  RolloutArgs rr;
+  rr.steps = 200;
+  add_common(render, common);
+  render->add_option("--seed", rr.seed, "seed (default: run.seed)");
+  render->add_option("--actions", rr.actions, "CSV of step,env,a0,a1 rows, or 'random'");
+  render->add_option("--steps", rr.steps, "steps")->check(CLI::Range(1, 10000000));
+  render->add_option("--envs", rr.envs, "instances")->check(CLI::Range(1, 4096));
+  render->add_option("--out", rr.out, "output picture (.svg or .png)")->required();
+
+  auto* bench = app.add_subcommand("bench", "measure robot steps/s against the naive Box2D baseline");
+  bool quick = false;
+  std::string json;
+  double seconds = 0.0;
+  bench->add_flag("--quick", quick, "a subset that finishes within a minute");
+  bench->add_option("--json", json, "also write the rows as JSON");
+  bench->add_option("--seconds", seconds, "measuring time per case (default 0.5, quick 0.25)");
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (app.got_subcommand("worlds")) return cmd_worlds();
+    if (app.got_subcommand("config")) return cmd_config(common, config_help);
+    if (app.got_subcommand("rollout")) return cmd_rollout(common, ra);
+    if (app.got_subcommand("render")) return cmd_render(common, rr);
+    if (app.got_subcommand("bench")) return cmd_bench(quick, json, seconds);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "batchnav: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,10 @@
+# Measurement code shared by `batchnav bench` and the Google Benchmark binary.
+add_library(batchnav_bench_lib bench_lib.cpp)
+target_include_directories(batchnav_bench_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(batchnav_bench_lib PUBLIC batchnav_envs)
+
+if(BATCHNAV_BENCH)
+  find_package(benchmark REQUIRED)
+  add_executable(batchnav_bench bench_env.cpp)
+  target_link_libraries(batchnav_bench PRIVATE batchnav_bench_lib benchmark::benchmark)
+endif()

@@ -1,0 +1,179 @@
+#include "bench/bench_lib.hpp"
+
+#include <algorithm>
+#include <cstring>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "core/box2d_bridge.hpp"
+#include "core/kinematics.hpp"
+#include "core/parallel.hpp"
+#include "core/rng.hpp"
+#include "envs/env.hpp"
+
+namespace batchnav {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+Settings bench_settings(const std::string& world, int n_rays, int n_envs) {
+  Settings s = resolve_settings(world, "", {});
+  s.n_envs = n_envs;
+  s.sensor.n_rays = n_rays;
+  if (n_rays >= 360) s.sensor.fov_deg = 360.0f;
+  return s;
+}
+
+// K pre-drawn random action blocks, cycled: the policy costs nothing in "env" mode.
+struct ActionTape {
+  static constexpr int kBlocks = 8;
+  std::vector<float> data;
+  int n;
+  explicit ActionTape(int n_envs) : data(size_t(kBlocks) * n_envs * 2), n(n_envs) {
+    CounterRng rng(stream_key(7, uint64_t(RngPurpose::kPolicy)));
+    for (size_t k = 0; k < data.size(); k += 2) {
+      data[k] = rng.uniform();
+      data[k + 1] = rng.uniform(-1.0f, 1.0f);
+    }
+  }
+  const float* block(int step) const { return data.data() + size_t(step % kBlocks) * n * 2; }
+};
+
+}  // namespace
+
+double measure_env(const BenchCase& c, double min_seconds, int* colliders) {
+  set_thread_budget(c.threads);
+  BatchEnv env(bench_settings(c.world, c.n_rays, c.n_envs));
+  if (colliders) *colliders = env.world().map.n_colliders() + int(env.world().moving.size());
+  ActionTape tape(c.n_envs);
+  float* act = env.action_block();
+  const size_t bytes = size_t(c.n_envs) * 2 * sizeof(float);
+  // Warm up, then step until min_seconds have passed.
+  for (int k = 0; k < 3; ++k) {
+    std::memcpy(act, tape.block(k), bytes);
+    env.step();
+  }
+  long steps = 0;
+  const auto t0 = Clock::now();
+  double elapsed = 0.0;
+  do {
+    for (int k = 0; k < 8; ++k) {
+      std::memcpy(act, tape.block(int(steps) + k), bytes);
+      env.step();
+    }
+    steps += 8;
+    elapsed = seconds_since(t0);
+  } while (elapsed < min_seconds);
+  return double(steps) * c.n_envs / elapsed;
+}
+
+double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots, double min_seconds) {
+  const Settings s = bench_settings(world, n_rays, n_robots);
+  const World w = build_world(s);
+  const Box2DScene scene(w.map);
+  const Lidar lidar(s.sensor);
+  ActionTape tape(n_robots);
+  std::vector<PoseCS> pose(n_robots, PoseCS{s.start_x, s.start_y, s.start_yaw,
+                                            std::cos(s.start_yaw), std::sin(s.start_yaw)});
+  std::vector<int> steps_in_episode(n_robots, 0);
+  std::vector<float> ranges(n_rays);
+  long steps = 0;
+  double checksum = 0.0;
+  const auto t0 = Clock::now();
+  double elapsed = 0.0;
+  do {
+    const float* a = tape.block(int(steps / n_robots));
+    for (int i = 0; i < n_robots; ++i) {
+      PoseCS& p = pose[i];
+      integrate_unicycle(p, std::clamp(a[2 * i], 0.0f, 1.0f) * s.v_max,
+                         std::clamp(a[2 * i + 1], -1.0f, 1.0f) * s.w_max, s.dt);
+      const float ox = p.x + s.sensor.offset_x * p.cos_yaw, oy = p.y + s.sensor.offset_x * p.sin_yaw;
+      float min_range = s.sensor.range_max;
+      for (int k = 0; k < n_rays; ++k) {
+        const float ang = p.yaw + lidar.ray_angle(k);
+        float d = scene.ray_cast_world(ox, oy, std::cos(ang), std::sin(ang), s.sensor.range_max);
+        d = std::isfinite(d) ? std::max(d, s.sensor.range_min) : s.sensor.no_return;
+        ranges[k] = d;
+        min_range = std::min(min_range, d);
+      }
+      checksum += ranges[0];
+      if (min_range < s.collision_range || ++steps_in_episode[i] >= s.max_steps) {
+        p = PoseCS{s.start_x, s.start_y, s.start_yaw, std::cos(s.start_yaw), std::sin(s.start_yaw)};
+        steps_in_episode[i] = 0;
+      }
+    }
+    steps += n_robots;
+    elapsed = seconds_since(t0);
+  } while (elapsed < min_seconds);
+  if (checksum == -1.0) std::puts("");  // keeps the work observable
+  return double(steps) / elapsed;
+}
+
+std::vector<BenchCase> bench_grid(bool quick) {
+  std::vector<BenchCase> out;
+  const std::vector<std::string> worlds = {"tb3_8x8_complex", "robotis_stage4", "bench_dense64"};
+  const std::vector<int> envs = quick ? std::vector<int>{64, 4096} : std::vector<int>{1, 64, 1024, 4096, 16384};
+  for (const auto& w : worlds)
+    for (int rays : {10, 30, 360})
+      for (int n : envs)
+        for (int t : {1, 2}) {
+          if (n == 1 && t == 2) continue;  // one instance cannot be split across threads
+          out.push_back({w, rays, n, t});
+        }
+  return out;
+}
+
+std::string machine_description() {
+  std::ifstream cpu("/proc/cpuinfo");
+  std::string line, model = "unknown CPU";
+  while (std::getline(cpu, line))
+    if (line.rfind("model name", 0) == 0) {
+      model = line.substr(line.find(':') + 2);
+      break;
+    }
+  return model + ", " + std::to_string(std::thread::hardware_concurrency()) + " hardware threads";
+}
+
+std::string bench_table(const std::vector<BenchRow>& rows) {
+  std::ostringstream os;
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %9s %5s %14s %14s %8s\n", "world", "rays",
+                "n_envs", "threads", "mode", "coll", "steps/s", "box2d steps/s", "x box2d");
+  os << buf;
+  for (const auto& r : rows) {
+    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %9s %5d %14.4g %14.4g %8.1f\n",
+                  r.c.world.c_str(), r.c.n_rays, r.c.n_envs, r.c.threads, r.mode.c_str(),
+                  r.colliders, r.steps_per_s, r.box2d_steps_per_s,
+                  r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0);
+    os << buf;
+  }
+  return os.str();
+}
+
+std::string bench_json(const std::vector<BenchRow>& rows, const std::string& machine) {
+  std::ostringstream os;
+  os.precision(6);
+  os << "{\n  \"machine\": \"" << machine << "\",\n  \"rows\": [\n";
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const auto& r = rows[i];
+    os << "    {\"world\": \"" << r.c.world << "\", \"n_rays\": " << r.c.n_rays
+       << ", \"n_envs\": " << r.c.n_envs << ", \"threads\": " << r.c.threads << ", \"mode\": \""
+       << r.mode << "\", \"colliders\": " << r.colliders << ", \"steps_per_s\": " << r.steps_per_s
+       << ", \"box2d_steps_per_s\": " << r.box2d_steps_per_s
+       << ", \"speedup_vs_box2d\": " << (r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)
+       << ", \"seconds\": " << r.seconds << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
+  }
+  os << "  ]\n}\n";
+  return os.str();
+}
+
+}  // namespace batchnav

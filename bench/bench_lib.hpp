@@ -1,0 +1,46 @@
+// Throughput measurements shared by `batchnav bench` and the Google Benchmark binary.
+//
+// What is counted: robot steps, i.e. one instance advanced by one control period (actions
+// clamped, kinematics, moving obstacles, contacts, a full LiDAR scan, reward, termination,
+// observation, auto-reset). "env" mode feeds pre-drawn random actions, so no policy runs.
+//
+// The baseline is the naive implementation a newcomer would write with Box2D: one b2World with
+// the map as static bodies, each robot's rays cast one by one with b2World::RayCast (closest-hit
+// callback), on one thread, with the same kinematics, collision rule and resets.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace batchnav {
+
+struct BenchCase {
+  std::string world;
+  int n_rays = 10;
+  int n_envs = 4096;
+  int threads = 1;
+};
+
+struct BenchRow {
+  BenchCase c;
+  std::string mode = "env";
+  int colliders = 0;
+  double steps_per_s = 0.0;        // robot steps per second
+  double box2d_steps_per_s = 0.0;  // the naive baseline, same scene, one thread
+  double seconds = 0.0;            // time measured for steps_per_s
+};
+
+// Robot steps per second of BatchEnv for a case, measured for at least min_seconds.
+double measure_env(const BenchCase& c, double min_seconds, int* colliders = nullptr);
+
+// Robot steps per second of the naive Box2D baseline (always one thread).
+double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots, double min_seconds);
+
+// The benchmark grid; quick = the subset that finishes within a minute on 2 cores.
+std::vector<BenchCase> bench_grid(bool quick);
+
+std::string bench_table(const std::vector<BenchRow>& rows);
+std::string bench_json(const std::vector<BenchRow>& rows, const std::string& machine);
+std::string machine_description();
+
+}  // namespace batchnav

@@ -1,0 +1,56 @@
+// BatchState: everything that changes during simulation, one column per quantity, for n
+// instances (MuJoCo's mjData to the Map's mjModel). Columns are 64-byte aligned. Per-instance
+// blocks are row-major: obs is (n x obs_dim), action (n x 2), ranges (n x n_readings),
+// moving_x / moving_y (n x n_moving).
+//
+// The exported blocks (obs, action, reward, terminated, truncated, final_obs) are what learners
+// read and write in place.
+#pragma once
+
+#include <cstdint>
+
+#include "core/aligned.hpp"
+
+namespace batchnav {
+
+struct BatchState {
+  int n = 0;           // instances
+  int obs_dim = 0;     // observation width
+  int n_readings = 0;  // LiDAR readings per instance (after pooling)
+  int n_moving = 0;    // moving obstacles per instance
+  static constexpr int kActDim = 2;
+
+  // Hot, per step (n).
+  Column<float> x, y, yaw, cos_yaw, sin_yaw;  // pose of the robot centre; yaw in [-pi, pi)
+  Column<float> v, w;                         // body velocities applied in the last step
+  Column<float> wheel_l, wheel_r;             // wheel speeds (rad/s), differential drive only
+  Column<float> prev_a0, prev_a1;             // last clamped action (policy units)
+
+  // Per segment / episode (n). A segment ends at arrival, collision or timeout; an episode
+  // ends at collision or timeout (the robot goes back to the start pose).
+  Column<float> target_x, target_y, prev_dist, segment_return, time;
+  Column<int32_t> step_count, target_index;
+  Column<uint32_t> episode, segment;
+  Column<uint64_t> rng_counter;  // scans taken by this instance (keys its sensor noise)
+
+  // Moving obstacles (n x n_moving).
+  Column<float> moving_x, moving_y;
+
+  // Sensor (n x n_readings), metres.
+  Column<float> ranges;
+
+  // Exported blocks.
+  Column<float> obs;        // (n x obs_dim), after the step (and after any auto-reset)
+  Column<float> final_obs;  // (n x obs_dim), valid where terminated or truncated
+  Column<float> action;     // (n x 2), written by the caller before step()
+  Column<float> reward;     // (n)
+  Column<uint8_t> terminated, truncated;  // (n)
+  Column<uint8_t> outcome;  // (n) 0 none, 1 arrival, 2 collision, 3 timeout
+
+  void resize(int n_instances, int obs_width, int readings, int moving);
+
+  // FNV-1a over every column's bytes (determinism tests).
+  uint64_t hash() const;
+};
+
+}  // namespace batchnav

@@ -1,0 +1,53 @@
+// Plain geometry types shared by the map, the LiDAR and the collision code.
+//
+// Everything is single precision: Box2D (the reference) is float, the LiDAR kernel runs 16 float
+// lanes per instruction, and a 50 m map keeps ~4 micrometre resolution in float.
+#pragma once
+
+#include <cmath>
+#include <numbers>
+
+namespace batchnav {
+
+inline constexpr float kPi = std::numbers::pi_v<float>;
+inline constexpr float kTwoPi = 2.0f * std::numbers::pi_v<float>;
+inline constexpr float kDegToRad = kPi / 180.0f;
+
+struct Vec2 {
+  float x = 0.0f;
+  float y = 0.0f;
+};
+
+// A line segment from (x0, y0) to (x1, y1). Zero thickness: only rays see it, not as a solid.
+struct Segment {
+  float x0, y0, x1, y1;
+};
+
+// An oriented box: centre, half extents along its own axes, rotation (rad, counter-clockwise).
+struct Box {
+  float cx, cy, hx, hy, angle = 0.0f;
+};
+
+struct Circle {
+  float cx, cy, r;
+};
+
+// Axis-aligned bounding box.
+struct Aabb {
+  float min_x, min_y, max_x, max_y;
+};
+
+// Wraps an angle to [-pi, pi).
+inline float wrap_angle(float a) {
+  a = std::fmod(a + kPi, kTwoPi);
+  if (a < 0.0f) a += kTwoPi;
+  return a - kPi;
+}
+
+inline float squared_distance_point_aabb(float px, float py, const Aabb& b) {
+  const float dx = std::fmax(std::fmax(b.min_x - px, 0.0f), px - b.max_x);
+  const float dy = std::fmax(std::fmax(b.min_y - py, 0.0f), py - b.max_y);
+  return dx * dx + dy * dy;
+}
+
+}  // namespace batchnav

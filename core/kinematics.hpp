@@ -1,0 +1,78 @@
+// Robot motion models over one control period.
+//
+// Unicycle: the exact arc for constant (v, w) over dt. Written with the heading's cosine and
+// sine kept beside the angle, so one sincos per step serves both the motion and the LiDAR:
+//   x1 = x0 + v dt tan(th/2)/th * (cos y0 + cos y1),   th = w dt
+// (the sum-to-product form of v/w (sin y1 - sin y0)), which stays accurate as w -> 0 where the
+// textbook v/w form cancels; its limit is v dt (cos y0 + cos y1)/2 = v dt cos y0.
+//
+// Differential drive (seed 004 eq. 3-5): commanded (v, w) become wheel speeds
+//   wr = (v + w L/2)/R,  wl = (v - w L/2)/R,
+// clamped to the wheel speed limit and slewed by the wheel acceleration limit per substep, then
+//   v = R (wr + wl)/2,   w = R (wr - wl)/L
+// drive the same exact arc.
+#pragma once
+
+#include <cmath>
+
+#include "core/geometry.hpp"
+
+namespace batchnav {
+
+struct PoseCS {
+  float x, y, yaw;  // yaw in [-pi, pi)
+  float cos_yaw, sin_yaw;
+};
+
+// tan(th/2)/th, with its Taylor series near 0.
+inline float half_tan_over_angle(float th) {
+  const float t2 = th * th;
+  if (t2 < 1e-4f) return 0.5f + t2 * (1.0f / 24.0f) + t2 * t2 * (1.0f / 240.0f);
+  return std::tan(0.5f * th) / th;
+}
+
+inline void integrate_unicycle(PoseCS& p, float v, float w, float dt) {
+  const float th = w * dt;
+  const float yaw1 = wrap_angle(p.yaw + th);
+  const float c1 = std::cos(yaw1), s1 = std::sin(yaw1);
+  if (std::fabs(th) < 1.0f) {
+    const float k = v * dt * half_tan_over_angle(th);
+    p.x += k * (p.cos_yaw + c1);
+    p.y += k * (p.sin_yaw + s1);
+  } else {
+    const float r = v / w;
+    p.x += r * (s1 - p.sin_yaw);
+    p.y -= r * (c1 - p.cos_yaw);
+  }
+  p.yaw = yaw1;
+  p.cos_yaw = c1;
+  p.sin_yaw = s1;
+}
+
+struct DiffDriveParams {
+  float wheel_radius = 0.033f;      // R, m (TB3 Burger)
+  float wheel_separation = 0.160f;  // L, m
+  float wheel_speed_max = 6.67f;    // rad/s; 0.22 m/s at the rim
+  float wheel_accel_max = 0.0f;     // rad/s^2; 0 = no limit
+};
+
+// Advances wheel speeds (rad/s, in place) toward the command and returns the body (v, w).
+inline void diff_drive_wheels(const DiffDriveParams& d, float v_cmd, float w_cmd, float dt,
+                              float& wheel_l, float& wheel_r, float& v, float& w) {
+  const float half_l = 0.5f * d.wheel_separation;
+  float tr = (v_cmd + w_cmd * half_l) / d.wheel_radius;
+  float tl = (v_cmd - w_cmd * half_l) / d.wheel_radius;
+  tr = std::fmin(std::fmax(tr, -d.wheel_speed_max), d.wheel_speed_max);
+  tl = std::fmin(std::fmax(tl, -d.wheel_speed_max), d.wheel_speed_max);
+  if (d.wheel_accel_max > 0.0f) {
+    const float dw = d.wheel_accel_max * dt;
+    tr = wheel_r + std::fmin(std::fmax(tr - wheel_r, -dw), dw);
+    tl = wheel_l + std::fmin(std::fmax(tl - wheel_l, -dw), dw);
+  }
+  wheel_r = tr;
+  wheel_l = tl;
+  v = d.wheel_radius * (tr + tl) * 0.5f;
+  w = d.wheel_radius * (tr - tl) / d.wheel_separation;
+}
+
+}  // namespace batchnav

@@ -1,0 +1,78 @@
+// LiDAR: analytic ray casting against the map's colliders and per-instance moving circles.
+//
+// Layout: one robot at a time, all of its rays in flat arrays padded to a multiple of 16 floats,
+// so every inner loop is a straight run over rays that the compiler turns into AVX-512 (or AVX2)
+// code. The outer loop runs over colliders, and a collider whose bounding box lies beyond the
+// maximum range from the sensor is skipped for all rays at once. Axis-aligned boxes (every wall
+// of the TurtleBot3 worlds) share one pair of reciprocal ray directions: a slab test is four
+// multiplies, six min/max and a select per ray.
+//
+// Readings (what a ROS LaserScan would carry, in metres): a hit at distance d reports
+// clamp(d + sigma * n, range_min, range_max) with n ~ N(0, 1); no hit within range_max reports
+// `no_return` (range_max by default, as the reference code maps inf). A hit nearer than range_min
+// (including a sensor origin inside a collider) reports range_min. Pooling takes the minimum over
+// consecutive groups of `pool` rays.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/map.hpp"
+
+namespace batchnav {
+
+inline constexpr int kMaxRays = 2048;
+
+struct LidarSpec {
+  int n_rays = 10;           // physical rays
+  float fov_deg = 180.0f;    // field of view; 360 = full circle
+  int pool = 1;              // min-pool groups of this many rays (n_rays % pool == 0)
+  float range_min = 0.12f;   // m
+  float range_max = 3.5f;    // m
+  float no_return = 3.5f;    // reading reported when nothing is hit
+  float noise_sigma = 0.01f; // m, Gaussian; 0 = exact
+  float offset_x = -0.032f;  // sensor position ahead of the robot centre along its heading, m
+};
+
+// Moving circles of one instance (cx[i], cy[i], r[i]); may be empty.
+struct CircleSpan {
+  const float* cx = nullptr;
+  const float* cy = nullptr;
+  const float* r = nullptr;
+  int n = 0;
+};
+
+class Lidar {
+ public:
+  explicit Lidar(const LidarSpec& spec);  // throws std::invalid_argument on a bad spec
+
+  const LidarSpec& spec() const { return spec_; }
+  int n_rays() const { return spec_.n_rays; }
+  int n_readings() const { return spec_.n_rays / spec_.pool; }
+  int padded() const { return padded_; }
+  // Ray angle k relative to the heading (rad). fov < 360: from -fov/2 to +fov/2 inclusive;
+  // fov = 360: k * 360/n starting straight ahead.
+  float ray_angle(int k) const { return angle_[k]; }
+
+  // Distance along each ray to the first collider surface (+inf where none within range_max).
+  // (ox, oy) is the sensor origin, (c, s) the cosine and sine of the heading. `dist` must hold
+  // padded() floats.
+  void cast(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
+            float* dist) const;
+
+  // Turns distances into readings: noise, range limits, no-return value, pooling.
+  // `out` holds n_readings() floats. `noise_word` seeds this scan's noise.
+  void to_readings(const float* dist, uint32_t noise_word, float* out) const;
+
+ private:
+  LidarSpec spec_;
+  int padded_ = 16;
+  std::vector<float> angle_, ray_c_, ray_s_;
+};
+
+// Brute-force scalar reference in double precision (a test oracle): distance from (ox, oy)
+// along the unit direction (dx, dy) to the first collider surface, +inf if none within max_range.
+double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, double oy, double dx,
+                          double dy, double max_range);
+
+}  // namespace batchnav

@@ -1,0 +1,101 @@
+#include "core/map.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace batchnav {
+
+namespace {
+
+bool finite_all(std::initializer_list<float> v) {
+  return std::all_of(v.begin(), v.end(), [](float f) { return std::isfinite(f); });
+}
+
+}  // namespace
+
+void Map::add_segment(const Segment& s) {
+  if (!finite_all({s.x0, s.y0, s.x1, s.y1}))
+    throw std::invalid_argument("map: segment with a non-finite coordinate");
+  if (s.x0 == s.x1 && s.y0 == s.y1)
+    throw std::invalid_argument("map: segment of zero length");
+  segments_.push_back(s);
+  segment_bounds_.push_back({std::min(s.x0, s.x1), std::min(s.y0, s.y1), std::max(s.x0, s.x1),
+                             std::max(s.y0, s.y1)});
+}
+
+void Map::add_box(const Box& b) {
+  if (!finite_all({b.cx, b.cy, b.hx, b.hy, b.angle}))
+    throw std::invalid_argument("map: box with a non-finite value");
+  if (!(b.hx > 0.0f && b.hy > 0.0f))
+    throw std::invalid_argument("map: box half extents must be > 0");
+  boxes_.push_back(b);
+  // A rotation that is a multiple of 90 degrees (within 1e-6 rad) is stored as an AABB.
+  const float quarter = b.angle / (0.5f * kPi);
+  const float nearest = std::round(quarter);
+  if (std::fabs(quarter - nearest) * 0.5f * kPi < 1e-6f) {
+    const bool swap = (long(nearest) % 2) != 0;
+    const float hx = swap ? b.hy : b.hx, hy = swap ? b.hx : b.hy;
+    aabbs_.push_back({b.cx - hx, b.cy - hy, b.cx + hx, b.cy + hy});
+    return;
+  }
+  const float ux = std::cos(b.angle), uy = std::sin(b.angle);
+  const float ex = std::fabs(ux) * b.hx + std::fabs(uy) * b.hy;
+  const float ey = std::fabs(uy) * b.hx + std::fabs(ux) * b.hy;
+  oriented_.push_back({b.cx, b.cy, ux, uy, b.hx, b.hy, {b.cx - ex, b.cy - ey, b.cx + ex, b.cy + ey}});
+}
+
+void Map::add_circle(const Circle& c) {
+  if (!finite_all({c.cx, c.cy, c.r})) throw std::invalid_argument("map: circle with a non-finite value");
+  if (!(c.r > 0.0f)) throw std::invalid_argument("map: circle radius must be > 0");
+  circles_.push_back(c);
+}
+
+Aabb Map::bounds() const {
+  Aabb out{std::numeric_limits<float>::max(), std::numeric_limits<float>::max(),
+           std::numeric_limits<float>::lowest(), std::numeric_limits<float>::lowest()};
+  auto grow = [&](const Aabb& b) {
+    out.min_x = std::min(out.min_x, b.min_x);
+    out.min_y = std::min(out.min_y, b.min_y);
+    out.max_x = std::max(out.max_x, b.max_x);
+    out.max_y = std::max(out.max_y, b.max_y);
+  };
+  for (const auto& b : aabbs_) grow(b);
+  for (const auto& b : oriented_) grow(b.bounds);
+  for (const auto& b : segment_bounds_) grow(b);
+  for (const auto& c : circles_) grow({c.cx - c.r, c.cy - c.r, c.cx + c.r, c.cy + c.r});
+  if (out.min_x > out.max_x) return {0, 0, 0, 0};
+  return out;
+}
+
+float squared_distance_point_segment(float px, float py, const Segment& s) {
+  const float dx = s.x1 - s.x0, dy = s.y1 - s.y0;
+  float t = ((px - s.x0) * dx + (py - s.y0) * dy) / (dx * dx + dy * dy);
+  t = std::clamp(t, 0.0f, 1.0f);
+  const float qx = s.x0 + t * dx - px, qy = s.y0 + t * dy - py;
+  return qx * qx + qy * qy;
+}
+
+float squared_distance_point_box(float px, float py, const Map::OrientedBox& b) {
+  const float rx = px - b.cx, ry = py - b.cy;
+  const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
+  const float dx = std::fmax(std::fabs(lx) - b.hx, 0.0f), dy = std::fmax(std::fabs(ly) - b.hy, 0.0f);
+  return dx * dx + dy * dy;
+}
+
+float squared_distance_point_circle(float px, float py, const Circle& c) {
+  const float d = std::fmax(std::hypot(px - c.cx, py - c.cy) - c.r, 0.0f);
+  return d * d;
+}
+
+float Map::squared_distance_to_nearest(float px, float py) const {
+  float best = std::numeric_limits<float>::infinity();
+  for (const auto& b : aabbs_) best = std::min(best, squared_distance_point_aabb(px, py, b));
+  for (const auto& b : oriented_) best = std::min(best, squared_distance_point_box(px, py, b));
+  for (const auto& s : segments_) best = std::min(best, squared_distance_point_segment(px, py, s));
+  for (const auto& c : circles_) best = std::min(best, squared_distance_point_circle(px, py, c));
+  return best;
+}
+
+}  // namespace batchnav

@@ -1,0 +1,61 @@
+// Map: the static world every instance shares. Built once, then const during simulation
+// (MuJoCo's mjModel vs mjData split: Map is the model, BatchState the data).
+//
+// Colliders are kept in the form the LiDAR kernel wants: boxes whose rotation is a multiple of
+// 90 degrees become axis-aligned slabs (no per-ray rotation), other boxes keep their frame, and
+// segments and circles have their own arrays. Every collider also keeps its bounding box so a
+// robot can skip the ones beyond the sensor's range.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/geometry.hpp"
+
+namespace batchnav {
+
+class Map {
+ public:
+  void add_segment(const Segment& s);
+  void add_box(const Box& b);
+  void add_circle(const Circle& c);
+
+  // Colliders as they were added (the Box2D bridge and renderers use these).
+  const std::vector<Segment>& segments() const { return segments_; }
+  const std::vector<Box>& boxes() const { return boxes_; }
+  const std::vector<Circle>& circles() const { return circles_; }
+  int n_colliders() const { return int(segments_.size() + boxes_.size() + circles_.size()); }
+
+  // Kernel views. Axis-aligned boxes (rotation a multiple of 90 degrees):
+  const std::vector<Aabb>& aabbs() const { return aabbs_; }
+  // Rotated boxes with their frame: unit x axis (ux, uy) and half extents.
+  struct OrientedBox {
+    float cx, cy, ux, uy, hx, hy;
+    Aabb bounds;
+  };
+  const std::vector<OrientedBox>& oriented_boxes() const { return oriented_; }
+  // Segment bounding boxes, parallel to segments().
+  const std::vector<Aabb>& segment_bounds() const { return segment_bounds_; }
+
+  // Bounding box of every collider; empty map gives {0,0,0,0}.
+  Aabb bounds() const;
+
+  // Squared distance from a point to the nearest point of any collider's solid (segments count
+  // as zero-thickness solids). Returns +inf for an empty map. Used for rewards and placement.
+  float squared_distance_to_nearest(float px, float py) const;
+
+ private:
+  std::vector<Segment> segments_;
+  std::vector<Box> boxes_;
+  std::vector<Circle> circles_;
+  std::vector<Aabb> aabbs_;
+  std::vector<OrientedBox> oriented_;
+  std::vector<Aabb> segment_bounds_;
+};
+
+// Squared distances from a point to a collider's solid (0 inside).
+float squared_distance_point_segment(float px, float py, const Segment& s);
+float squared_distance_point_box(float px, float py, const Map::OrientedBox& b);
+float squared_distance_point_circle(float px, float py, const Circle& c);
+
+}  // namespace batchnav

@@ -1,0 +1,89 @@
+// BatchEnv: n instances of one world stepped together, with the exported blocks learners read
+// in place (BatchState::obs, reward, terminated, truncated, final_obs) and the action block they
+// write (BatchState::action, n x 2).
+//
+// Auto-reset semantics (as the reference PPO code; docs/ENVS.md has the full table):
+//  - arrival (d_t <= env.arrival_radius): terminated = 1, outcome = 1. The robot keeps its pose,
+//    a new target is drawn, the step counter restarts. The segment ends here: no bootstrap.
+//  - collision: terminated = 1, outcome = 2; the robot goes back to the start pose.
+//  - env.max_steps steps in the segment: truncated = 1, outcome = 3; back to the start pose.
+// In each case final_obs holds the observation of the step's end state (the old target, the
+// pose before any reset) and obs holds the first observation of what follows.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "core/batch_state.hpp"
+#include "core/lidar.hpp"
+#include "envs/settings.hpp"
+#include "envs/worlds.hpp"
+
+namespace batchnav {
+
+enum Outcome : uint8_t { kNoOutcome = 0, kArrival = 1, kCollision = 2, kTimeout = 3 };
+
+// Reward weights as per-instance columns, so one batch can hold many reward configurations.
+struct RewardColumns {
+  Column<float> arrive, collision, progress, regress, regress_const, g_dis, distance, obstacle,
+      obstacle_gamma, step;
+  void assign(int n, const RewardWeights& w);
+  void set(int i, const RewardWeights& w);
+  RewardWeights get(int i) const;
+};
+
+class BatchEnv {
+ public:
+  static constexpr int kActDim = BatchState::kActDim;
+
+  explicit BatchEnv(const Settings& s);  // throws ConfigError / std::invalid_argument
+
+  // Puts every instance at the start pose with a fresh target. Seeds every random stream.
+  void reset(uint64_t seed);
+  void reset() { reset(uint64_t(settings_.seed)); }
+
+  // Copies n_envs x 2 actions into the action block, then steps. Throws std::invalid_argument
+  // on a wrong count, or on a NaN / infinite action when env.nonfinite_action = error (the state
+  // is then left as it was).
+  void step(std::span<const float> actions);
+  // Steps with the actions already written into action_block().
+  void step();
+
+  int n_envs() const { return state_.n; }
+  int obs_dim() const { return state_.obs_dim; }
+  float* action_block() { return state_.action.data(); }
+  const BatchState& state() const { return state_; }
+  RewardColumns& reward_weights() { return rewards_; }
+  const World& world() const { return world_; }
+  const Lidar& lidar() const { return lidar_; }
+  const Settings& settings() const { return settings_; }
+  uint64_t seed() const { return seed_; }
+
+  // Observation of instance i computed from its current state into out (obs_dim floats).
+  void observe(int i, float* out) const;
+
+ private:
+  void step_range(int b, int e);
+  void move_robots(int b, int e, float* px, float* py);
+  void move_obstacles(int b, int e);
+  void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact);
+  void sense(int i);
+  void evaluate(int b, int e, const uint8_t* contact);
+  void auto_reset(int b, int e);
+  void reset_instance(int i, bool full);
+  Vec2 draw_target(int i, bool respawn);
+  float obstacle_penalty_sum(int i, float gamma) const;
+  CircleSpan moving_of(int i) const;
+
+  Settings settings_;
+  World world_;
+  Lidar lidar_;
+  BatchState state_;
+  RewardColumns rewards_;
+  Column<uint64_t> noise_key_;
+  uint64_t seed_ = 0;
+  bool unicycle_ = true;
+  int collision_rule_ = 0;  // 0 lidar, 1 contact, 2 either
+};
+
+}  // namespace batchnav

@@ -1,0 +1,130 @@
+#include "envs/settings.hpp"
+
+#include "envs/worlds.hpp"
+
+namespace batchnav {
+
+ConfigSchema bind_settings(Settings& s) {
+  ConfigSchema c;
+  c.add("world", &s.world, world_names(), "world preset (batchnav worlds lists them)");
+
+  c.add("run.n_envs", &s.n_envs, 1, 1 << 24, "parallel instances in the batch");
+  c.add("run.seed", &s.seed, 0, INT64_MAX, "seed of every random stream");
+  c.add("run.threads", &s.threads, 0, 1024, "thread budget (0 = all hardware threads)");
+
+  c.add("sim.dt", &s.dt, 1e-4, 10.0, "control period, s (the reference's 5 Hz scan: 0.2)");
+  c.add("sim.substeps", &s.substeps, 1, 1000, "kinematic substeps per control period");
+
+  c.add("robot.drive", &s.drive, {"unicycle", "diff_drive"}, "motion model");
+  c.add("robot.radius", &s.radius, 0.001, 10.0, "body radius for contact, m (TB3: 0.105)");
+  c.add("robot.v_max", &s.v_max, 0.0, 100.0, "linear speed at a0 = 1, m/s");
+  c.add("robot.w_max", &s.w_max, 0.0, 100.0, "angular speed at a1 = +-1, rad/s");
+  c.add("robot.wheel_radius", &s.wheels.wheel_radius, 1e-4, 10.0, "diff_drive wheel radius R, m");
+  c.add("robot.wheel_separation", &s.wheels.wheel_separation, 1e-4, 10.0,
+        "diff_drive wheel separation L, m");
+  c.add("robot.wheel_speed_max", &s.wheels.wheel_speed_max, 0.0, 1e4,
+        "diff_drive wheel speed limit, rad/s");
+  c.add("robot.wheel_accel_max", &s.wheels.wheel_accel_max, 0.0, 1e6,
+        "diff_drive wheel acceleration limit, rad/s^2 (0 = none)");
+
+  c.add("sensor.n_rays", &s.sensor.n_rays, 1, kMaxRays, "physical LiDAR rays");
+  c.add("sensor.fov_deg", &s.sensor.fov_deg, 1e-3, 360.0, "field of view, degrees (360 = full)");
+  c.add("sensor.pool", &s.sensor.pool, 1, kMaxRays, "min-pool groups of this many rays");
+  c.add("sensor.range_min", &s.sensor.range_min, 0.0, 100.0, "minimum range, m");
+  c.add("sensor.range_max", &s.sensor.range_max, 1e-3, 1000.0, "maximum range, m");
+  c.add("sensor.no_return", &s.sensor.no_return, 0.0, 1000.0, "reading when nothing is hit, m");
+  c.add("sensor.noise", &s.sensor.noise_sigma, 0.0, 10.0, "Gaussian range noise sigma, m");
+  c.add("sensor.offset_x", &s.sensor.offset_x, -10.0, 10.0,
+        "sensor position ahead of the robot centre, m (TB3: -0.032)");
+
+  c.add("obs.layout", &s.obs_layout, {"ref16", "dra14"}, "observation layout (docs/ENVS.md)");
+  c.add("obs.range_norm", &s.range_norm, 1e-6, 1000.0, "ref16: ranges are divided by this");
+  c.add("obs.distance_norm", &s.distance_norm, 1e-6, 1e6, "ref16: target distance divisor D");
+  c.add("obs.round_angles", &s.round_angles,
+        "round yaw to whole degrees and the target offset to 0.1 m, as the reference code");
+
+  c.add("reward.arrive", &s.reward.arrive, -1e6, 1e6, "reward on arrival");
+  c.add("reward.collision", &s.reward.collision, -1e6, 1e6, "reward on collision");
+  c.add("reward.progress", &s.reward.progress, -1e6, 1e6, "times d_{t-1} - d_t when it is > 0");
+  c.add("reward.regress", &s.reward.regress, -1e6, 1e6, "times d_{t-1} - d_t when it is <= 0");
+  c.add("reward.regress_const", &s.reward.regress_const, -1e6, 1e6,
+        "added when d_{t-1} - d_t <= 0 (seed 002 c_r2)");
+  c.add("reward.g_dis", &s.reward.g_dis, -1e6, 1e6, "+g_dis when closer, -g_dis otherwise");
+  c.add("reward.distance", &s.reward.distance, -1e6, 1e6, "alpha: -alpha * d_t every step");
+  c.add("reward.obstacle", &s.reward.obstacle, -1e6, 1e6,
+        "beta: -beta * sum exp(-gamma * obstacle distance)");
+  c.add("reward.obstacle_gamma", &s.reward.obstacle_gamma, 0.0, 1e6, "gamma of the obstacle term");
+  c.add("reward.step", &s.reward.step, -1e6, 1e6, "added every step");
+  c.add("reward.exclusive", &s.reward_exclusive, "arrival / collision reward replaces the others");
+
+  c.add("env.max_steps", &s.max_steps, 1, 1 << 30, "steps before a segment is truncated");
+  c.add("env.arrival_radius", &s.arrival_radius, 0.0, 100.0, "arrival when d_t <= this, m");
+  c.add("env.collision_range", &s.collision_range, 0.0, 100.0,
+        "lidar rule: collision when the minimum reading < this, m");
+  c.add("env.collision_rule", &s.collision_rule, {"lidar", "contact", "either"},
+        "what ends an episode as a collision");
+  c.add("env.nonfinite_action", &s.nonfinite_action, {"error", "zero"},
+        "NaN or infinite action: reject the step, or treat the action as 0");
+
+  c.add("start.x", &s.start_x, -1e4, 1e4, "start pose x, m");
+  c.add("start.y", &s.start_y, -1e4, 1e4, "start pose y, m");
+  c.add("start.yaw", &s.start_yaw, -6.2832, 6.2832, "start heading, rad");
+
+  c.add("target.mode", &s.target_mode, {"uniform", "grid", "list"}, "how targets are drawn");
+  c.add("target.x_min", &s.target_x_min, -1e4, 1e4, "target region, m");
+  c.add("target.x_max", &s.target_x_max, -1e4, 1e4, "target region, m");
+  c.add("target.y_min", &s.target_y_min, -1e4, 1e4, "target region, m");
+  c.add("target.y_max", &s.target_y_max, -1e4, 1e4, "target region, m");
+  c.add("target.grid", &s.target_grid, 1e-3, 100.0, "grid mode spacing, m");
+  c.add("target.reject", &s.target_reject, {"none", "nav_bars", "robotis"},
+        "rejection zones (docs/ENVS.md)");
+  c.add("target.clearance", &s.target_clearance, 0.0, 100.0,
+        "reject targets nearer than this to a collider, m");
+
+  c.add("moving.omega", &s.moving_omega, -100.0, 100.0, "rotating obstacles' rate, rad/s");
+  c.add("moving.speed", &s.moving_speed, 0.0, 100.0, "loop obstacles' speed, m/s");
+  return c;
+}
+
+void validate_settings(const Settings& s) {
+  auto fail = [](const std::string& m) { throw ConfigError(m); };
+  if (s.sensor.n_rays % s.sensor.pool != 0)
+    fail("sensor.pool = " + std::to_string(s.sensor.pool) + " must divide sensor.n_rays = " +
+         std::to_string(s.sensor.n_rays));
+  if (!(s.sensor.range_min < s.sensor.range_max))
+    fail("sensor.range_min must be below sensor.range_max");
+  if (s.target_x_min > s.target_x_max) fail("target.x_min must not exceed target.x_max");
+  if (s.target_y_min > s.target_y_max) fail("target.y_min must not exceed target.y_max");
+}
+
+Settings resolve_settings(const std::string& world_arg, const std::string& yaml_path,
+                          const std::vector<std::string>& overrides) {
+  std::string world = world_arg;
+  if (!yaml_path.empty()) {
+    std::string v;
+    if (yaml_file_lookup(yaml_path, "world", v)) world = v;
+  }
+  for (const auto& o : overrides)
+    if (o.rfind("world=", 0) == 0) world = o.substr(6);
+
+  Settings s;
+  if (!world.empty()) {
+    const WorldPreset* p = find_world(world);
+    if (!p) {
+      std::string names;
+      for (const auto& n : world_names()) names += " " + n;
+      throw ConfigError("unknown world '" + world + "'; known worlds:" + names);
+    }
+    s.world = world;
+    p->apply(s);
+  } else {
+    find_world(s.world)->apply(s);
+  }
+  const ConfigSchema schema = bind_settings(s);
+  if (!yaml_path.empty()) schema.load_yaml_file(yaml_path);
+  for (const auto& o : overrides) schema.set_override(o);
+  validate_settings(s);
+  return s;
+}
+
+}  // namespace batchnav

@@ -1,0 +1,102 @@
+// Settings: every parameter of world, robot, sensor, observation, reward and episode, as one
+// plain struct. `bind_settings` gives each field its config key, range and help line; world
+// presets (worlds.hpp) set their own values before a YAML file and `key=value` overrides.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/config.hpp"
+#include "core/kinematics.hpp"
+#include "core/lidar.hpp"
+
+namespace batchnav {
+
+// Reward term weights (one instance's). Terms, summed unless `exclusive` (see reward.hpp):
+//   arrive               on arrival (seed 001 eq. 7 r_arrive; seed 000 eq. 12 g_arr)
+//   collision            on collision (eq. 7 r_collision; seed 000 eq. 14 g_col)
+//   progress * dd        when dd = d_{t-1} - d_t > 0 (eq. 7 c_r; seed 002 eq. 5 c_r1)
+//   regress * dd + regress_const   when dd <= 0 (eq. 7: regress = c_r; eq. 5: regress_const = c_r2)
+//   +-g_dis              +g_dis when dd > 0, -g_dis otherwise (seed 000 eq. 13)
+//   -distance * d_t      (seed 003 eq. 13, alpha)
+//   -obstacle * sum_j exp(-obstacle_gamma * |q - o_j|)   (seed 003 eq. 13, beta and gamma; o_j
+//                        is the nearest point of collider j or moving obstacle j)
+//   step                 every step (a time penalty when negative)
+struct RewardWeights {
+  float arrive = 120.0f;
+  float collision = -100.0f;
+  float progress = 500.0f;
+  float regress = 500.0f;
+  float regress_const = 0.0f;
+  float g_dis = 0.0f;
+  float distance = 0.0f;
+  float obstacle = 0.0f;
+  float obstacle_gamma = 1.0f;
+  float step = 0.0f;
+};
+
+struct Settings {
+  std::string world = "tb3_8x8_simple";
+
+  // run
+  int n_envs = 64;
+  int64_t seed = 0;
+  int threads = 1;
+
+  // sim
+  float dt = 0.2f;
+  int substeps = 1;
+
+  // robot
+  std::string drive = "unicycle";  // unicycle | diff_drive
+  float radius = 0.105f;
+  float v_max = 0.25f;  // v = a0 * v_max, a0 in [0, 1]
+  float w_max = 1.0f;   // w = a1 * w_max, a1 in [-1, 1]
+  DiffDriveParams wheels;
+
+  LidarSpec sensor;
+
+  // obs
+  std::string obs_layout = "ref16";  // ref16 | dra14
+  float range_norm = 3.5f;           // ranges are divided by this in ref16
+  float distance_norm = 10.748f;     // D in d/D
+  bool round_angles = true;          // the reference's integer-degree yaw and 0.1 m bearing
+
+  // reward
+  RewardWeights reward;
+  bool reward_exclusive = true;  // arrival / collision reward replaces the shaping terms
+
+  // episode
+  int max_steps = 800;
+  float arrival_radius = 0.2f;
+  float collision_range = 0.2f;         // c_o: minimum reading below this is a collision
+  std::string collision_rule = "lidar";  // lidar | contact | either
+  std::string nonfinite_action = "error";  // error | zero
+
+  // start pose
+  float start_x = 0.0f, start_y = 0.0f, start_yaw = 0.0f;
+
+  // targets
+  std::string target_mode = "uniform";  // uniform | grid | list
+  float target_x_min = -3.6f, target_x_max = 3.6f, target_y_min = -3.6f, target_y_max = 3.6f;
+  float target_grid = 0.1f;
+  std::string target_reject = "nav_bars";  // none | nav_bars | robotis
+  float target_clearance = 0.0f;  // reject targets nearer than this to any collider
+
+  // moving obstacles
+  float moving_omega = 0.5f;  // rad/s, rotating obstacles (ROBOTIS stage 3)
+  float moving_speed = 0.1f;  // m/s along waypoint loops (ROBOTIS stage 4)
+};
+
+ConfigSchema bind_settings(Settings& s);
+
+// defaults -> world preset -> YAML file -> overrides. The world is taken from the overrides
+// ("world=NAME"), else the file, else `world_arg`, else the default. Throws ConfigError.
+Settings resolve_settings(const std::string& world_arg, const std::string& yaml_path,
+                          const std::vector<std::string>& overrides);
+
+// Checks cross-key constraints the per-key ranges cannot express. Throws ConfigError.
+void validate_settings(const Settings& s);
+
+}  // namespace batchnav

@@ -1,0 +1,235 @@
+#include "envs/worlds.hpp"
+
+#include <cmath>
+
+#include "core/rng.hpp"
+
+namespace batchnav {
+
+namespace {
+
+// A wall given as the spec does: centre, length, thickness, and whether it runs along y.
+void wall(Map& m, float cx, float cy, float length, float thickness, bool vertical) {
+  if (vertical)
+    m.add_box({cx, cy, 0.5f * thickness, 0.5f * length, 0.0f});
+  else
+    m.add_box({cx, cy, 0.5f * length, 0.5f * thickness, 0.0f});
+}
+
+void square_room(Map& m, float centre, float length, float thickness) {
+  wall(m, centre, 0.0f, length, thickness, true);
+  wall(m, -centre, 0.0f, length, thickness, true);
+  wall(m, 0.0f, centre, length, thickness, false);
+  wall(m, 0.0f, -centre, length, thickness, false);
+}
+
+// Four bars on the middle halves of the sides of a square of half-size `at` (spec 1.2 / 1.3).
+void bars(Map& m, float at, float length, float thickness) {
+  wall(m, at, 0.0f, length, thickness, true);
+  wall(m, -at, 0.0f, length, thickness, true);
+  wall(m, 0.0f, at, length, thickness, false);
+  wall(m, 0.0f, -at, length, thickness, false);
+}
+
+void nav8(Settings& s) {
+  s.start_x = s.start_y = s.start_yaw = 0.0f;
+  s.sensor.range_max = 3.5f;
+  s.sensor.no_return = 3.5f;
+  s.range_norm = 3.5f;
+  s.distance_norm = 10.748f;  // sqrt(2) * 7.6, "map diagonal" in the reference
+  s.arrival_radius = 0.2f;
+  s.collision_range = 0.2f;
+  s.target_mode = "uniform";
+  s.target_x_min = s.target_y_min = -3.6f;
+  s.target_x_max = s.target_y_max = 3.6f;
+  s.target_reject = "nav_bars";  // applied even without bars, as the reference does
+}
+
+void lili4(Settings& s) {
+  nav8(s);
+  s.sensor.no_return = 1.8f;  // LILI maps inf to 1.8 and divides by 1.8 (spec pitfall 9)
+  s.range_norm = 1.8f;
+  s.distance_norm = 2.828f;
+  s.arrival_radius = 0.15f;
+  s.target_x_min = s.target_y_min = -1.8f;
+  s.target_x_max = s.target_y_max = 1.8f;
+  s.target_reject = "none";
+}
+
+void robotis(Settings& s) {
+  nav8(s);
+  s.distance_norm = 5.233f;  // diagonal of the 3.7 m free square
+  s.collision_range = 0.13f;  // RML
+  s.arrival_radius = 0.2f;
+  s.target_mode = "grid";
+  s.target_grid = 0.1f;
+  s.target_x_min = s.target_y_min = -1.2f;
+  s.target_x_max = s.target_y_max = 1.2f;
+  s.target_reject = "robotis";
+}
+
+void robotis4(Settings& s) {
+  robotis(s);
+  s.distance_norm = 6.647f;  // diagonal of the 4.7 m free square
+  s.start_x = -0.7f;
+  s.target_mode = "list";
+  s.target_reject = "none";
+}
+
+void robotis_goals(World& w, bool obstacles) {
+  w.has_first_goal = true;
+  w.first_goal = {0.6f, 0.0f};
+  w.exclusion = {{0.0f, 0.0f}};
+  if (obstacles)
+    for (float x : {-0.6f, 0.6f})
+      for (float y : {-0.6f, 0.6f}) w.exclusion.push_back({x, y});
+}
+
+void build_stage_square(World& w) { square_room(w.map, 1.925f, 4.0f, 0.15f); }
+
+const std::vector<WorldPreset> kPresets = {
+    {"tb3_8x8_simple", "8 x 8 m room, walls only (seed 001 simple; NAV train_world1)", nav8,
+     [](World& w) { square_room(w.map, 4.0f, 8.1f, 0.1f); }},
+    {"tb3_8x8_complex", "8 x 8 m room with four 2 m bars around the start (seed 001 complex)", nav8,
+     [](World& w) {
+       square_room(w.map, 4.0f, 8.0f, 0.2f);
+       bars(w.map, 2.0f, 2.0f, 0.2f);
+     }},
+    {"tb3_4x4_simple", "4 x 4 m room, walls only (the LILI 4x4 replication)", lili4,
+     [](World& w) { square_room(w.map, 2.0f, 4.05f, 0.1f); }},
+    {"tb3_4x4_complex", "4 x 4 m room with four 1 m bars, 0.1 m thick (LILI 4x4 complex)", lili4,
+     [](World& w) {
+       square_room(w.map, 2.0f, 4.0f, 0.1f);
+       bars(w.map, 1.0f, 1.0f, 0.1f);
+     }},
+    {"robotis_stage1", "ROBOTIS stage 1: 3.7 m free square, no obstacles", robotis,
+     [](World& w) {
+       build_stage_square(w);
+       robotis_goals(w, false);
+     }},
+    {"robotis_stage2", "ROBOTIS stage 2: stage 1 plus four static cylinders at (+-0.6, +-0.6)",
+     robotis,
+     [](World& w) {
+       build_stage_square(w);
+       for (float x : {-0.6f, 0.6f})
+         for (float y : {-0.6f, 0.6f}) w.map.add_circle({x, y, 0.15f});
+       robotis_goals(w, true);
+     }},
+    {"robotis_stage3", "ROBOTIS stage 3: the four cylinders rotate about the origin at 0.5 rad/s",
+     robotis,
+     [](World& w) {
+       build_stage_square(w);
+       for (float x : {-0.6f, 0.6f})
+         for (float y : {-0.6f, 0.6f}) {
+           MovingObstacle m;
+           m.r = 0.15f;
+           m.rotating = true;
+           m.x0 = x;
+           m.y0 = y;
+           w.moving.push_back(m);
+         }
+       robotis_goals(w, true);
+     }},
+    {"robotis_stage4",
+     "ROBOTIS stage 4 plaza: 4.7 m square, eight inner walls, two cylinders on loops", robotis4,
+     [](World& w) {
+       square_room(w.map, 2.425f, 5.0f, 0.15f);
+       struct W {
+         float x, y;
+         bool vertical;
+       };
+       const W inner[] = {{-1.937f, -1.467f, false}, {-0.22f, -1.866f, true}, {1.195f, -1.002f, true},
+                          {1.288f, 1.93f, true},     {1.911f, 0.463f, false}, {0.204f, 0.215f, true},
+                          {-1.064f, 1.548f, false},  {-1.502f, 0.092f, true}};
+       for (const W& i : inner) wall(w.map, i.x, i.y, 1.0f, 0.15f, i.vertical);
+       // The ROBOTIS scripts' exact waypoints are not public in the spec [U]; these loops start
+       // where the spec puts the obstacles and keep >= 0.25 m from every wall (tested).
+       MovingObstacle a, b;
+       a.r = b.r = 0.12f;
+       a.rotating = b.rotating = false;
+       a.loop = {{2.0f, 2.0f}, {2.0f, 1.0f}, {0.6f, 1.0f}, {0.6f, -0.8f}, {0.6f, 1.0f}, {2.0f, 1.0f}};
+       b.loop = {{-2.0f, -2.0f}, {-0.8f, -2.0f}, {-0.8f, -0.9f}, {-2.0f, -0.9f}, {-0.8f, -0.9f},
+                 {-0.8f, -2.0f}};
+       w.moving = {a, b};
+       w.goal_list = {{0.6f, 0.0f},  {1.9f, -0.5f}, {0.5f, -1.9f}, {0.2f, 1.5f}, {-0.8f, -0.9f},
+                      {-1.0f, 1.0f}, {-1.9f, 1.1f}, {0.5f, -1.5f}, {2.0f, 1.5f}, {0.5f, 1.8f},
+                      {0.0f, -1.0f}, {-0.1f, 1.6f}, {-2.0f, -0.8f}};
+     }},
+    {"bench_dense64", "benchmark scene: 8 x 8 m room with 64 random boxes (fixed layout)",
+     [](Settings& s) {
+       nav8(s);
+       s.target_reject = "none";
+       s.target_clearance = 0.3f;
+     },
+     [](World& w) {
+       square_room(w.map, 4.0f, 8.0f, 0.2f);
+       CounterRng rng(stream_key(0xbe7c4, 64));
+       int placed = 0;
+       while (placed < 64) {
+         const float cx = rng.uniform(-3.5f, 3.5f), cy = rng.uniform(-3.5f, 3.5f);
+         if (std::hypot(cx, cy) < 0.8f) continue;  // keep the start free
+         w.map.add_box({cx, cy, rng.uniform(0.05f, 0.25f), rng.uniform(0.05f, 0.25f),
+                        rng.uniform(-kPi, kPi)});
+         ++placed;
+       }
+     }},
+};
+
+}  // namespace
+
+const std::vector<WorldPreset>& world_presets() { return kPresets; }
+
+const WorldPreset* find_world(const std::string& name) {
+  for (const auto& p : kPresets)
+    if (p.name == name) return &p;
+  return nullptr;
+}
+
+std::vector<std::string> world_names() {
+  std::vector<std::string> out;
+  for (const auto& p : kPresets) out.push_back(p.name);
+  return out;
+}
+
+World build_world(const Settings& s) {
+  const WorldPreset* p = find_world(s.world);
+  if (!p) {
+    std::string names;
+    for (const auto& n : world_names()) names += " " + n;
+    throw ConfigError("unknown world '" + s.world + "'; known worlds:" + names);
+  }
+  World w;
+  w.name = p->name;
+  p->build(w);
+  for (const auto& m : w.moving) w.moving_r.push_back(m.r);
+  return w;
+}
+
+Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s) {
+  if (m.rotating) {
+    const float a = s.moving_omega * t, c = std::cos(a), sn = std::sin(a);
+    const float rx = m.x0 - m.cx, ry = m.y0 - m.cy;
+    return {m.cx + c * rx - sn * ry, m.cy + sn * rx + c * ry};
+  }
+  const size_t n = m.loop.size();
+  if (n == 1 || s.moving_speed == 0.0f) return m.loop[0];
+  float length = 0.0f;
+  for (size_t i = 0; i < n; ++i) {
+    const Vec2 a = m.loop[i], b = m.loop[(i + 1) % n];
+    length += std::hypot(b.x - a.x, b.y - a.y);
+  }
+  float d = std::fmod(s.moving_speed * t, length);
+  if (d < 0.0f) d += length;
+  for (size_t i = 0; i < n; ++i) {
+    const Vec2 a = m.loop[i], b = m.loop[(i + 1) % n];
+    const float seg = std::hypot(b.x - a.x, b.y - a.y);
+    if (d <= seg || i + 1 == n) {
+      const float f = seg > 0.0f ? std::fmin(d / seg, 1.0f) : 0.0f;
+      return {a.x + f * (b.x - a.x), a.y + f * (b.y - a.y)};
+    }
+    d -= seg;
+  }
+  return m.loop[0];
+}
+
+}  // namespace batchnav

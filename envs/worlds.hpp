@@ -1,0 +1,52 @@
+// World presets: the seed papers' maps, start poses and target rules by name (reference spec
+// section 9), plus benchmark scenes. A preset sets its Settings values and builds its World.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/geometry.hpp"
+#include "core/map.hpp"
+#include "envs/settings.hpp"
+
+namespace batchnav {
+
+// A moving cylinder. `rotating`: rigid rotation about (cx, cy) starting from (x0, y0) at
+// Settings::moving_omega. Otherwise it follows the closed polyline `loop` (starting at loop[0])
+// at Settings::moving_speed.
+struct MovingObstacle {
+  float r = 0.15f;
+  bool rotating = true;
+  float cx = 0.0f, cy = 0.0f, x0 = 0.0f, y0 = 0.0f;
+  std::vector<Vec2> loop;
+};
+
+struct World {
+  std::string name;
+  Map map;
+  std::vector<MovingObstacle> moving;
+  std::vector<float> moving_r;        // radii, parallel to `moving`
+  std::vector<Vec2> goal_list;        // target_mode = list
+  std::vector<Vec2> exclusion;        // target_reject = robotis: 0.4 m boxes around these
+  bool has_first_goal = false;        // the ROBOTIS stages start with a fixed goal
+  Vec2 first_goal;
+};
+
+struct WorldPreset {
+  std::string name;
+  std::string description;
+  void (*apply)(Settings&);       // preset values of the config keys
+  void (*build)(World&);          // geometry and target data
+};
+
+const std::vector<WorldPreset>& world_presets();
+const WorldPreset* find_world(const std::string& name);  // nullptr if unknown
+std::vector<std::string> world_names();
+
+// Builds the world named by s.world. Throws ConfigError for an unknown name.
+World build_world(const Settings& s);
+
+// Where moving obstacle `m` is at time t (s since the episode began).
+Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s);
+
+}  // namespace batchnav

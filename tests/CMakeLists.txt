@@ -1,0 +1,6 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB BATCHNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
+target_link_libraries(batchnav_tests PRIVATE batchnav_envs GTest::gtest_main)
+gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60)
