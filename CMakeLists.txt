@@ -23,7 +23,9 @@ find_package(CLI11 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 
 # Warnings on; results must not depend on the compiler fusing multiply-adds.
-add_compile_options(-Wall -Wextra -ffp-contract=off)
+# -fno-trapping-math and -fno-math-errno change no result; they let the compiler if-convert
+# and vectorise branch-free float code and inline sqrt.
+add_compile_options(-Wall -Wextra -ffp-contract=off -fno-trapping-math -fno-math-errno)
 if(BATCHNAV_NATIVE)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native BATCHNAV_HAS_MARCH_NATIVE)

@@ -36,8 +36,9 @@ bool circle_hits_circles(const CircleSpan& m, float x, float y, float r) {
 float squared_distance_to_circles(const CircleSpan& m, float x, float y) {
   float best = std::numeric_limits<float>::infinity();
   for (int j = 0; j < m.n; ++j) {
-    const float d = std::fmax(std::hypot(x - m.cx[j], y - m.cy[j]) - m.r[j], 0.0f);
-    best = std::fmin(best, d * d);
+    const float dx = x - m.cx[j], dy = y - m.cy[j];
+    const float d = std::max(std::sqrt(dx * dx + dy * dy) - m.r[j], 0.0f);
+    best = std::min(best, d * d);
   }
   return best;
 }

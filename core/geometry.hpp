@@ -4,14 +4,14 @@
 // lanes per instruction, and a 50 m map keeps ~4 micrometre resolution in float.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
+#include "core/fastmath.hpp"
+
 namespace batchnav {
 
-inline constexpr float kPi = std::numbers::pi_v<float>;
-inline constexpr float kTwoPi = 2.0f * std::numbers::pi_v<float>;
-inline constexpr float kDegToRad = kPi / 180.0f;
 
 struct Vec2 {
   float x = 0.0f;
@@ -37,16 +37,9 @@ struct Aabb {
   float min_x, min_y, max_x, max_y;
 };
 
-// Wraps an angle to [-pi, pi).
-inline float wrap_angle(float a) {
-  a = std::fmod(a + kPi, kTwoPi);
-  if (a < 0.0f) a += kTwoPi;
-  return a - kPi;
-}
-
 inline float squared_distance_point_aabb(float px, float py, const Aabb& b) {
-  const float dx = std::fmax(std::fmax(b.min_x - px, 0.0f), px - b.max_x);
-  const float dy = std::fmax(std::fmax(b.min_y - py, 0.0f), py - b.max_y);
+  const float dx = std::max(std::max(b.min_x - px, 0.0f), px - b.max_x);
+  const float dy = std::max(std::max(b.min_y - py, 0.0f), py - b.max_y);
   return dx * dx + dy * dy;
 }
 

@@ -2,7 +2,7 @@
 //
 // Unicycle: the exact arc for constant (v, w) over dt. Written with the heading's cosine and
 // sine kept beside the angle, so one sincos per step serves both the motion and the LiDAR:
-//   x1 = x0 + v dt tan(th/2)/th * (cos y0 + cos y1),   th = w dt
+//   x1 = x0 + v dt tan(th/2)/th * (cos y0 + cos y1),   th = w dt,
 // (the sum-to-product form of v/w (sin y1 - sin y0)), which stays accurate as w -> 0 where the
 // textbook v/w form cancels; its limit is v dt (cos y0 + cos y1)/2 = v dt cos y0.
 //
@@ -15,6 +15,7 @@
 
 #include <cmath>
 
+#include "core/fastmath.hpp"
 #include "core/geometry.hpp"
 
 namespace batchnav {
@@ -24,26 +25,26 @@ struct PoseCS {
   float cos_yaw, sin_yaw;
 };
 
-// tan(th/2)/th, with its Taylor series near 0.
+// tan(th/2)/th for |th| < 0.5: the Taylor series of tan(x)/x in x = th/2 to x^12 (truncation
+// below 1e-9). Every step of the reference robots has |w dt| <= 0.2.
 inline float half_tan_over_angle(float th) {
-  const float t2 = th * th;
-  if (t2 < 1e-4f) return 0.5f + t2 * (1.0f / 24.0f) + t2 * t2 * (1.0f / 240.0f);
-  return std::tan(0.5f * th) / th;
+  const float x2 = 0.25f * th * th;
+  return 0.5f * (1.0f + x2 * (1.0f / 3.0f + x2 * (2.0f / 15.0f + x2 * (17.0f / 315.0f +
+                 x2 * (62.0f / 2835.0f + x2 * (1382.0f / 155925.0f + x2 * (21844.0f / 6081075.0f)))))));
 }
 
+// Branch-free, so a loop over robots vectorises. For |th| >= 0.5 the textbook form is used,
+// which is well conditioned there.
 inline void integrate_unicycle(PoseCS& p, float v, float w, float dt) {
   const float th = w * dt;
   const float yaw1 = wrap_angle(p.yaw + th);
-  const float c1 = std::cos(yaw1), s1 = std::sin(yaw1);
-  if (std::fabs(th) < 1.0f) {
-    const float k = v * dt * half_tan_over_angle(th);
-    p.x += k * (p.cos_yaw + c1);
-    p.y += k * (p.sin_yaw + s1);
-  } else {
-    const float r = v / w;
-    p.x += r * (s1 - p.sin_yaw);
-    p.y -= r * (c1 - p.cos_yaw);
-  }
+  float s1, c1;
+  fast_sincos(yaw1, s1, c1);
+  const bool small = std::fabs(th) < 0.5f;
+  const float k = v * dt * half_tan_over_angle(small ? th : 0.0f);
+  const float r = v / (small ? 1.0f : w);
+  p.x += small ? k * (p.cos_yaw + c1) : r * (s1 - p.sin_yaw);
+  p.y += small ? k * (p.sin_yaw + s1) : -r * (c1 - p.cos_yaw);
   p.yaw = yaw1;
   p.cos_yaw = c1;
   p.sin_yaw = s1;
@@ -62,12 +63,12 @@ inline void diff_drive_wheels(const DiffDriveParams& d, float v_cmd, float w_cmd
   const float half_l = 0.5f * d.wheel_separation;
   float tr = (v_cmd + w_cmd * half_l) / d.wheel_radius;
   float tl = (v_cmd - w_cmd * half_l) / d.wheel_radius;
-  tr = std::fmin(std::fmax(tr, -d.wheel_speed_max), d.wheel_speed_max);
-  tl = std::fmin(std::fmax(tl, -d.wheel_speed_max), d.wheel_speed_max);
+  tr = std::min(std::max(tr, -d.wheel_speed_max), d.wheel_speed_max);
+  tl = std::min(std::max(tl, -d.wheel_speed_max), d.wheel_speed_max);
   if (d.wheel_accel_max > 0.0f) {
     const float dw = d.wheel_accel_max * dt;
-    tr = wheel_r + std::fmin(std::fmax(tr - wheel_r, -dw), dw);
-    tl = wheel_l + std::fmin(std::fmax(tl - wheel_l, -dw), dw);
+    tr = wheel_r + std::min(std::max(tr - wheel_r, -dw), dw);
+    tl = wheel_l + std::min(std::max(tl - wheel_l, -dw), dw);
   }
   wheel_r = tr;
   wheel_l = tl;

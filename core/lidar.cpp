@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -13,6 +14,7 @@ namespace batchnav {
 namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
+constexpr int kCullAbove = 24;
 
 // A direction component too close to zero would make 0 * inf = NaN in the slab test.
 inline float safe_reciprocal(float d) {
@@ -59,114 +61,174 @@ Lidar::Lidar(const LidarSpec& spec) : spec_(spec) {
   }
 }
 
-void Lidar::cast(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
-                 float* __restrict dist) const {
-  const int n = padded_;
-  alignas(64) float dx[kMaxRays], dy[kMaxRays], ix[kMaxRays], iy[kMaxRays];
-  const float* __restrict rc = ray_c_.data();
-  const float* __restrict rs = ray_s_.data();
-  const float rmax = spec_.range_max, rmax2 = rmax * rmax;
+namespace {
 
-#pragma omp simd
-  for (int k = 0; k < n; ++k) {
-    dx[k] = c * rc[k] - s * rs[k];
-    dy[k] = s * rc[k] + c * rs[k];
-    ix[k] = safe_reciprocal(dx[k]);
-    iy[k] = safe_reciprocal(dy[k]);
-    dist[k] = kInf;
+// 16 float lanes as a GCC/Clang vector type: one AVX-512 register, two AVX2 ones, or four SSE
+// ones on a portable build. A block of up to four such vectors stays in registers across the
+// whole loop over colliders, so the running minimum never goes through memory.
+typedef float V16 __attribute__((vector_size(64)));
+
+inline V16 splat(float x) { return V16{} + x; }
+inline V16 vmin(V16 a, V16 b) { return a < b ? a : b; }
+inline V16 vmax(V16 a, V16 b) { return a > b ? a : b; }
+inline V16 load16(const float* p) {
+  V16 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline V16 vsqrt(V16 v) {
+  for (int l = 0; l < 16; ++l) v[l] = std::sqrt(v[l]);
+  return v;
+}
+inline V16 safe_reciprocal16(V16 d) {
+  const V16 tiny = splat(1e-20f);
+  const V16 a = d < 0.0f ? -d : d;
+  return 1.0f / (a < tiny ? (d < 0.0f ? -tiny : tiny) : d);
+}
+
+// Slab test of NV vectors of rays against one box, in the box's frame: the box spans
+// [x0, x1] x [y0, y1] relative to the ray origin; ix, iy are the reciprocal directions.
+template <int NV>
+inline void slab(float x0, float x1, float y0, float y1, const V16* ix, const V16* iy, V16* dist) {
+  const V16 vx0 = splat(x0), vx1 = splat(x1), vy0 = splat(y0), vy1 = splat(y1), zero = splat(0.0f);
+  for (int j = 0; j < NV; ++j) {
+    const V16 tx0 = vx0 * ix[j], tx1 = vx1 * ix[j], ty0 = vy0 * iy[j], ty1 = vy1 * iy[j];
+    const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
+    const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
+    const V16 hit = vmax(tmin, zero);
+    dist[j] = ((tmax >= hit) & (hit < dist[j])) ? hit : dist[j];
+  }
+}
+
+template <int NV>
+inline void circle_hits(float px, float py, float r, const V16* dx, const V16* dy, V16* dist) {
+  const float cc = px * px + py * py - r * r;
+  const V16 zero = splat(0.0f);
+  for (int j = 0; j < NV; ++j) {
+    const V16 b = px * dx[j] + py * dy[j];
+    const V16 disc = b * b - cc;
+    const V16 root = vsqrt(vmax(disc, zero));
+    const V16 far = root - b;
+    const V16 hit = vmax(-b - root, zero);
+    dist[j] = ((disc >= 0.0f) & (far >= 0.0f) & (hit < dist[j])) ? hit : dist[j];
+  }
+}
+
+// One block of NV x 16 rays (ray cosines and sines rc, rs relative to the heading).
+template <int NV>
+void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
+                float rmax, const float* rc, const float* rs, float* out) {
+  V16 dx[NV], dy[NV], ix[NV], iy[NV], dist[NV];
+  // Culling a collider beyond the range saves work on large maps but costs a hard-to-predict
+  // branch per collider; below kCullAbove colliders it is cheaper to test them all.
+  const float rmax2 = map.n_colliders() > kCullAbove ? rmax * rmax : kInf;
+  for (int j = 0; j < NV; ++j) {
+    const V16 vc = load16(rc + 16 * j), vs = load16(rs + 16 * j);
+    dx[j] = c * vc - s * vs;
+    dy[j] = s * vc + c * vs;
+    ix[j] = safe_reciprocal16(dx[j]);
+    iy[j] = safe_reciprocal16(dy[j]);
+    dist[j] = splat(kInf);
   }
 
   for (const Aabb& b : map.aabbs()) {
     if (squared_distance_point_aabb(ox, oy, b) > rmax2) continue;
-    const float x0 = b.min_x - ox, x1 = b.max_x - ox, y0 = b.min_y - oy, y1 = b.max_y - oy;
-#pragma omp simd
-    for (int k = 0; k < n; ++k) {
-      const float tx0 = x0 * ix[k], tx1 = x1 * ix[k], ty0 = y0 * iy[k], ty1 = y1 * iy[k];
-      const float tmin = std::max(std::min(tx0, tx1), std::min(ty0, ty1));
-      const float tmax = std::min(std::max(tx0, tx1), std::max(ty0, ty1));
-      const float hit = std::max(tmin, 0.0f);
-      dist[k] = (tmax >= hit && hit < dist[k]) ? hit : dist[k];
-    }
+    slab<NV>(b.min_x - ox, b.max_x - ox, b.min_y - oy, b.max_y - oy, ix, iy, dist);
   }
 
   for (const Map::OrientedBox& b : map.oriented_boxes()) {
     if (squared_distance_point_aabb(ox, oy, b.bounds) > rmax2) continue;
     const float rx = ox - b.cx, ry = oy - b.cy;
     const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
-    const float x0 = -b.hx - lx, x1 = b.hx - lx, y0 = -b.hy - ly, y1 = b.hy - ly;
-    const float ux = b.ux, uy = b.uy;
-#pragma omp simd
-    for (int k = 0; k < n; ++k) {
-      const float lix = safe_reciprocal(dx[k] * ux + dy[k] * uy);
-      const float liy = safe_reciprocal(dy[k] * ux - dx[k] * uy);
-      const float tx0 = x0 * lix, tx1 = x1 * lix, ty0 = y0 * liy, ty1 = y1 * liy;
-      const float tmin = std::max(std::min(tx0, tx1), std::min(ty0, ty1));
-      const float tmax = std::min(std::max(tx0, tx1), std::max(ty0, ty1));
-      const float hit = std::max(tmin, 0.0f);
-      dist[k] = (tmax >= hit && hit < dist[k]) ? hit : dist[k];
+    V16 lix[NV], liy[NV];
+    for (int j = 0; j < NV; ++j) {
+      lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
+      liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
     }
+    slab<NV>(-b.hx - lx, b.hx - lx, -b.hy - ly, b.hy - ly, lix, liy, dist);
   }
 
   const auto& segs = map.segments();
   const auto& sbounds = map.segment_bounds();
-  for (size_t j = 0; j < segs.size(); ++j) {
-    if (squared_distance_point_aabb(ox, oy, sbounds[j]) > rmax2) continue;
-    const Segment& g = segs[j];
+  for (size_t k = 0; k < segs.size(); ++k) {
+    if (squared_distance_point_aabb(ox, oy, sbounds[k]) > rmax2) continue;
+    const Segment& g = segs[k];
     const float ex = g.x1 - g.x0, ey = g.y1 - g.y0, qx = g.x0 - ox, qy = g.y0 - oy;
     const float q_cross_e = qx * ey - qy * ex;
-#pragma omp simd
-    for (int k = 0; k < n; ++k) {
-      const float denom = dx[k] * ey - dy[k] * ex;
-      const float inv = safe_reciprocal(denom);
-      const float t = q_cross_e * inv;
-      const float u = (qx * dy[k] - qy * dx[k]) * inv;
-      const bool ok = std::fabs(denom) > 1e-12f && t >= 0.0f && u >= 0.0f && u <= 1.0f;
-      dist[k] = (ok && t < dist[k]) ? t : dist[k];
+    for (int j = 0; j < NV; ++j) {
+      const V16 denom = dx[j] * ey - dy[j] * ex;
+      const V16 inv = safe_reciprocal16(denom);
+      const V16 t = q_cross_e * inv;
+      const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
+      const V16 adenom = denom < 0.0f ? -denom : denom;
+      dist[j] = ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f) & (t < dist[j])) ? t : dist[j];
     }
   }
 
   auto circle = [&](float cx, float cy, float r) {
-    const float px = ox - cx, py = oy - cy;
-    const float reach = rmax + r;
-    if (px * px + py * py > reach * reach) return;
-    const float cc = px * px + py * py - r * r;
-#pragma omp simd
-    for (int k = 0; k < n; ++k) {
-      const float b = px * dx[k] + py * dy[k];
-      const float disc = b * b - cc;
-      const float root = std::sqrt(std::max(disc, 0.0f));
-      const float far = -b + root;
-      const float hit = std::max(-b - root, 0.0f);
-      const bool ok = disc >= 0.0f && far >= 0.0f;
-      dist[k] = (ok && hit < dist[k]) ? hit : dist[k];
-    }
+    const float px = ox - cx, py = oy - cy, reach = rmax + r;
+    if (rmax2 != kInf && px * px + py * py > reach * reach) return;
+    circle_hits<NV>(px, py, r, dx, dy, dist);
   };
   for (const Circle& ci : map.circles()) circle(ci.cx, ci.cy, ci.r);
   for (int j = 0; j < moving.n; ++j) circle(moving.cx[j], moving.cy[j], moving.r[j]);
+
+  for (int j = 0; j < NV; ++j) std::memcpy(out + 16 * j, &dist[j], sizeof(V16));
+}
+
+}  // namespace
+
+// Rays go through the kernel in blocks of up to 64 (four vectors of 16).
+void Lidar::cast(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
+                 float* __restrict dist) const {
+  const float rmax = spec_.range_max;
+  const float* rc = ray_c_.data();
+  const float* rs = ray_s_.data();
+  for (int k = 0; k < padded_;) {
+    const int nv = std::min(4, (padded_ - k) / 16);
+    switch (nv) {
+      case 4: cast_block<4>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      case 3: cast_block<3>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      case 2: cast_block<2>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      default: cast_block<1>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+    }
+    k += 16 * nv;
+  }
 }
 
 void Lidar::to_readings(const float* __restrict dist, uint32_t noise_word, float* __restrict out) const {
   alignas(64) float r[kMaxRays];
-  const int n = spec_.n_rays;
+  // Loops run over the padded width (a multiple of 16) so they vectorise even for 10 rays.
+  const int n = padded_;
   const float rmin = spec_.range_min, rmax = spec_.range_max, none = spec_.no_return;
   const float sigma = spec_.noise_sigma;
   if (sigma > 0.0f) {
 #pragma omp simd
     for (int k = 0; k < n; ++k) {
-      const float noisy = dist[k] + sigma * noise_normal(noise_word + uint32_t(k) * 0x9E3779B9u);
-      r[k] = dist[k] <= rmax ? std::min(std::max(noisy, rmin), rmax) : none;
+      const float d = dist[k];
+      const float noisy = d + sigma * noise_normal(noise_word + uint32_t(k) * 0x9E3779B9u);
+      const float clamped = std::min(std::max(noisy, rmin), rmax);
+      r[k] = d <= rmax ? clamped : none;
     }
   } else {
 #pragma omp simd
-    for (int k = 0; k < n; ++k)
-      r[k] = dist[k] <= rmax ? std::min(std::max(dist[k], rmin), rmax) : none;
+    for (int k = 0; k < n; ++k) {
+      const float d = dist[k];
+      const float clamped = std::min(std::max(d, rmin), rmax);
+      r[k] = d <= rmax ? clamped : none;
+    }
   }
-  const int p = spec_.pool;
+  const int p = spec_.pool, m = spec_.n_rays / p;
   if (p == 1) {
-    std::copy(r, r + n, out);
+#pragma omp simd
+    for (int k = 0; k < m; ++k) out[k] = r[k];
     return;
   }
-  for (int j = 0; j < n / p; ++j) out[j] = *std::min_element(r + j * p, r + (j + 1) * p);
+  for (int j = 0; j < m; ++j) {
+    float v = r[j * p];
+    for (int q = 1; q < p; ++q) v = std::min(v, r[j * p + q]);
+    out[j] = v;
+  }
 }
 
 double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, double oy, double dx,

@@ -69,26 +69,6 @@ Aabb Map::bounds() const {
   return out;
 }
 
-float squared_distance_point_segment(float px, float py, const Segment& s) {
-  const float dx = s.x1 - s.x0, dy = s.y1 - s.y0;
-  float t = ((px - s.x0) * dx + (py - s.y0) * dy) / (dx * dx + dy * dy);
-  t = std::clamp(t, 0.0f, 1.0f);
-  const float qx = s.x0 + t * dx - px, qy = s.y0 + t * dy - py;
-  return qx * qx + qy * qy;
-}
-
-float squared_distance_point_box(float px, float py, const Map::OrientedBox& b) {
-  const float rx = px - b.cx, ry = py - b.cy;
-  const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
-  const float dx = std::fmax(std::fabs(lx) - b.hx, 0.0f), dy = std::fmax(std::fabs(ly) - b.hy, 0.0f);
-  return dx * dx + dy * dy;
-}
-
-float squared_distance_point_circle(float px, float py, const Circle& c) {
-  const float d = std::fmax(std::hypot(px - c.cx, py - c.cy) - c.r, 0.0f);
-  return d * d;
-}
-
 float Map::squared_distance_to_nearest(float px, float py) const {
   float best = std::numeric_limits<float>::infinity();
   for (const auto& b : aabbs_) best = std::min(best, squared_distance_point_aabb(px, py, b));

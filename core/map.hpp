@@ -7,6 +7,8 @@
 // robot can skip the ones beyond the sensor's range.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -53,9 +55,27 @@ class Map {
   std::vector<Aabb> segment_bounds_;
 };
 
-// Squared distances from a point to a collider's solid (0 inside).
-float squared_distance_point_segment(float px, float py, const Segment& s);
-float squared_distance_point_box(float px, float py, const Map::OrientedBox& b);
-float squared_distance_point_circle(float px, float py, const Circle& c);
+// Squared distances from a point to a collider's solid (0 inside). Inline and branch-free:
+// the contact stage runs them across robots in vector registers.
+inline float squared_distance_point_segment(float px, float py, const Segment& s) {
+  const float dx = s.x1 - s.x0, dy = s.y1 - s.y0;
+  float t = ((px - s.x0) * dx + (py - s.y0) * dy) / (dx * dx + dy * dy);
+  t = std::min(std::max(t, 0.0f), 1.0f);
+  const float qx = s.x0 + t * dx - px, qy = s.y0 + t * dy - py;
+  return qx * qx + qy * qy;
+}
+
+inline float squared_distance_point_box(float px, float py, const Map::OrientedBox& b) {
+  const float rx = px - b.cx, ry = py - b.cy;
+  const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
+  const float dx = std::max(std::fabs(lx) - b.hx, 0.0f), dy = std::max(std::fabs(ly) - b.hy, 0.0f);
+  return dx * dx + dy * dy;
+}
+
+inline float squared_distance_point_circle(float px, float py, const Circle& c) {
+  const float dx = px - c.cx, dy = py - c.cy;
+  const float d = std::max(std::sqrt(dx * dx + dy * dy) - c.r, 0.0f);
+  return d * d;
+}
 
 }  // namespace batchnav

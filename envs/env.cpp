@@ -11,6 +11,7 @@
 #include <string>
 
 #include "core/collision.hpp"
+#include "core/fastmath.hpp"
 #include "core/kinematics.hpp"
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
@@ -22,17 +23,21 @@ namespace {
 constexpr int kChunk = 64;
 constexpr int kMaxTargetAttempts = 10000;
 
+inline float distance(float dx, float dy) { return std::sqrt(dx * dx + dy * dy); }
+
+// Angle in [-pi, pi] to degrees in [0, 360).
 inline float rad_to_deg_0_360(float a) {
-  float d = a * (180.0f / kPi);
-  d = std::fmod(d, 360.0f);
-  return d < 0.0f ? d + 360.0f : d;
+  const float d = a * (180.0f / kPi);
+  return d < 0.0f ? d + 360.0f : (d >= 360.0f ? d - 360.0f : d);
 }
 
+// Difference of two angles in [0, 360) wrapped to [-180, 180).
 inline float wrap_deg_180(float d) {
-  d = std::fmod(d + 180.0f, 360.0f);
-  if (d < 0.0f) d += 360.0f;
-  return d - 180.0f;
+  return d >= 180.0f ? d - 360.0f : (d < -180.0f ? d + 360.0f : d);
 }
+
+// Python's round(): half to even (nearbyint in the default rounding mode).
+inline float round_even(float v) { return std::nearbyint(v); }
 
 // NAV's rejection boxes around the four bars (spec 1.4): (lo, hi, half-width) differ between
 // the first target of an episode and a respawn after arrival.
@@ -79,6 +84,14 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
   validate_settings(s);
   unicycle_ = s.drive == "unicycle";
   collision_rule_ = s.collision_rule == "lidar" ? 0 : s.collision_rule == "contact" ? 1 : 2;
+  ref16_ = s.obs_layout == "ref16";
+  nonfinite_zero_ = s.nonfinite_action == "zero";
+  target_mode_ = s.target_mode == "list"   ? TargetMode::kList
+                 : s.target_mode == "grid" ? TargetMode::kGrid
+                                           : TargetMode::kUniform;
+  reject_ = s.target_reject == "nav_bars"  ? Reject::kNavBars
+            : s.target_reject == "robotis" ? Reject::kRobotis
+                                           : Reject::kNone;
   if (s.target_mode == "list" && world_.goal_list.empty())
     throw ConfigError("target.mode = list needs a world with a goal list (robotis_stage4)");
   const int n_read = lidar_.n_readings();
@@ -120,8 +133,7 @@ void BatchEnv::reset_instance(int i, bool full) {
     st.x[i] = settings_.start_x;
     st.y[i] = settings_.start_y;
     st.yaw[i] = wrap_angle(settings_.start_yaw);
-    st.cos_yaw[i] = std::cos(st.yaw[i]);
-    st.sin_yaw[i] = std::sin(st.yaw[i]);
+    fast_sincos(st.yaw[i], st.sin_yaw[i], st.cos_yaw[i]);
     st.v[i] = st.w[i] = st.wheel_l[i] = st.wheel_r[i] = 0.0f;
     st.prev_a0[i] = st.prev_a1[i] = 0.0f;
     st.time[i] = 0.0f;
@@ -135,7 +147,7 @@ void BatchEnv::reset_instance(int i, bool full) {
   const Vec2 t = draw_target(i, !full);
   st.target_x[i] = t.x;
   st.target_y[i] = t.y;
-  st.prev_dist[i] = std::hypot(t.x - st.x[i], t.y - st.y[i]);
+  st.prev_dist[i] = distance(t.x - st.x[i], t.y - st.y[i]);
   st.step_count[i] = 0;
   st.segment_return[i] = 0.0f;
   observe(i, st.obs.data() + size_t(i) * st.obs_dim);
@@ -145,12 +157,12 @@ Vec2 BatchEnv::draw_target(int i, bool respawn) {
   BatchState& st = state_;
   const Settings& s = settings_;
   const bool first = st.episode[i] == 0 && st.segment[i] == 0;
-  if (first && world_.has_first_goal && s.target_mode != "uniform") {
+  if (first && world_.has_first_goal && target_mode_ != TargetMode::kUniform) {
     st.target_index[i] = 0;
     return world_.first_goal;
   }
   CounterRng rng(stream_key(seed_, uint64_t(i), uint64_t(RngPurpose::kTarget), st.segment[i]));
-  if (s.target_mode == "list") {
+  if (target_mode_ == TargetMode::kList) {
     const int n = int(world_.goal_list.size());
     int k = int(rng.below(uint32_t(n)));
     const int prev = st.target_index[i];
@@ -164,7 +176,7 @@ Vec2 BatchEnv::draw_target(int i, bool respawn) {
   const float px = st.target_x[i], py = st.target_y[i];
   Vec2 p{};
   for (int attempt = 0; attempt < kMaxTargetAttempts; ++attempt) {
-    if (s.target_mode == "grid") {
+    if (target_mode_ == TargetMode::kGrid) {
       const int nx = int(std::lround((s.target_x_max - s.target_x_min) / s.target_grid)) + 1;
       const int ny = int(std::lround((s.target_y_max - s.target_y_min) / s.target_grid)) + 1;
       p = {s.target_x_min + s.target_grid * float(rng.below(uint32_t(nx))),
@@ -173,8 +185,8 @@ Vec2 BatchEnv::draw_target(int i, bool respawn) {
       p = {rng.uniform(s.target_x_min, s.target_x_max), rng.uniform(s.target_y_min, s.target_y_max)};
     }
     bool ok = true;
-    if (s.target_reject == "nav_bars") ok = !in_nav_bar_box(p.x, p.y, respawn);
-    if (ok && s.target_reject == "robotis") {
+    if (reject_ == Reject::kNavBars) ok = !in_nav_bar_box(p.x, p.y, respawn);
+    if (ok && reject_ == Reject::kRobotis) {
       for (const Vec2& c : world_.exclusion)
         if (std::fabs(p.x - c.x) <= 0.4f && std::fabs(p.y - c.y) <= 0.4f) ok = false;
       if (std::fabs(p.x - px) < 1.0f && std::fabs(p.y - py) < 1.0f) ok = false;
@@ -198,46 +210,121 @@ void BatchEnv::sense(int i) {
   lidar_.to_readings(dist, word, st.ranges.data() + size_t(i) * st.n_readings);
 }
 
+// The non-range features of one observation (ref16: 6, dra14: 4). Branch-free so that
+// observe_range vectorises it across robots.
+template <bool ref16, bool round_angles>
+inline void observation_features(float distance_norm, float x, float y, float yaw, float tx,
+                                 float ty, float a0, float a1, float v, float w, float& f0,
+                                 float& f1, float& f2, float& f3, float& f4, float& f5) {
+  float dx = tx - x, dy = ty - y;
+  const float d = distance(dx, dy);
+  if constexpr (ref16) {
+    // NAV PPO (spec section 3): previous action, d / D, yaw / 360, world-frame bearing / 360,
+    // (yaw - bearing) wrapped to [-180, 180) / 180.
+    float yaw_deg = rad_to_deg_0_360(yaw);
+    if constexpr (round_angles) {
+      yaw_deg = round_even(yaw_deg);
+      yaw_deg = yaw_deg >= 360.0f ? yaw_deg - 360.0f : yaw_deg;
+      dx = round_even(dx * 10.0f) / 10.0f;
+      dy = round_even(dy * 10.0f) / 10.0f;
+    }
+    const float bearing = rad_to_deg_0_360(fast_atan2(dy, dx));
+    f0 = a0;
+    f1 = a1;
+    f2 = d / distance_norm;
+    f3 = yaw_deg / 360.0f;
+    f4 = bearing / 360.0f;
+    f5 = wrap_deg_180(yaw_deg - bearing) / 180.0f;
+  } else {
+    // Seed 002 / DRA (14-D for 10 rays): previous v and w, heading to the target relative to
+    // the robot in [-pi, pi), distance in m.
+    float heading = wrap_angle(fast_atan2(dy, dx) - yaw);
+    float dist = d;
+    if constexpr (round_angles) {
+      heading = round_even(heading * 1000.0f) / 1000.0f;
+      dist = round_even(dist * 100.0f) / 100.0f;
+    }
+    f0 = v;
+    f1 = w;
+    f2 = heading;
+    f3 = dist;
+    f4 = f5 = 0.0f;
+  }
+}
+
+namespace {
+
+template <bool ref16, bool round_angles>
+void features_one(const BatchState& st, float dn, int i, float* f) {
+  float g[6];
+  observation_features<ref16, round_angles>(dn, st.x[i], st.y[i], st.yaw[i], st.target_x[i],
+                                            st.target_y[i], st.prev_a0[i], st.prev_a1[i], st.v[i],
+                                            st.w[i], g[0], g[1], g[2], g[3], g[4], g[5]);
+  std::copy_n(g, ref16 ? 6 : 4, f);
+}
+
+// Features of robots b..e into f[j][i - b], vectorised across robots.
+template <bool ref16, bool round_angles>
+void features_range(const BatchState& st, float dn, int b, int e, float (*f)[64]) {
+  const float* __restrict x = st.x.data();
+  const float* __restrict y = st.y.data();
+  const float* __restrict yaw = st.yaw.data();
+  const float* __restrict tx = st.target_x.data();
+  const float* __restrict ty = st.target_y.data();
+  const float* __restrict a0 = st.prev_a0.data();
+  const float* __restrict a1 = st.prev_a1.data();
+  const float* __restrict v = st.v.data();
+  const float* __restrict w = st.w.data();
+  float* __restrict f0 = f[0];
+  float* __restrict f1 = f[1];
+  float* __restrict f2 = f[2];
+  float* __restrict f3 = f[3];
+  float* __restrict f4 = f[4];
+  float* __restrict f5 = f[5];
+#pragma omp simd
+  for (int i = b; i < e; ++i) {
+    const int k = i - b;
+    observation_features<ref16, round_angles>(dn, x[i], y[i], yaw[i], tx[i], ty[i], a0[i], a1[i],
+                                              v[i], w[i], f0[k], f1[k], f2[k], f3[k], f4[k], f5[k]);
+  }
+}
+
+}  // namespace
+
 void BatchEnv::observe(int i, float* out) const {
   const BatchState& st = state_;
-  const Settings& s = settings_;
   const float* r = st.ranges.data() + size_t(i) * st.n_readings;
   const int n = st.n_readings;
-  float dx = st.target_x[i] - st.x[i], dy = st.target_y[i] - st.y[i];
-  const float d = std::hypot(dx, dy);
-  if (s.obs_layout == "ref16") {
-    // NAV PPO (spec section 3): ranges / norm, previous action, d / D, yaw / 360,
-    // world-frame bearing / 360, (yaw - bearing) wrapped to [-180, 180] / 180.
-    const float inv = 1.0f / s.range_norm;
-    for (int k = 0; k < n; ++k) out[k] = r[k] * inv;
-    float yaw_deg = rad_to_deg_0_360(st.yaw[i]);
-    if (s.round_angles) {
-      yaw_deg = std::fmod(std::round(yaw_deg), 360.0f);
-      dx = std::round(dx * 10.0f) / 10.0f;
-      dy = std::round(dy * 10.0f) / 10.0f;
-    }
-    const float bearing = rad_to_deg_0_360(std::atan2(dy, dx));
-    out[n + 0] = st.prev_a0[i];
-    out[n + 1] = st.prev_a1[i];
-    out[n + 2] = d / s.distance_norm;
-    out[n + 3] = yaw_deg / 360.0f;
-    out[n + 4] = bearing / 360.0f;
-    out[n + 5] = wrap_deg_180(yaw_deg - bearing) / 180.0f;
-  } else {
-    // Seed 002 / DRA (14-D for 10 rays): ranges in m, previous v and w, heading to the target
-    // relative to the robot in [-pi, pi), distance in m.
-    for (int k = 0; k < n; ++k) out[k] = r[k];
-    float heading = wrap_angle(std::atan2(dy, dx) - st.yaw[i]);
-    float dist = d;
-    if (s.round_angles) {
-      heading = std::round(heading * 1000.0f) / 1000.0f;
-      dist = std::round(dist * 100.0f) / 100.0f;
-    }
-    out[n + 0] = st.v[i];
-    out[n + 1] = st.w[i];
-    out[n + 2] = heading;
-    out[n + 3] = dist;
+  const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
+  for (int k = 0; k < n; ++k) out[k] = r[k] * scale;
+  const float dn = settings_.distance_norm;
+  const bool round = settings_.round_angles;
+  if (ref16_)
+    round ? features_one<true, true>(st, dn, i, out + n) : features_one<true, false>(st, dn, i, out + n);
+  else
+    round ? features_one<false, true>(st, dn, i, out + n) : features_one<false, false>(st, dn, i, out + n);
+}
+
+void BatchEnv::observe_range(int b, int e) {
+  BatchState& st = state_;
+  const int n = st.n_readings, od = st.obs_dim, nf = od - n;
+  const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
+  for (int i = b; i < e; ++i) {
+    const float* r = st.ranges.data() + size_t(i) * n;
+    float* o = st.obs.data() + size_t(i) * od;
+#pragma omp simd
+    for (int k = 0; k < n; ++k) o[k] = r[k] * scale;
   }
+  static_assert(kChunk == 64);
+  float f[6][kChunk];
+  const float dn = settings_.distance_norm;
+  const bool round = settings_.round_angles;
+  if (ref16_)
+    round ? features_range<true, true>(st, dn, b, e, f) : features_range<true, false>(st, dn, b, e, f);
+  else
+    round ? features_range<false, true>(st, dn, b, e, f) : features_range<false, false>(st, dn, b, e, f);
+  for (int i = b; i < e; ++i)
+    for (int j = 0; j < nf; ++j) st.obs[size_t(i) * od + n + j] = f[j][i - b];
 }
 
 void BatchEnv::step(std::span<const float> actions) {
@@ -258,7 +345,7 @@ void BatchEnv::step() {
       bad = k;
       break;
     }
-  if (bad != count && settings_.nonfinite_action == "error")
+  if (bad != count && !nonfinite_zero_)
     throw std::invalid_argument("step: action[" + std::to_string(bad / kActDim) + "][" +
                                 std::to_string(bad % kActDim) + "] = " + std::to_string(a[bad]) +
                                 " is not finite (set env.nonfinite_action=zero to treat it as 0)");
@@ -273,43 +360,64 @@ void BatchEnv::step_range(int b, int e) {
   resolve_contacts(b, e, px, py, contact);
   for (int i = b; i < e; ++i) sense(i);
   evaluate(b, e, contact);
-  for (int i = b; i < e; ++i) observe(i, state_.obs.data() + size_t(i) * state_.obs_dim);
+  observe_range(b, e);
   auto_reset(b, e);
 }
 
-// Clamps each action to a0 in [0, 1], a1 in [-1, 1] (non-finite -> 0 in "zero" mode), maps it to
-// (v, w) and integrates the motion model. px, py keep the previous position.
+// Clamps each action to a0 in [0, 1], a1 in [-1, 1] (non-finite -> 0 in "zero" mode; "error"
+// mode rejected them before the step), maps it to (v, w) and integrates the motion model.
+// px, py keep the previous position.
 void BatchEnv::move_robots(int b, int e, float* px, float* py) {
   BatchState& st = state_;
   const Settings& s = settings_;
-  const float dt_sub = s.dt / float(s.substeps);
+  const float dt = s.dt / float(s.substeps), v_max = s.v_max, w_max = s.w_max;
+  const int substeps = s.substeps;
+  const float* act = st.action.data();
+  if (unicycle_ && substeps == 1) {
+    float a0s[kChunk], a1s[kChunk];  // de-interleaved so the vector loop needs no gathers
+    for (int i = b; i < e; ++i) {
+      a0s[i - b] = act[2 * i];
+      a1s[i - b] = act[2 * i + 1];
+    }
+#pragma omp simd
+    for (int i = b; i < e; ++i) {
+      float a0 = a0s[i - b], a1 = a1s[i - b];
+      a0 = std::isfinite(a0) ? std::min(std::max(a0, 0.0f), 1.0f) : 0.0f;
+      a1 = std::isfinite(a1) ? std::min(std::max(a1, -1.0f), 1.0f) : 0.0f;
+      st.prev_a0[i] = a0;
+      st.prev_a1[i] = a1;
+      const float v = a0 * v_max, w = a1 * w_max;
+      px[i - b] = st.x[i];
+      py[i - b] = st.y[i];
+      PoseCS p{st.x[i], st.y[i], st.yaw[i], st.cos_yaw[i], st.sin_yaw[i]};
+      integrate_unicycle(p, v, w, dt);
+      st.x[i] = p.x;
+      st.y[i] = p.y;
+      st.yaw[i] = p.yaw;
+      st.cos_yaw[i] = p.cos_yaw;
+      st.sin_yaw[i] = p.sin_yaw;
+      st.v[i] = v;
+      st.w[i] = w;
+      st.time[i] += s.dt;
+    }
+    return;
+  }
   for (int i = b; i < e; ++i) {
-    float a0 = st.action[size_t(i) * 2], a1 = st.action[size_t(i) * 2 + 1];
-    if (!std::isfinite(a0)) a0 = 0.0f;
-    if (!std::isfinite(a1)) a1 = 0.0f;
-    a0 = std::clamp(a0, 0.0f, 1.0f);
-    a1 = std::clamp(a1, -1.0f, 1.0f);
+    float a0 = act[2 * i], a1 = act[2 * i + 1];
+    a0 = std::isfinite(a0) ? std::min(std::max(a0, 0.0f), 1.0f) : 0.0f;
+    a1 = std::isfinite(a1) ? std::min(std::max(a1, -1.0f), 1.0f) : 0.0f;
     st.prev_a0[i] = a0;
     st.prev_a1[i] = a1;
-    const float v_cmd = a0 * s.v_max, w_cmd = a1 * s.w_max;
     px[i - b] = st.x[i];
     py[i - b] = st.y[i];
     PoseCS p{st.x[i], st.y[i], st.yaw[i], st.cos_yaw[i], st.sin_yaw[i]};
-    if (unicycle_) {
-      if (s.substeps == 1)
-        integrate_unicycle(p, v_cmd, w_cmd, s.dt);
-      else
-        for (int k = 0; k < s.substeps; ++k) integrate_unicycle(p, v_cmd, w_cmd, dt_sub);
-      st.v[i] = v_cmd;
-      st.w[i] = w_cmd;
-    } else {
-      for (int k = 0; k < s.substeps; ++k) {
-        float v, w;
-        diff_drive_wheels(s.wheels, v_cmd, w_cmd, dt_sub, st.wheel_l[i], st.wheel_r[i], v, w);
-        integrate_unicycle(p, v, w, dt_sub);
-        st.v[i] = v;
-        st.w[i] = w;
-      }
+    for (int k = 0; k < substeps; ++k) {
+      float v = a0 * v_max, w = a1 * w_max;
+      if (!unicycle_)
+        diff_drive_wheels(s.wheels, a0 * v_max, a1 * w_max, dt, st.wheel_l[i], st.wheel_r[i], v, w);
+      integrate_unicycle(p, v, w, dt);
+      st.v[i] = v;
+      st.w[i] = w;
     }
     st.x[i] = p.x;
     st.y[i] = p.y;
@@ -332,19 +440,54 @@ void BatchEnv::move_obstacles(int b, int e) {
     }
 }
 
-// Exact robot-disc overlap. Under the lidar rule a contact does not end the episode: the robot
-// is held at its previous position, as Gazebo's physics blocks a robot whose rays missed.
+// Exact robot-disc overlap, one collider at a time over the chunk's robots (vectorised). Under
+// the lidar rule a contact does not end the episode: the robot is held at its previous
+// position, as Gazebo's physics blocks a robot whose rays missed the obstacle.
 void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact) {
   BatchState& st = state_;
-  const float r = settings_.radius;
-  for (int i = b; i < e; ++i) {
-    const CircleSpan moving = moving_of(i);
-    const bool hit = circle_hits_map(world_.map, st.x[i], st.y[i], r) ||
-                     circle_hits_circles(moving, st.x[i], st.y[i], r);
-    contact[i - b] = hit;
-    if (hit && collision_rule_ == 0) {
-      st.x[i] = px[i - b];
-      st.y[i] = py[i - b];
+  const float r = settings_.radius, r2 = r * r;
+  const float* x = st.x.data();
+  const float* y = st.y.data();
+  const int m = e - b;
+  for (int i = 0; i < m; ++i) contact[i] = 0;
+  const Map& map = world_.map;
+  for (const Aabb& bx : map.aabbs()) {
+#pragma omp simd
+    for (int i = 0; i < m; ++i)
+      contact[i] |= squared_distance_point_aabb(x[b + i], y[b + i], bx) < r2;
+  }
+  for (const auto& bx : map.oriented_boxes()) {
+#pragma omp simd
+    for (int i = 0; i < m; ++i)
+      contact[i] |= squared_distance_point_box(x[b + i], y[b + i], bx) < r2;
+  }
+  for (const auto& sg : map.segments()) {
+#pragma omp simd
+    for (int i = 0; i < m; ++i)
+      contact[i] |= squared_distance_point_segment(x[b + i], y[b + i], sg) < r2;
+  }
+  for (const auto& c : map.circles()) {
+    const float rr = (r + c.r) * (r + c.r);
+#pragma omp simd
+    for (int i = 0; i < m; ++i) {
+      const float dx = x[b + i] - c.cx, dy = y[b + i] - c.cy;
+      contact[i] |= dx * dx + dy * dy < rr;
+    }
+  }
+  const int nm = st.n_moving;
+  for (int j = 0; j < nm; ++j) {
+    const float rr = (r + world_.moving_r[j]) * (r + world_.moving_r[j]);
+    for (int i = 0; i < m; ++i) {
+      const float dx = x[b + i] - st.moving_x[size_t(b + i) * nm + j];
+      const float dy = y[b + i] - st.moving_y[size_t(b + i) * nm + j];
+      contact[i] |= dx * dx + dy * dy < rr;
+    }
+  }
+  if (collision_rule_ == 0) {
+#pragma omp simd
+    for (int i = 0; i < m; ++i) {
+      st.x[b + i] = contact[i] ? px[i] : st.x[b + i];
+      st.y[b + i] = contact[i] ? py[i] : st.y[b + i];
     }
   }
 }
@@ -363,38 +506,76 @@ float BatchEnv::obstacle_penalty_sum(int i, float gamma) const {
   return sum;
 }
 
-// Reward terms (settings.hpp lists them with their sources) and termination.
+// Reward terms (settings.hpp lists them with their sources) and termination, vectorised
+// across the chunk's robots.
 void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
   BatchState& st = state_;
   const Settings& s = settings_;
-  const RewardColumns& w = rewards_;
+  const RewardColumns& rc = rewards_;
+  const int n = st.n_readings;
+  float min_range[kChunk], obstacle_sum[kChunk], contact_f[kChunk];
   for (int i = b; i < e; ++i) {
-    const float d = std::hypot(st.target_x[i] - st.x[i], st.target_y[i] - st.y[i]);
-    const float dd = st.prev_dist[i] - d;
-    const float* r = st.ranges.data() + size_t(i) * st.n_readings;
-    const float min_range = *std::min_element(r, r + st.n_readings);
-    const bool lidar_hit = min_range < s.collision_range;
-    const bool arrived = d <= s.arrival_radius;
-    const bool collided = collision_rule_ == 0   ? lidar_hit
-                          : collision_rule_ == 1 ? bool(contact[i - b])
-                                                 : (lidar_hit || contact[i - b]);
-    float shaping = dd > 0.0f ? w.progress[i] * dd : w.regress[i] * dd + w.regress_const[i];
-    shaping += (dd > 0.0f ? w.g_dis[i] : -w.g_dis[i]) - w.distance[i] * d + w.step[i];
-    if (w.obstacle[i] != 0.0f) shaping -= w.obstacle[i] * obstacle_penalty_sum(i, w.obstacle_gamma[i]);
-    float reward;
-    if (s.reward_exclusive)
-      reward = arrived ? w.arrive[i] : collided ? w.collision[i] : shaping;
-    else
-      reward = shaping + (arrived ? w.arrive[i] : 0.0f) + (collided ? w.collision[i] : 0.0f);
-    st.reward[i] = reward;
-    st.segment_return[i] += reward;
-    st.prev_dist[i] = d;
-    st.step_count[i] += 1;
-    const bool terminated = arrived || collided;
-    const bool truncated = !terminated && st.step_count[i] >= s.max_steps;
-    st.terminated[i] = terminated;
-    st.truncated[i] = truncated;
-    st.outcome[i] = arrived ? kArrival : collided ? kCollision : truncated ? kTimeout : kNoOutcome;
+    contact_f[i - b] = contact[i - b] ? 1.0f : 0.0f;
+    const float* r = st.ranges.data() + size_t(i) * n;
+    float v = r[0];
+    for (int k = 1; k < n; ++k) v = std::min(v, r[k]);
+    min_range[i - b] = v;
+    obstacle_sum[i - b] = rc.obstacle[i] != 0.0f ? obstacle_penalty_sum(i, rc.obstacle_gamma[i]) : 0.0f;
+  }
+  const float c_o = s.collision_range, c_d = s.arrival_radius;
+  const int rule = collision_rule_, max_steps = s.max_steps;
+  const bool exclusive = s.reward_exclusive;
+  const float* __restrict tx = st.target_x.data();
+  const float* __restrict ty = st.target_y.data();
+  const float* __restrict x = st.x.data();
+  const float* __restrict y = st.y.data();
+  const float* __restrict wa = rc.arrive.data();
+  const float* __restrict wc = rc.collision.data();
+  const float* __restrict wp = rc.progress.data();
+  const float* __restrict wr = rc.regress.data();
+  const float* __restrict wrc = rc.regress_const.data();
+  const float* __restrict wg = rc.g_dis.data();
+  const float* __restrict wd = rc.distance.data();
+  const float* __restrict ws = rc.step.data();
+  const float* __restrict wo = rc.obstacle.data();
+  float* __restrict prev = st.prev_dist.data();
+  float* __restrict rew = st.reward.data();
+  float* __restrict ret = st.segment_return.data();
+  int32_t* __restrict steps_col = st.step_count.data();
+  int32_t code[kChunk];  // outcome, narrowed to the uint8 columns after the vector loop
+#pragma omp simd
+  for (int i = b; i < e; ++i) {
+    // Every load is unconditional so that the loop if-converts and vectorises.
+    const float w_arrive = wa[i], w_collision = wc[i], w_progress = wp[i];
+    const float w_regress = wr[i], w_regress_const = wrc[i], w_gdis = wg[i];
+    const float w_distance = wd[i], w_step = ws[i], w_obstacle = wo[i];
+    const float d = distance(tx[i] - x[i], ty[i] - y[i]);
+    const float dd = prev[i] - d;
+    const bool lidar_hit = min_range[i - b] < c_o;
+    const bool touch = contact_f[i - b] != 0.0f;
+    const bool arrived = d <= c_d;
+    const bool collided = (rule != 1 && lidar_hit) | (rule != 0 && touch);
+    const bool closer = dd > 0.0f;
+    const float shaping = (closer ? w_progress * dd : w_regress * dd + w_regress_const) +
+                          (closer ? w_gdis : -w_gdis) - w_distance * d + w_step -
+                          w_obstacle * obstacle_sum[i - b];
+    const float r_arrive = arrived ? w_arrive : 0.0f;
+    const float r_collide = collided ? w_collision : 0.0f;
+    const float exclusive_reward = arrived ? w_arrive : (collided ? w_collision : shaping);
+    const float reward = exclusive ? exclusive_reward : shaping + r_arrive + r_collide;
+    rew[i] = reward;
+    ret[i] += reward;
+    prev[i] = d;
+    const int32_t steps = steps_col[i] + 1;
+    steps_col[i] = steps;
+    code[i - b] = arrived ? int32_t(kArrival)
+                          : (collided ? int32_t(kCollision) : (steps >= max_steps ? int32_t(kTimeout) : 0));
+  }
+  for (int i = b; i < e; ++i) {
+    const int32_t c = code[i - b];
+    st.outcome[i] = uint8_t(c);
+    st.terminated[i] = c == kArrival || c == kCollision;
+    st.truncated[i] = c == kTimeout;
   }
 }
 

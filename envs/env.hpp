@@ -69,6 +69,7 @@ class BatchEnv {
   void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact);
   void sense(int i);
   void evaluate(int b, int e, const uint8_t* contact);
+  void observe_range(int b, int e);
   void auto_reset(int b, int e);
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);
@@ -84,6 +85,10 @@ class BatchEnv {
   uint64_t seed_ = 0;
   bool unicycle_ = true;
   int collision_rule_ = 0;  // 0 lidar, 1 contact, 2 either
+  bool ref16_ = true;
+  bool nonfinite_zero_ = false;
+  enum class TargetMode { kUniform, kGrid, kList } target_mode_ = TargetMode::kUniform;
+  enum class Reject { kNone, kNavBars, kRobotis } reject_ = Reject::kNone;
 };
 
 }  // namespace batchnav
