@@ -219,8 +219,12 @@ bool yaml_file_lookup(const std::string& path, const std::string& dotted_key, st
 
 std::string ConfigSchema::value_text(const ConfigKey& k) const {
   switch (k.type) {
-    case ConfigKey::Type::kFloat:
-      return format_number(*static_cast<const float*>(k.field));
+    case ConfigKey::Type::kFloat: {
+      // Shortest text that reads back as the same float (0.2, not 0.200000003).
+      char buf[32];
+      const auto r = std::to_chars(buf, buf + sizeof buf, *static_cast<const float*>(k.field));
+      return std::string(buf, r.ptr);
+    }
     case ConfigKey::Type::kInt:
       return std::to_string(*static_cast<const int*>(k.field));
     case ConfigKey::Type::kInt64:

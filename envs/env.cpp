@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <sstream>
 #include <string>
 
 #include "core/collision.hpp"
@@ -99,6 +100,8 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
   state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()));
   rewards_.assign(s.n_envs, s.reward);
   noise_key_.assign(s.n_envs, 0);
+  seed_ = uint64_t(s.seed);
+  check_target_region();
   reset(uint64_t(s.seed));
 }
 
@@ -155,7 +158,6 @@ void BatchEnv::reset_instance(int i, bool full) {
 
 Vec2 BatchEnv::draw_target(int i, bool respawn) {
   BatchState& st = state_;
-  const Settings& s = settings_;
   const bool first = st.episode[i] == 0 && st.segment[i] == 0;
   if (first && world_.has_first_goal && target_mode_ != TargetMode::kUniform) {
     st.target_index[i] = 0;
@@ -173,30 +175,55 @@ Vec2 BatchEnv::draw_target(int i, bool respawn) {
     st.target_index[i] = k;
     return world_.goal_list[k];
   }
-  const float px = st.target_x[i], py = st.target_y[i];
+  const Vec2 prev{st.target_x[i], st.target_y[i]};
   Vec2 p{};
   for (int attempt = 0; attempt < kMaxTargetAttempts; ++attempt) {
-    if (target_mode_ == TargetMode::kGrid) {
-      const int nx = int(std::lround((s.target_x_max - s.target_x_min) / s.target_grid)) + 1;
-      const int ny = int(std::lround((s.target_y_max - s.target_y_min) / s.target_grid)) + 1;
-      p = {s.target_x_min + s.target_grid * float(rng.below(uint32_t(nx))),
-           s.target_y_min + s.target_grid * float(rng.below(uint32_t(ny)))};
-    } else {
-      p = {rng.uniform(s.target_x_min, s.target_x_max), rng.uniform(s.target_y_min, s.target_y_max)};
-    }
-    bool ok = true;
-    if (reject_ == Reject::kNavBars) ok = !in_nav_bar_box(p.x, p.y, respawn);
-    if (ok && reject_ == Reject::kRobotis) {
-      for (const Vec2& c : world_.exclusion)
-        if (std::fabs(p.x - c.x) <= 0.4f && std::fabs(p.y - c.y) <= 0.4f) ok = false;
-      if (std::fabs(p.x - px) < 1.0f && std::fabs(p.y - py) < 1.0f) ok = false;
-    }
-    if (ok && s.target_clearance > 0.0f &&
-        world_.map.squared_distance_to_nearest(p.x, p.y) < s.target_clearance * s.target_clearance)
-      ok = false;
-    if (ok) return p;
+    p = target_candidate(rng);
+    if (target_acceptable(p, respawn, prev)) return p;
   }
-  return p;  // the region rejects nearly everything; BatchEnv's constructor checks it does not
+  return p;  // the region rejects nearly everything; the constructor checks that it does not
+}
+
+Vec2 BatchEnv::target_candidate(CounterRng& rng) const {
+  const Settings& s = settings_;
+  if (target_mode_ == TargetMode::kGrid) {
+    const int nx = int(std::lround((s.target_x_max - s.target_x_min) / s.target_grid)) + 1;
+    const int ny = int(std::lround((s.target_y_max - s.target_y_min) / s.target_grid)) + 1;
+    return {s.target_x_min + s.target_grid * float(rng.below(uint32_t(nx))),
+            s.target_y_min + s.target_grid * float(rng.below(uint32_t(ny)))};
+  }
+  return {rng.uniform(s.target_x_min, s.target_x_max), rng.uniform(s.target_y_min, s.target_y_max)};
+}
+
+// Rejection zones (docs/ENVS.md): NAV's bar boxes, the ROBOTIS 0.4 m boxes around obstacles and
+// the origin plus "not within 1 m in both x and y of the previous goal", and target.clearance.
+bool BatchEnv::target_acceptable(Vec2 p, bool respawn, Vec2 prev) const {
+  if (reject_ == Reject::kNavBars && in_nav_bar_box(p.x, p.y, respawn)) return false;
+  if (reject_ == Reject::kRobotis) {
+    for (const Vec2& c : world_.exclusion)
+      if (std::fabs(p.x - c.x) <= 0.4f && std::fabs(p.y - c.y) <= 0.4f) return false;
+    if (std::fabs(p.x - prev.x) < 1.0f && std::fabs(p.y - prev.y) < 1.0f) return false;
+  }
+  const float c = settings_.target_clearance;
+  return !(c > 0.0f && world_.map.squared_distance_to_nearest(p.x, p.y) < c * c);
+}
+
+// Fails early, with the keys to change, when the target rules leave (almost) nowhere to go.
+void BatchEnv::check_target_region() const {
+  if (target_mode_ == TargetMode::kList) return;
+  CounterRng rng(stream_key(seed_, uint64_t(RngPurpose::kTarget), 0xc0ffee));
+  int accepted = 0;
+  for (int k = 0; k < 4000 && accepted == 0; ++k)
+    accepted += target_acceptable(target_candidate(rng), k % 2 == 1, {1e9f, 1e9f});
+  if (accepted == 0) {
+    const Settings& s = settings_;
+    std::ostringstream os;
+    os << "no target can be drawn: the region target.x_min..x_max = " << s.target_x_min << ".."
+       << s.target_x_max << ", target.y_min..y_max = " << s.target_y_min << ".." << s.target_y_max
+       << " with target.reject = " << s.target_reject << " and target.clearance = "
+       << s.target_clearance << " rejects every point tried";
+    throw ConfigError(os.str());
+  }
 }
 
 void BatchEnv::sense(int i) {

@@ -16,6 +16,7 @@
 
 #include "core/batch_state.hpp"
 #include "core/lidar.hpp"
+#include "core/rng.hpp"
 #include "envs/settings.hpp"
 #include "envs/worlds.hpp"
 
@@ -73,6 +74,9 @@ class BatchEnv {
   void auto_reset(int b, int e);
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);
+  Vec2 target_candidate(CounterRng& rng) const;
+  bool target_acceptable(Vec2 p, bool respawn, Vec2 prev) const;
+  void check_target_region() const;
   float obstacle_penalty_sum(int i, float gamma) const;
   CircleSpan moving_of(int i) const;
 
