@@ -91,12 +91,13 @@ inline V16 safe_reciprocal16(V16 d) {
 template <int NV>
 inline void slab(float x0, float x1, float y0, float y1, const V16* ix, const V16* iy, V16* dist) {
   const V16 vx0 = splat(x0), vx1 = splat(x1), vy0 = splat(y0), vy1 = splat(y1), zero = splat(0.0f);
+  const V16 inf = splat(kInf);
   for (int j = 0; j < NV; ++j) {
     const V16 tx0 = vx0 * ix[j], tx1 = vx1 * ix[j], ty0 = vy0 * iy[j], ty1 = vy1 * iy[j];
     const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
     const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
     const V16 hit = vmax(tmin, zero);
-    dist[j] = ((tmax >= hit) & (hit < dist[j])) ? hit : dist[j];
+    dist[j] = vmin(dist[j], tmax >= hit ? hit : inf);
   }
 }
 
@@ -110,7 +111,7 @@ inline void circle_hits(float px, float py, float r, const V16* dx, const V16* d
     const V16 root = vsqrt(vmax(disc, zero));
     const V16 far = root - b;
     const V16 hit = vmax(-b - root, zero);
-    dist[j] = ((disc >= 0.0f) & (far >= 0.0f) & (hit < dist[j])) ? hit : dist[j];
+    dist[j] = vmin(dist[j], ((disc >= 0.0f) & (far >= 0.0f)) ? hit : splat(kInf));
   }
 }
 
@@ -131,9 +132,26 @@ void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, fl
     dist[j] = splat(kInf);
   }
 
-  for (const Aabb& b : map.aabbs()) {
-    if (squared_distance_point_aabb(ox, oy, b) > rmax2) continue;
-    slab<NV>(b.min_x - ox, b.max_x - ox, b.min_y - oy, b.max_y - oy, ix, iy, dist);
+  // Two running minima, alternating between boxes, halve the dependency chain through dist.
+  {
+    V16 other[NV];
+    for (int j = 0; j < NV; ++j) other[j] = splat(kInf);
+    const auto& boxes = map.aabbs();
+    const size_t nb = boxes.size();
+    size_t k = 0;
+    for (; k + 1 < nb; k += 2) {
+      const Aabb& a = boxes[k];
+      const Aabb& b = boxes[k + 1];
+      if (squared_distance_point_aabb(ox, oy, a) <= rmax2)
+        slab<NV>(a.min_x - ox, a.max_x - ox, a.min_y - oy, a.max_y - oy, ix, iy, dist);
+      if (squared_distance_point_aabb(ox, oy, b) <= rmax2)
+        slab<NV>(b.min_x - ox, b.max_x - ox, b.min_y - oy, b.max_y - oy, ix, iy, other);
+    }
+    if (k < nb && squared_distance_point_aabb(ox, oy, boxes[k]) <= rmax2) {
+      const Aabb& a = boxes[k];
+      slab<NV>(a.min_x - ox, a.max_x - ox, a.min_y - oy, a.max_y - oy, ix, iy, dist);
+    }
+    for (int j = 0; j < NV; ++j) dist[j] = vmin(dist[j], other[j]);
   }
 
   for (const Map::OrientedBox& b : map.oriented_boxes()) {
@@ -161,7 +179,7 @@ void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, fl
       const V16 t = q_cross_e * inv;
       const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
       const V16 adenom = denom < 0.0f ? -denom : denom;
-      dist[j] = ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f) & (t < dist[j])) ? t : dist[j];
+      dist[j] = vmin(dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : splat(kInf));
     }
   }
 
@@ -196,7 +214,9 @@ void Lidar::cast(const Map& map, const CircleSpan& moving, float ox, float oy, f
   }
 }
 
-void Lidar::to_readings(const float* __restrict dist, uint32_t noise_word, float* __restrict out) const {
+// (The attribute keeps GCC from turning the short copy at the end into a memmove call.)
+__attribute__((optimize("no-tree-loop-distribute-patterns"))) void Lidar::to_readings(
+    const float* __restrict dist, uint32_t noise_word, float* __restrict out) const {
   alignas(64) float r[kMaxRays];
   // Loops run over the padded width (a multiple of 16) so they vectorise even for 10 rays.
   const int n = padded_;

@@ -7,9 +7,9 @@
 //    (target sampling, start poses). Exact Box-Muller normals.
 //  - hash32 / noise_normal: a 32-bit integer hash (Wellons' "lowbias32") that vectorises with
 //    16 lanes, used for per-ray sensor noise. The normal variate is the Irwin-Hall sum of four
-//    16-bit uniforms, rescaled to mean 0 and variance 1: exact first two moments, tails cut at
-//    +-3.46 sigma. At the default sigma of 1 cm that is a 3.5 cm bound, below the LiDAR's 1.5 cm
-//    resolution times three; it costs 2 hashes per ray instead of a log, a sqrt and a cos.
+//    8-bit uniforms, rescaled to mean 0 and variance 1: exact first two moments, tails cut at
+//    +-3.45 sigma (3.5 cm at the default sigma of 1 cm) and a grain of 0.0068 sigma (0.07 mm,
+//    far below the LiDAR's 1.5 cm resolution); one hash per ray instead of a log and a cos.
 #pragma once
 
 #include <cmath>
@@ -67,13 +67,14 @@ inline constexpr uint32_t hash32(uint32_t x) {
   return x;
 }
 
-// Approximately standard normal from a 32-bit seed word (see the note at the top).
+// Approximately standard normal from a 32-bit seed word (see the note at the top): the four
+// bytes of one hash are four uniforms on {0..255}; their sum has mean 510 and variance
+// 4 (256^2 - 1) / 12, rescaled to 0 and 1. The result takes 1021 values 0.0068 apart.
 inline float noise_normal(uint32_t seed_word) {
-  const uint32_t h1 = hash32(seed_word);
-  const uint32_t h2 = hash32(seed_word ^ 0x5bd1e995u);
-  const float sum = float(h1 & 0xFFFFu) + float(h1 >> 16) + float(h2 & 0xFFFFu) + float(h2 >> 16);
-  // Four U(0,1) sum to mean 2, variance 1/3: (sum/65536 + 4*0.5/65536 - 2) * sqrt(3).
-  return (sum * (1.0f / 65536.0f) + (2.0f / 65536.0f) - 2.0f) * 1.7320508075688772f;
+  const uint32_t h = hash32(seed_word);
+  const float sum = float(h & 0xFFu) + float((h >> 8) & 0xFFu) + float((h >> 16) & 0xFFu) + float(h >> 24);
+  constexpr float kInvStd = 0.006765875086793228f;  // 1 / sqrt(4 * (256^2 - 1) / 12)
+  return (sum - 510.0f) * kInvStd;
 }
 
 }  // namespace batchnav

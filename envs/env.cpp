@@ -406,26 +406,37 @@ void BatchEnv::move_robots(int b, int e, float* px, float* py) {
       a0s[i - b] = act[2 * i];
       a1s[i - b] = act[2 * i + 1];
     }
+    float* __restrict x = st.x.data();
+    float* __restrict y = st.y.data();
+    float* __restrict yaw = st.yaw.data();
+    float* __restrict cy = st.cos_yaw.data();
+    float* __restrict sy = st.sin_yaw.data();
+    float* __restrict pa0 = st.prev_a0.data();
+    float* __restrict pa1 = st.prev_a1.data();
+    float* __restrict vv = st.v.data();
+    float* __restrict ww = st.w.data();
+    float* __restrict time = st.time.data();
+    const float dt_full = s.dt;
 #pragma omp simd
     for (int i = b; i < e; ++i) {
       float a0 = a0s[i - b], a1 = a1s[i - b];
       a0 = std::isfinite(a0) ? std::min(std::max(a0, 0.0f), 1.0f) : 0.0f;
       a1 = std::isfinite(a1) ? std::min(std::max(a1, -1.0f), 1.0f) : 0.0f;
-      st.prev_a0[i] = a0;
-      st.prev_a1[i] = a1;
+      pa0[i] = a0;
+      pa1[i] = a1;
       const float v = a0 * v_max, w = a1 * w_max;
-      px[i - b] = st.x[i];
-      py[i - b] = st.y[i];
-      PoseCS p{st.x[i], st.y[i], st.yaw[i], st.cos_yaw[i], st.sin_yaw[i]};
+      px[i - b] = x[i];
+      py[i - b] = y[i];
+      PoseCS p{x[i], y[i], yaw[i], cy[i], sy[i]};
       integrate_unicycle(p, v, w, dt);
-      st.x[i] = p.x;
-      st.y[i] = p.y;
-      st.yaw[i] = p.yaw;
-      st.cos_yaw[i] = p.cos_yaw;
-      st.sin_yaw[i] = p.sin_yaw;
-      st.v[i] = v;
-      st.w[i] = w;
-      st.time[i] += s.dt;
+      x[i] = p.x;
+      y[i] = p.y;
+      yaw[i] = p.yaw;
+      cy[i] = p.cos_yaw;
+      sy[i] = p.sin_yaw;
+      vv[i] = v;
+      ww[i] = w;
+      time[i] += dt_full;
     }
     return;
   }
