@@ -376,7 +376,12 @@ void BatchEnv::step() {
     throw std::invalid_argument("step: action[" + std::to_string(bad / kActDim) + "][" +
                                 std::to_string(bad % kActDim) + "] = " + std::to_string(a[bad]) +
                                 " is not finite (set env.nonfinite_action=zero to treat it as 0)");
-  parallel_for_chunks(state_.n, kChunk, [this](int b, int e) { step_range(b, e); });
+  // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
+  // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
+  // no FMA contraction), so the chunk size changes speed only.
+  const int threads = thread_budget();
+  const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
+  parallel_for_chunks(state_.n, grain, [this](int b, int e) { step_range(b, e); });
 }
 
 void BatchEnv::step_range(int b, int e) {

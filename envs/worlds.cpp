@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "core/fastmath.hpp"
 #include "core/rng.hpp"
 
 namespace batchnav {
@@ -201,29 +202,34 @@ World build_world(const Settings& s) {
   World w;
   w.name = p->name;
   p->build(w);
-  for (const auto& m : w.moving) w.moving_r.push_back(m.r);
+  for (auto& m : w.moving) {
+    w.moving_r.push_back(m.r);
+    m.seg_len.clear();
+    m.loop_len = 0.0f;
+    for (size_t i = 0; i < m.loop.size(); ++i) {
+      const Vec2 a = m.loop[i], b = m.loop[(i + 1) % m.loop.size()];
+      m.seg_len.push_back(std::hypot(b.x - a.x, b.y - a.y));
+      m.loop_len += m.seg_len.back();
+    }
+  }
   return w;
 }
 
 Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s) {
   if (m.rotating) {
-    const float a = s.moving_omega * t, c = std::cos(a), sn = std::sin(a);
+    float c, sn;
+    fast_sincos(wrap_angle(s.moving_omega * t), sn, c);
     const float rx = m.x0 - m.cx, ry = m.y0 - m.cy;
     return {m.cx + c * rx - sn * ry, m.cy + sn * rx + c * ry};
   }
   const size_t n = m.loop.size();
-  if (n == 1 || s.moving_speed == 0.0f) return m.loop[0];
-  float length = 0.0f;
+  if (n == 1 || s.moving_speed == 0.0f || m.loop_len <= 0.0f) return m.loop[0];
+  float d = std::fmod(s.moving_speed * t, m.loop_len);
+  if (d < 0.0f) d += m.loop_len;
   for (size_t i = 0; i < n; ++i) {
-    const Vec2 a = m.loop[i], b = m.loop[(i + 1) % n];
-    length += std::hypot(b.x - a.x, b.y - a.y);
-  }
-  float d = std::fmod(s.moving_speed * t, length);
-  if (d < 0.0f) d += length;
-  for (size_t i = 0; i < n; ++i) {
-    const Vec2 a = m.loop[i], b = m.loop[(i + 1) % n];
-    const float seg = std::hypot(b.x - a.x, b.y - a.y);
+    const float seg = m.seg_len[i];
     if (d <= seg || i + 1 == n) {
+      const Vec2 a = m.loop[i], b = m.loop[(i + 1) % n];
       const float f = seg > 0.0f ? std::fmin(d / seg, 1.0f) : 0.0f;
       return {a.x + f * (b.x - a.x), a.y + f * (b.y - a.y)};
     }

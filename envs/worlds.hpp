@@ -19,6 +19,8 @@ struct MovingObstacle {
   bool rotating = true;
   float cx = 0.0f, cy = 0.0f, x0 = 0.0f, y0 = 0.0f;
   std::vector<Vec2> loop;
+  std::vector<float> seg_len;  // length of loop segment k (loop[k] -> loop[k+1], closing)
+  float loop_len = 0.0f;       // filled by build_world
 };
 
 struct World {
