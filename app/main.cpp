@@ -192,7 +192,10 @@ int cmd_render(const Common& c, const RolloutArgs& r) {
     }
   });
   for (auto& p : open) scene.paths.push_back(std::move(p));
-  for (int j = 0; j < st.n_moving; ++j) scene.moving.push_back({st.moving_x[j], st.moving_y[j]});
+  for (int j = 0; j < st.n_moving; ++j) {
+    scene.moving.push_back({st.moving_x[j], st.moving_y[j]});
+    scene.moving_angle.push_back(st.moving_a[j]);
+  }
   render_scene(scene, r.out);
   std::fprintf(stderr, "render: %s, %d envs x %d steps -> %s\n", s.world.c_str(), r.envs, r.steps,
                r.out.c_str());

@@ -35,6 +35,12 @@ void box_corners(const Box& b, Vec2 out[4]) {
   for (int i = 0; i < 4; ++i) out[i] = {b.cx + c * lx[i] - s * ly[i], b.cy + s * lx[i] + c * ly[i]};
 }
 
+Box moving_box(const Scene& s, size_t j) {
+  const size_t k = j % s.world->moving.size();
+  const float a = j < s.moving_angle.size() ? s.moving_angle[j] : 0.0f;
+  return {s.moving[j].x, s.moving[j].y, s.world->moving_hx[k], s.world->moving_hy[k], a};
+}
+
 struct View {
   Aabb box;
   float scale;
@@ -77,9 +83,19 @@ std::string svg(const Scene& s, const View& v) {
   for (const Circle& c : m.circles())
     os << "<circle fill=\"#444\" cx=\"" << v.X(c.cx) << "\" cy=\"" << v.Y(c.cy) << "\" r=\""
        << c.r * v.scale << "\"/>\n";
-  for (size_t j = 0; j < s.moving.size(); ++j)
-    os << "<circle fill=\"#999\" cx=\"" << v.X(s.moving[j].x) << "\" cy=\"" << v.Y(s.moving[j].y)
-       << "\" r=\"" << s.world->moving_r[j % s.world->moving_r.size()] * v.scale << "\"/>\n";
+  for (size_t j = 0; j < s.moving.size(); ++j) {
+    const size_t k = j % s.world->moving.size();
+    if (s.world->moving_hx[k] > 0.0f) {
+      Vec2 c[4];
+      box_corners(moving_box(s, j), c);
+      os << "<polygon fill=\"#999\" points=\"";
+      for (auto& p : c) os << v.X(p.x) << "," << v.Y(p.y) << " ";
+      os << "\"/>\n";
+    } else {
+      os << "<circle fill=\"#999\" cx=\"" << v.X(s.moving[j].x) << "\" cy=\"" << v.Y(s.moving[j].y)
+         << "\" r=\"" << s.world->moving_r[k] * v.scale << "\"/>\n";
+    }
+  }
   for (const auto& p : s.paths) {
     if (p.points.size() < 2) continue;
     os << "<polyline fill=\"none\" stroke-width=\"1.5\" stroke=\"" << hex(kPalette[p.env % 10])
@@ -163,9 +179,17 @@ std::string png(const Scene& s, const View& v) {
   }
   for (const Segment& g : m.segments()) cv.line(v.X(g.x0), v.Y(g.y0), v.X(g.x1), v.Y(g.y1), 2, wall);
   for (const Circle& c : m.circles()) cv.disc(v.X(c.cx), v.Y(c.cy), c.r * v.scale, wall);
-  for (size_t j = 0; j < s.moving.size(); ++j)
-    cv.disc(v.X(s.moving[j].x), v.Y(s.moving[j].y),
-            s.world->moving_r[j % s.world->moving_r.size()] * v.scale, moving);
+  for (size_t j = 0; j < s.moving.size(); ++j) {
+    const size_t k = j % s.world->moving.size();
+    if (s.world->moving_hx[k] > 0.0f) {
+      Vec2 c[4];
+      box_corners(moving_box(s, j), c);
+      for (auto& p : c) p = {v.X(p.x), v.Y(p.y)};
+      cv.polygon(c, 4, moving);
+    } else {
+      cv.disc(v.X(s.moving[j].x), v.Y(s.moving[j].y), s.world->moving_r[k] * v.scale, moving);
+    }
+  }
   for (const auto& p : s.paths)
     for (size_t k = 1; k < p.points.size(); ++k)
       cv.line(v.X(p.points[k - 1].x), v.Y(p.points[k - 1].y), v.X(p.points[k].x),

@@ -19,6 +19,7 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
   rng_counter.assign(N, 0);
   moving_x.assign(N * moving, 0.0f);
   moving_y.assign(N * moving, 0.0f);
+  moving_a.assign(N * moving, 0.0f);
   ranges.assign(N * readings, 0.0f);
   obs.assign(N * obs_width, 0.0f);
   final_obs.assign(N * obs_width, 0.0f);
@@ -43,7 +44,7 @@ uint64_t BatchState::hash() const {
   uint64_t h = 0xcbf29ce484222325ull;
   for (const Column<float>* c : {&x, &y, &yaw, &cos_yaw, &sin_yaw, &v, &w, &wheel_l, &wheel_r,
                                  &prev_a0, &prev_a1, &target_x, &target_y, &prev_dist,
-                                 &segment_return, &time, &moving_x, &moving_y, &ranges, &obs,
+                                 &segment_return, &time, &moving_x, &moving_y, &moving_a, &ranges, &obs,
                                  &final_obs, &reward})
     fnv(h, *c);
   fnv(h, step_count);

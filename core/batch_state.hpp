@@ -33,8 +33,8 @@ struct BatchState {
   Column<uint32_t> episode, segment;
   Column<uint64_t> rng_counter;  // scans taken by this instance (keys its sensor noise)
 
-  // Moving obstacles (n x n_moving).
-  Column<float> moving_x, moving_y;
+  // Moving obstacles (n x n_moving): centre and rotation.
+  Column<float> moving_x, moving_y, moving_a;
 
   // Sensor (n x n_readings), metres.
   Column<float> ranges;

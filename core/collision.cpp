@@ -1,5 +1,7 @@
 #include "core/collision.hpp"
 
+#include "core/fastmath.hpp"
+
 #include <cmath>
 #include <limits>
 
@@ -25,21 +27,24 @@ bool circle_hits_map(const Map& map, float x, float y, float r) {
   return false;
 }
 
-bool circle_hits_circles(const CircleSpan& m, float x, float y, float r) {
-  for (int j = 0; j < m.n; ++j) {
-    const float dx = x - m.cx[j], dy = y - m.cy[j], rr = r + m.r[j];
-    if (dx * dx + dy * dy < rr * rr) return true;
+float squared_distance_to_moving(const MovingSpan& m, int j, float x, float y) {
+  if (m.is_box(j)) {
+    float ux, uy;
+    fast_sincos(wrap_angle(m.angle[j]), uy, ux);
+    return squared_distance_point_box(x, y, {m.cx[j], m.cy[j], ux, uy, m.hx[j], m.hy[j], {}});
   }
+  return squared_distance_point_circle(x, y, {m.cx[j], m.cy[j], m.r[j]});
+}
+
+bool circle_hits_moving(const MovingSpan& m, float x, float y, float r) {
+  for (int j = 0; j < m.n; ++j)
+    if (squared_distance_to_moving(m, j, x, y) < r * r) return true;
   return false;
 }
 
-float squared_distance_to_circles(const CircleSpan& m, float x, float y) {
+float squared_distance_to_circles(const MovingSpan& m, float x, float y) {
   float best = std::numeric_limits<float>::infinity();
-  for (int j = 0; j < m.n; ++j) {
-    const float dx = x - m.cx[j], dy = y - m.cy[j];
-    const float d = std::max(std::sqrt(dx * dx + dy * dy) - m.r[j], 0.0f);
-    best = std::min(best, d * d);
-  }
+  for (int j = 0; j < m.n; ++j) best = std::min(best, squared_distance_to_moving(m, j, x, y));
   return best;
 }
 

@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "core/fastmath.hpp"
 #include "core/rng.hpp"
 
 namespace batchnav {
@@ -115,9 +116,23 @@ inline void circle_hits(float px, float py, float r, const V16* dx, const V16* d
   }
 }
 
+// A rotated box: the rays go into the box frame, then the slab test.
+template <int NV>
+inline void oriented(float ox, float oy, const Map::OrientedBox& b, const V16* dx, const V16* dy,
+                     V16* dist) {
+  const float rx = ox - b.cx, ry = oy - b.cy;
+  const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
+  V16 lix[NV], liy[NV];
+  for (int j = 0; j < NV; ++j) {
+    lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
+    liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
+  }
+  slab<NV>(-b.hx - lx, b.hx - lx, -b.hy - ly, b.hy - ly, lix, liy, dist);
+}
+
 // One block of NV x 16 rays (ray cosines and sines rc, rs relative to the heading).
 template <int NV>
-void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
+void cast_block(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
                 float rmax, const float* rc, const float* rs, float* out) {
   V16 dx[NV], dy[NV], ix[NV], iy[NV], dist[NV];
   // Culling a collider beyond the range saves work on large maps but costs a hard-to-predict
@@ -156,14 +171,7 @@ void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, fl
 
   for (const Map::OrientedBox& b : map.oriented_boxes()) {
     if (squared_distance_point_aabb(ox, oy, b.bounds) > rmax2) continue;
-    const float rx = ox - b.cx, ry = oy - b.cy;
-    const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
-    V16 lix[NV], liy[NV];
-    for (int j = 0; j < NV; ++j) {
-      lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
-      liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
-    }
-    slab<NV>(-b.hx - lx, b.hx - lx, -b.hy - ly, b.hy - ly, lix, liy, dist);
+    oriented<NV>(ox, oy, b, dx, dy, dist);
   }
 
   const auto& segs = map.segments();
@@ -189,7 +197,16 @@ void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, fl
     circle_hits<NV>(px, py, r, dx, dy, dist);
   };
   for (const Circle& ci : map.circles()) circle(ci.cx, ci.cy, ci.r);
-  for (int j = 0; j < moving.n; ++j) circle(moving.cx[j], moving.cy[j], moving.r[j]);
+  for (int m = 0; m < moving.n; ++m) {
+    if (!moving.is_box(m)) {
+      circle(moving.cx[m], moving.cy[m], moving.r[m]);
+      continue;
+    }
+    float ux, uy;
+    fast_sincos(wrap_angle(moving.angle[m]), uy, ux);
+    const Map::OrientedBox box{moving.cx[m], moving.cy[m], ux, uy, moving.hx[m], moving.hy[m], {}};
+    oriented<NV>(ox, oy, box, dx, dy, dist);
+  }
 
   for (int j = 0; j < NV; ++j) std::memcpy(out + 16 * j, &dist[j], sizeof(V16));
 }
@@ -197,7 +214,7 @@ void cast_block(const Map& map, const CircleSpan& moving, float ox, float oy, fl
 }  // namespace
 
 // Rays go through the kernel in blocks of up to 64 (four vectors of 16).
-void Lidar::cast(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
+void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
                  float* __restrict dist) const {
   const float rmax = spec_.range_max;
   const float* rc = ray_c_.data();
@@ -251,7 +268,7 @@ __attribute__((optimize("no-tree-loop-distribute-patterns"))) void Lidar::to_rea
   }
 }
 
-double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, double oy, double dx,
+double cast_ray_reference(const Map& map, const MovingSpan& moving, double ox, double oy, double dx,
                           double dy, double max_range) {
   double best = std::numeric_limits<double>::infinity();
   auto consider = [&](double t) {
@@ -268,7 +285,7 @@ double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, d
     if (u >= 0.0 && u <= 1.0) consider(t);
   };
   for (const Segment& s : map.segments()) segment(s.x0, s.y0, s.x1, s.y1);
-  for (const Box& b : map.boxes()) {
+  auto box = [&](const Box& b) {
     const double c = std::cos(double(b.angle)), s = std::sin(double(b.angle));
     double px[4], py[4];
     const double lx[4] = {-b.hx, b.hx, b.hx, -b.hx}, ly[4] = {-b.hy, -b.hy, b.hy, b.hy};
@@ -280,7 +297,8 @@ double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, d
     const double rx = ox - b.cx, ry = oy - b.cy;
     if (std::fabs(rx * c + ry * s) <= b.hx && std::fabs(-rx * s + ry * c) <= b.hy) consider(0.0);
     for (int i = 0; i < 4; ++i) segment(px[i], py[i], px[(i + 1) % 4], py[(i + 1) % 4]);
-  }
+  };
+  for (const Box& b : map.boxes()) box(b);
   auto circle = [&](double cx, double cy, double r) {
     const double px = ox - cx, py = oy - cy;
     const double b = px * dx + py * dy, cc = px * px + py * py - r * r;
@@ -290,7 +308,12 @@ double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, d
     consider(-b - std::sqrt(disc));
   };
   for (const Circle& c : map.circles()) circle(c.cx, c.cy, c.r);
-  for (int j = 0; j < moving.n; ++j) circle(moving.cx[j], moving.cy[j], moving.r[j]);
+  for (int j = 0; j < moving.n; ++j) {
+    if (moving.is_box(j))
+      box({moving.cx[j], moving.cy[j], moving.hx[j], moving.hy[j], moving.angle[j]});
+    else
+      circle(moving.cx[j], moving.cy[j], moving.r[j]);
+  }
   return best;
 }
 

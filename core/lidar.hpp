@@ -34,13 +34,20 @@ struct LidarSpec {
   float offset_x = -0.032f;  // sensor position ahead of the robot centre along its heading, m
 };
 
-// Moving circles of one instance (cx[i], cy[i], r[i]); may be empty.
-struct CircleSpan {
+// Moving obstacles of one instance, n of them; may be empty. Obstacle j is centred at
+// (cx[j], cy[j]); it is a box of half extents (hx[j], hy[j]) rotated by angle[j] when hx is given
+// and hx[j] > 0, else a circle of radius r[j].
+struct MovingSpan {
   const float* cx = nullptr;
   const float* cy = nullptr;
   const float* r = nullptr;
   int n = 0;
+  const float* angle = nullptr;
+  const float* hx = nullptr;
+  const float* hy = nullptr;
+  bool is_box(int j) const { return hx != nullptr && hx[j] > 0.0f; }
 };
+using CircleSpan = MovingSpan;
 
 class Lidar {
  public:

@@ -105,11 +105,17 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
   reset(uint64_t(s.seed));
 }
 
-CircleSpan BatchEnv::moving_of(int i) const {
+MovingSpan BatchEnv::moving_of(int i) const {
   const int m = state_.n_moving;
   if (m == 0) return {};
-  return {state_.moving_x.data() + size_t(i) * m, state_.moving_y.data() + size_t(i) * m,
-          world_.moving_r.data(), m};
+  MovingSpan span{state_.moving_x.data() + size_t(i) * m, state_.moving_y.data() + size_t(i) * m,
+                  world_.moving_r.data(), m};
+  if (world_.moving_boxes) {
+    span.angle = state_.moving_a.data() + size_t(i) * m;
+    span.hx = world_.moving_hx.data();
+    span.hy = world_.moving_hy.data();
+  }
+  return span;
 }
 
 void BatchEnv::reset(uint64_t seed) {
@@ -144,6 +150,7 @@ void BatchEnv::reset_instance(int i, bool full) {
       const Vec2 p = moving_position(world_.moving[j], 0.0f, settings_);
       st.moving_x[size_t(i) * st.n_moving + j] = p.x;
       st.moving_y[size_t(i) * st.n_moving + j] = p.y;
+      st.moving_a[size_t(i) * st.n_moving + j] = moving_angle(world_.moving[j], 0.0f, settings_);
     }
     sense(i);
   }
@@ -480,6 +487,7 @@ void BatchEnv::move_obstacles(int b, int e) {
       const Vec2 p = moving_position(world_.moving[j], st.time[i], settings_);
       st.moving_x[size_t(i) * m + j] = p.x;
       st.moving_y[size_t(i) * m + j] = p.y;
+      st.moving_a[size_t(i) * m + j] = moving_angle(world_.moving[j], st.time[i], settings_);
     }
 }
 
@@ -517,15 +525,8 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
       contact[i] |= dx * dx + dy * dy < rr;
     }
   }
-  const int nm = st.n_moving;
-  for (int j = 0; j < nm; ++j) {
-    const float rr = (r + world_.moving_r[j]) * (r + world_.moving_r[j]);
-    for (int i = 0; i < m; ++i) {
-      const float dx = x[b + i] - st.moving_x[size_t(b + i) * nm + j];
-      const float dy = y[b + i] - st.moving_y[size_t(b + i) * nm + j];
-      contact[i] |= dx * dx + dy * dy < rr;
-    }
-  }
+  if (st.n_moving > 0)
+    for (int i = 0; i < m; ++i) contact[i] |= circle_hits_moving(moving_of(b + i), x[b + i], y[b + i], r);
   if (collision_rule_ == 0) {
 #pragma omp simd
     for (int i = 0; i < m; ++i) {
@@ -544,8 +545,8 @@ float BatchEnv::obstacle_penalty_sum(int i, float gamma) const {
   for (const auto& bx : m.oriented_boxes()) add(squared_distance_point_box(x, y, bx));
   for (const auto& sg : m.segments()) add(squared_distance_point_segment(x, y, sg));
   for (const auto& c : m.circles()) add(squared_distance_point_circle(x, y, c));
-  const CircleSpan mv = moving_of(i);
-  for (int j = 0; j < mv.n; ++j) add(squared_distance_point_circle(x, y, {mv.cx[j], mv.cy[j], mv.r[j]}));
+  const MovingSpan mv = moving_of(i);
+  for (int j = 0; j < mv.n; ++j) add(squared_distance_to_moving(mv, j, x, y));
   return sum;
 }
 

@@ -78,7 +78,7 @@ class BatchEnv {
   bool target_acceptable(Vec2 p, bool respawn, Vec2 prev) const;
   void check_target_region() const;
   float obstacle_penalty_sum(int i, float gamma) const;
-  CircleSpan moving_of(int i) const;
+  MovingSpan moving_of(int i) const;
 
   Settings settings_;
   World world_;

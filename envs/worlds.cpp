@@ -131,6 +131,23 @@ const std::vector<WorldPreset> kPresets = {
          }
        robotis_goals(w, true);
      }},
+    {"robotis_stage3_boxes",
+     "stage 3 with 0.3 x 0.3 m boxes instead of cylinders, turning with the rotation (seed 002's "
+     "moving blocks)",
+     robotis,
+     [](World& w) {
+       build_stage_square(w);
+       for (float x : {-0.6f, 0.6f})
+         for (float y : {-0.6f, 0.6f}) {
+           MovingObstacle m;
+           m.hx = m.hy = 0.15f;
+           m.rotating = true;
+           m.x0 = x;
+           m.y0 = y;
+           w.moving.push_back(m);
+         }
+       robotis_goals(w, true);
+     }},
     {"robotis_stage4",
      "ROBOTIS stage 4 plaza: 4.7 m square, eight inner walls, two cylinders on loops", robotis4,
      [](World& w) {
@@ -203,7 +220,11 @@ World build_world(const Settings& s) {
   w.name = p->name;
   p->build(w);
   for (auto& m : w.moving) {
-    w.moving_r.push_back(m.r);
+    const bool box = m.hx > 0.0f;
+    w.moving_r.push_back(box ? std::hypot(m.hx, m.hy) : m.r);
+    w.moving_hx.push_back(box ? m.hx : 0.0f);
+    w.moving_hy.push_back(box ? m.hy : 0.0f);
+    w.moving_boxes |= box;
     m.seg_len.clear();
     m.loop_len = 0.0f;
     for (size_t i = 0; i < m.loop.size(); ++i) {
@@ -213,6 +234,10 @@ World build_world(const Settings& s) {
     }
   }
   return w;
+}
+
+float moving_angle(const MovingObstacle& m, float t, const Settings& s) {
+  return wrap_angle(m.rotating ? m.angle0 + s.moving_omega * t : m.angle0);
 }
 
 Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s) {

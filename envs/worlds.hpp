@@ -11,11 +11,13 @@
 
 namespace batchnav {
 
-// A moving cylinder. `rotating`: rigid rotation about (cx, cy) starting from (x0, y0) at
-// Settings::moving_omega. Otherwise it follows the closed polyline `loop` (starting at loop[0])
-// at Settings::moving_speed.
+// A moving cylinder (radius r) or box (half extents hx, hy > 0, initial rotation angle0).
+// `rotating`: rigid rotation about (cx, cy) starting from (x0, y0) at Settings::moving_omega (a
+// box turns with the rotation). Otherwise it follows the closed polyline `loop` (starting at
+// loop[0]) at Settings::moving_speed, keeping its rotation.
 struct MovingObstacle {
   float r = 0.15f;
+  float hx = 0.0f, hy = 0.0f, angle0 = 0.0f;
   bool rotating = true;
   float cx = 0.0f, cy = 0.0f, x0 = 0.0f, y0 = 0.0f;
   std::vector<Vec2> loop;
@@ -27,7 +29,9 @@ struct World {
   std::string name;
   Map map;
   std::vector<MovingObstacle> moving;
-  std::vector<float> moving_r;        // radii, parallel to `moving`
+  std::vector<float> moving_r;        // radii, parallel to `moving` (boxes: bounding radius)
+  std::vector<float> moving_hx, moving_hy;  // box half extents (0 for circles)
+  bool moving_boxes = false;          // any moving obstacle is a box
   std::vector<Vec2> goal_list;        // target_mode = list
   std::vector<Vec2> exclusion;        // target_reject = robotis: 0.4 m boxes around these
   bool has_first_goal = false;        // the ROBOTIS stages start with a fixed goal
@@ -48,7 +52,8 @@ std::vector<std::string> world_names();
 // Builds the world named by s.world. Throws ConfigError for an unknown name.
 World build_world(const Settings& s);
 
-// Where moving obstacle `m` is at time t (s since the episode began).
+// Where moving obstacle `m` is at time t (s since the episode began), and its rotation.
 Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s);
+float moving_angle(const MovingObstacle& m, float t, const Settings& s);
 
 }  // namespace batchnav
