@@ -216,7 +216,7 @@ int cmd_bench(bool quick, const std::string& json, double seconds) {
     BenchRow row;
     row.c = c;
     row.seconds = seconds;
-    row.steps_per_s = measure_env(c, seconds, &row.colliders);
+    row.steps_per_s = measure_env(c, seconds, &row.colliders, &row.tree);
     row.box2d_steps_per_s = baseline[key];
     rows.push_back(row);
     std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());

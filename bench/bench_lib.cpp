@@ -25,8 +25,9 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-Settings bench_settings(const std::string& world, int n_rays, int n_envs) {
-  Settings s = resolve_settings(world, "", {});
+Settings bench_settings(const std::string& world, int n_rays, int n_envs,
+                        const std::string& broadphase = "auto") {
+  Settings s = resolve_settings(world, "", {"map.broadphase=" + broadphase});
   s.n_envs = n_envs;
   s.sensor.n_rays = n_rays;
   if (n_rays >= 360) s.sensor.fov_deg = 360.0f;
@@ -50,10 +51,11 @@ struct ActionTape {
 
 }  // namespace
 
-double measure_env(const BenchCase& c, double min_seconds, int* colliders) {
+double measure_env(const BenchCase& c, double min_seconds, int* colliders, bool* tree) {
   set_thread_budget(c.threads);
-  BatchEnv env(bench_settings(c.world, c.n_rays, c.n_envs));
+  BatchEnv env(bench_settings(c.world, c.n_rays, c.n_envs, c.broadphase));
   if (colliders) *colliders = env.world().map.n_colliders() + int(env.world().moving.size());
+  if (tree) *tree = env.world().map.broadphase() != nullptr;
   ActionTape tape(c.n_envs);
   float* act = env.action_block();
   const size_t bytes = size_t(c.n_envs) * 2 * sizeof(float);
@@ -129,6 +131,9 @@ std::vector<BenchCase> bench_grid(bool quick) {
           if (n == 1 && t == 2) continue;  // one instance cannot be split across threads
           out.push_back({w, rays, n, t});
         }
+  // A large sparse map, with and without the broad-phase tree.
+  for (int rays : {10, 360})
+    for (const char* bp : {"auto", "off"}) out.push_back({"bench_sparse400", rays, quick ? 1024 : 4096, 1, bp});
   return out;
 }
 
@@ -146,13 +151,13 @@ std::string machine_description() {
 std::string bench_table(const std::vector<BenchRow>& rows) {
   std::ostringstream os;
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %9s %5s %14s %14s %8s\n", "world", "rays",
-                "n_envs", "threads", "mode", "coll", "steps/s", "box2d steps/s", "x box2d");
+  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %5s %5s %5s %14s %14s %8s\n", "world", "rays",
+                "n_envs", "threads", "mode", "coll", "tree", "steps/s", "box2d steps/s", "x box2d");
   os << buf;
   for (const auto& r : rows) {
-    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %9s %5d %14.4g %14.4g %8.1f\n",
+    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %5s %5d %5s %14.4g %14.4g %8.1f\n",
                   r.c.world.c_str(), r.c.n_rays, r.c.n_envs, r.c.threads, r.mode.c_str(),
-                  r.colliders, r.steps_per_s, r.box2d_steps_per_s,
+                  r.colliders, r.tree ? "yes" : "no", r.steps_per_s, r.box2d_steps_per_s,
                   r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0);
     os << buf;
   }
@@ -167,7 +172,8 @@ std::string bench_json(const std::vector<BenchRow>& rows, const std::string& mac
     const auto& r = rows[i];
     os << "    {\"world\": \"" << r.c.world << "\", \"n_rays\": " << r.c.n_rays
        << ", \"n_envs\": " << r.c.n_envs << ", \"threads\": " << r.c.threads << ", \"mode\": \""
-       << r.mode << "\", \"colliders\": " << r.colliders << ", \"steps_per_s\": " << r.steps_per_s
+       << r.mode << "\", \"colliders\": " << r.colliders << ", \"broadphase\": " << (r.tree ? "true" : "false")
+       << ", \"steps_per_s\": " << r.steps_per_s
        << ", \"box2d_steps_per_s\": " << r.box2d_steps_per_s
        << ", \"speedup_vs_box2d\": " << (r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)
        << ", \"seconds\": " << r.seconds << "}" << (i + 1 < rows.size() ? "," : "") << "\n";

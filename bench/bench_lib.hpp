@@ -19,19 +19,22 @@ struct BenchCase {
   int n_rays = 10;
   int n_envs = 4096;
   int threads = 1;
+  std::string broadphase = "auto";  // map.broadphase
 };
 
 struct BenchRow {
   BenchCase c;
   std::string mode = "env";
   int colliders = 0;
+  bool tree = false;               // the broad-phase tree was used
   double steps_per_s = 0.0;        // robot steps per second
   double box2d_steps_per_s = 0.0;  // the naive baseline, same scene, one thread
   double seconds = 0.0;            // time measured for steps_per_s
 };
 
 // Robot steps per second of BatchEnv for a case, measured for at least min_seconds.
-double measure_env(const BenchCase& c, double min_seconds, int* colliders = nullptr);
+double measure_env(const BenchCase& c, double min_seconds, int* colliders = nullptr,
+                   bool* tree = nullptr);
 
 // Robot steps per second of the naive Box2D baseline (always one thread).
 double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots, double min_seconds);

@@ -119,4 +119,30 @@ void Box2DScene::query(const Aabb& box, std::vector<int>& out) const {
   impl_->tree.Query(&c, q);
 }
 
+struct Box2DTree::Impl {
+  b2DynamicTree tree;
+};
+
+Box2DTree::Box2DTree(const std::vector<Aabb>& boxes, const std::vector<int>& tags)
+    : impl_(std::make_unique<Impl>()) {
+  for (size_t i = 0; i < boxes.size(); ++i) {
+    b2AABB b;
+    b.lowerBound.Set(boxes[i].min_x, boxes[i].min_y);
+    b.upperBound.Set(boxes[i].max_x, boxes[i].max_y);
+    impl_->tree.CreateProxy(b, reinterpret_cast<void*>(intptr_t(tags[i])));
+  }
+  impl_->tree.RebuildBottomUp();  // a static tree: build it once, balanced
+}
+
+Box2DTree::~Box2DTree() = default;
+
+void Box2DTree::query(const Aabb& box, std::vector<int>& out) const {
+  out.clear();
+  b2AABB q;
+  q.lowerBound.Set(box.min_x, box.min_y);
+  q.upperBound.Set(box.max_x, box.max_y);
+  TreeCollector c{&impl_->tree, &out};
+  impl_->tree.Query(&c, q);
+}
+
 }  // namespace batchnav

@@ -41,4 +41,20 @@ class Box2DScene {
   std::unique_ptr<Impl> impl_;
 };
 
+// A b2DynamicTree over bounding boxes with integer tags: the LiDAR's broad-phase on large maps.
+// Immutable after construction; queries are const and thread-safe.
+class Box2DTree {
+ public:
+  Box2DTree(const std::vector<Aabb>& boxes, const std::vector<int>& tags);
+  ~Box2DTree();
+  Box2DTree(const Box2DTree&) = delete;
+  Box2DTree& operator=(const Box2DTree&) = delete;
+  // Appends the tags of the boxes overlapping `box` to out (cleared first).
+  void query(const Aabb& box, std::vector<int>& out) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 }  // namespace batchnav

@@ -1,14 +1,35 @@
 #include "core/collision.hpp"
 
+#include "core/box2d_bridge.hpp"
 #include "core/fastmath.hpp"
 
 #include <cmath>
 #include <limits>
+#include <vector>
 
 namespace batchnav {
 
 bool circle_hits_map(const Map& map, float x, float y, float r) {
   const float r2 = r * r;
+  if (const Box2DTree* tree = map.broadphase()) {
+    thread_local std::vector<int> tags;  // per-thread scratch, reused
+    tree->query({x - r, y - r, x + r, y + r}, tags);
+    constexpr int mask = (1 << Map::kTagShift) - 1;
+    for (int t : tags) {
+      const int kind = t >> Map::kTagShift, k = t & mask;
+      float d2;
+      if (kind == 0)
+        d2 = squared_distance_point_aabb(x, y, map.aabbs()[k]);
+      else if (kind == 1)
+        d2 = squared_distance_point_box(x, y, map.oriented_boxes()[k]);
+      else if (kind == 2)
+        d2 = squared_distance_point_segment(x, y, map.segments()[k]);
+      else
+        d2 = squared_distance_point_circle(x, y, map.circles()[k]);
+      if (d2 < r2) return true;
+    }
+    return false;
+  }
   for (const Aabb& b : map.aabbs())
     if (squared_distance_point_aabb(x, y, b) < r2) return true;
   for (const auto& b : map.oriented_boxes())

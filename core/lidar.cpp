@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "core/box2d_bridge.hpp"
 #include "core/fastmath.hpp"
 #include "core/rng.hpp"
 
@@ -130,10 +131,16 @@ inline void oriented(float ox, float oy, const Map::OrientedBox& b, const V16* d
   slab<NV>(-b.hx - lx, b.hx - lx, -b.hy - ly, b.hy - ly, lix, liy, dist);
 }
 
-// One block of NV x 16 rays (ray cosines and sines rc, rs relative to the heading).
+// The colliders a broad-phase query returned, by kind (indices into the Map's kernel arrays).
+struct Subset {
+  std::vector<int> aabb, obb, seg, circ;
+};
+
+// One block of NV x 16 rays (ray cosines and sines rc, rs relative to the heading) against the
+// whole map, or only against `sub` when given.
 template <int NV>
-void cast_block(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
-                float rmax, const float* rc, const float* rs, float* out) {
+void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, float ox, float oy,
+                float c, float s, float rmax, const float* rc, const float* rs, float* out) {
   V16 dx[NV], dy[NV], ix[NV], iy[NV], dist[NV];
   // Culling a collider beyond the range saves work on large maps but costs a hard-to-predict
   // branch per collider; below kCullAbove colliders it is cheaper to test them all.
@@ -151,32 +158,38 @@ void cast_block(const Map& map, const MovingSpan& moving, float ox, float oy, fl
   {
     V16 other[NV];
     for (int j = 0; j < NV; ++j) other[j] = splat(kInf);
-    const auto& boxes = map.aabbs();
-    const size_t nb = boxes.size();
+    const auto& all = map.aabbs();
+    const size_t nb = sub ? sub->aabb.size() : all.size();
+    auto box_at = [&](size_t q) -> const Aabb& { return all[sub ? size_t(sub->aabb[q]) : q]; };
     size_t k = 0;
     for (; k + 1 < nb; k += 2) {
-      const Aabb& a = boxes[k];
-      const Aabb& b = boxes[k + 1];
+      const Aabb& a = box_at(k);
+      const Aabb& b = box_at(k + 1);
       if (squared_distance_point_aabb(ox, oy, a) <= rmax2)
         slab<NV>(a.min_x - ox, a.max_x - ox, a.min_y - oy, a.max_y - oy, ix, iy, dist);
       if (squared_distance_point_aabb(ox, oy, b) <= rmax2)
         slab<NV>(b.min_x - ox, b.max_x - ox, b.min_y - oy, b.max_y - oy, ix, iy, other);
     }
-    if (k < nb && squared_distance_point_aabb(ox, oy, boxes[k]) <= rmax2) {
-      const Aabb& a = boxes[k];
+    if (k < nb && squared_distance_point_aabb(ox, oy, box_at(k)) <= rmax2) {
+      const Aabb& a = box_at(k);
       slab<NV>(a.min_x - ox, a.max_x - ox, a.min_y - oy, a.max_y - oy, ix, iy, dist);
     }
     for (int j = 0; j < NV; ++j) dist[j] = vmin(dist[j], other[j]);
   }
 
-  for (const Map::OrientedBox& b : map.oriented_boxes()) {
+  const auto& obbs = map.oriented_boxes();
+  const size_t n_obb = sub ? sub->obb.size() : obbs.size();
+  for (size_t q = 0; q < n_obb; ++q) {
+    const Map::OrientedBox& b = obbs[sub ? size_t(sub->obb[q]) : q];
     if (squared_distance_point_aabb(ox, oy, b.bounds) > rmax2) continue;
     oriented<NV>(ox, oy, b, dx, dy, dist);
   }
 
   const auto& segs = map.segments();
   const auto& sbounds = map.segment_bounds();
-  for (size_t k = 0; k < segs.size(); ++k) {
+  const size_t n_seg = sub ? sub->seg.size() : segs.size();
+  for (size_t q = 0; q < n_seg; ++q) {
+    const size_t k = sub ? size_t(sub->seg[q]) : q;
     if (squared_distance_point_aabb(ox, oy, sbounds[k]) > rmax2) continue;
     const Segment& g = segs[k];
     const float ex = g.x1 - g.x0, ey = g.y1 - g.y0, qx = g.x0 - ox, qy = g.y0 - oy;
@@ -196,7 +209,12 @@ void cast_block(const Map& map, const MovingSpan& moving, float ox, float oy, fl
     if (rmax2 != kInf && px * px + py * py > reach * reach) return;
     circle_hits<NV>(px, py, r, dx, dy, dist);
   };
-  for (const Circle& ci : map.circles()) circle(ci.cx, ci.cy, ci.r);
+  const auto& circles = map.circles();
+  const size_t n_circ = sub ? sub->circ.size() : circles.size();
+  for (size_t q = 0; q < n_circ; ++q) {
+    const Circle& ci = circles[sub ? size_t(sub->circ[q]) : q];
+    circle(ci.cx, ci.cy, ci.r);
+  }
   for (int m = 0; m < moving.n; ++m) {
     if (!moving.is_box(m)) {
       circle(moving.cx[m], moving.cy[m], moving.r[m]);
@@ -213,19 +231,35 @@ void cast_block(const Map& map, const MovingSpan& moving, float ox, float oy, fl
 
 }  // namespace
 
-// Rays go through the kernel in blocks of up to 64 (four vectors of 16).
+// Rays go through the kernel in blocks of up to 64 (four vectors of 16). On a map with a
+// broad-phase tree, one query per scan picks the colliders within range first.
 void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
                  float* __restrict dist) const {
   const float rmax = spec_.range_max;
   const float* rc = ray_c_.data();
   const float* rs = ray_s_.data();
+  const Subset* sub = nullptr;
+  if (const Box2DTree* tree = map.broadphase()) {
+    // Per-thread scratch: grows to the largest query once, then the step allocates nothing.
+    thread_local std::vector<int> tags;
+    thread_local Subset subset;
+    tree->query({ox - rmax, oy - rmax, ox + rmax, oy + rmax}, tags);
+    subset.aabb.clear(), subset.obb.clear(), subset.seg.clear(), subset.circ.clear();
+    constexpr int mask = (1 << Map::kTagShift) - 1;
+    for (int t : tags) {
+      const int kind = t >> Map::kTagShift, index = t & mask;
+      (kind == 0 ? subset.aabb : kind == 1 ? subset.obb : kind == 2 ? subset.seg : subset.circ).push_back(index);
+    }
+    // The tree's traversal order is fixed, and a minimum does not depend on order anyway.
+    sub = &subset;
+  }
   for (int k = 0; k < padded_;) {
     const int nv = std::min(4, (padded_ - k) / 16);
     switch (nv) {
-      case 4: cast_block<4>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
-      case 3: cast_block<3>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
-      case 2: cast_block<2>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
-      default: cast_block<1>(map, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      case 4: cast_block<4>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      case 3: cast_block<3>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      case 2: cast_block<2>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      default: cast_block<1>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
     }
     k += 16 * nv;
   }

@@ -1,5 +1,7 @@
 #include "core/map.hpp"
 
+#include "core/box2d_bridge.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -16,6 +18,7 @@ bool finite_all(std::initializer_list<float> v) {
 }  // namespace
 
 void Map::add_segment(const Segment& s) {
+  tree_.reset();
   if (!finite_all({s.x0, s.y0, s.x1, s.y1}))
     throw std::invalid_argument("map: segment with a non-finite coordinate");
   if (s.x0 == s.x1 && s.y0 == s.y1)
@@ -26,6 +29,7 @@ void Map::add_segment(const Segment& s) {
 }
 
 void Map::add_box(const Box& b) {
+  tree_.reset();
   if (!finite_all({b.cx, b.cy, b.hx, b.hy, b.angle}))
     throw std::invalid_argument("map: box with a non-finite value");
   if (!(b.hx > 0.0f && b.hy > 0.0f))
@@ -47,9 +51,30 @@ void Map::add_box(const Box& b) {
 }
 
 void Map::add_circle(const Circle& c) {
+  tree_.reset();
   if (!finite_all({c.cx, c.cy, c.r})) throw std::invalid_argument("map: circle with a non-finite value");
   if (!(c.r > 0.0f)) throw std::invalid_argument("map: circle radius must be > 0");
   circles_.push_back(c);
+}
+
+void Map::finalize(Broadphase mode) {
+  tree_.reset();
+  if (mode == Broadphase::kOff || (mode == Broadphase::kAuto && n_colliders() <= kBroadphaseAbove))
+    return;
+  std::vector<Aabb> boxes;
+  std::vector<int> tags;
+  auto add = [&](const Aabb& b, int kind, size_t i) {
+    boxes.push_back(b);
+    tags.push_back(kind << kTagShift | int(i));
+  };
+  for (size_t i = 0; i < aabbs_.size(); ++i) add(aabbs_[i], 0, i);
+  for (size_t i = 0; i < oriented_.size(); ++i) add(oriented_[i].bounds, 1, i);
+  for (size_t i = 0; i < segment_bounds_.size(); ++i) add(segment_bounds_[i], 2, i);
+  for (size_t i = 0; i < circles_.size(); ++i) {
+    const Circle& c = circles_[i];
+    add({c.cx - c.r, c.cy - c.r, c.cx + c.r, c.cy + c.r}, 3, i);
+  }
+  tree_ = std::make_shared<const Box2DTree>(boxes, tags);
 }
 
 Aabb Map::bounds() const {

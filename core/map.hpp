@@ -9,12 +9,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "core/geometry.hpp"
 
 namespace batchnav {
+
+class Box2DTree;
 
 class Map {
  public:
@@ -46,6 +49,15 @@ class Map {
   // as zero-thickness solids). Returns +inf for an empty map. Used for rewards and placement.
   float squared_distance_to_nearest(float px, float py) const;
 
+  // Broad-phase for large maps: a b2DynamicTree over the colliders' bounding boxes, whose tags
+  // encode (kind << 28 | index) with kind 0 aabb, 1 oriented box, 2 segment, 3 circle. Built by
+  // finalize() when the map has more than kBroadphaseAbove colliders (or always / never).
+  static constexpr int kBroadphaseAbove = 64;
+  enum class Broadphase { kAuto, kOn, kOff };
+  void finalize(Broadphase mode = Broadphase::kAuto);
+  const Box2DTree* broadphase() const { return tree_.get(); }
+  static constexpr int kTagShift = 28;
+
  private:
   std::vector<Segment> segments_;
   std::vector<Box> boxes_;
@@ -53,6 +65,7 @@ class Map {
   std::vector<Aabb> aabbs_;
   std::vector<OrientedBox> oriented_;
   std::vector<Aabb> segment_bounds_;
+  std::shared_ptr<const Box2DTree> tree_;
 };
 
 // Squared distances from a point to a collider's solid (0 inside). Inline and branch-free:

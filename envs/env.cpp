@@ -502,27 +502,32 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
   const int m = e - b;
   for (int i = 0; i < m; ++i) contact[i] = 0;
   const Map& map = world_.map;
-  for (const Aabb& bx : map.aabbs()) {
+  if (map.broadphase()) {
+    // Large map: each robot asks the tree for the colliders near it.
+    for (int i = 0; i < m; ++i) contact[i] = circle_hits_map(map, x[b + i], y[b + i], r);
+  } else {
+    for (const Aabb& bx : map.aabbs()) {
 #pragma omp simd
-    for (int i = 0; i < m; ++i)
-      contact[i] |= squared_distance_point_aabb(x[b + i], y[b + i], bx) < r2;
-  }
-  for (const auto& bx : map.oriented_boxes()) {
+      for (int i = 0; i < m; ++i)
+        contact[i] |= squared_distance_point_aabb(x[b + i], y[b + i], bx) < r2;
+    }
+    for (const auto& bx : map.oriented_boxes()) {
 #pragma omp simd
-    for (int i = 0; i < m; ++i)
-      contact[i] |= squared_distance_point_box(x[b + i], y[b + i], bx) < r2;
-  }
-  for (const auto& sg : map.segments()) {
+      for (int i = 0; i < m; ++i)
+        contact[i] |= squared_distance_point_box(x[b + i], y[b + i], bx) < r2;
+    }
+    for (const auto& sg : map.segments()) {
 #pragma omp simd
-    for (int i = 0; i < m; ++i)
-      contact[i] |= squared_distance_point_segment(x[b + i], y[b + i], sg) < r2;
-  }
-  for (const auto& c : map.circles()) {
-    const float rr = (r + c.r) * (r + c.r);
+      for (int i = 0; i < m; ++i)
+        contact[i] |= squared_distance_point_segment(x[b + i], y[b + i], sg) < r2;
+    }
+    for (const auto& c : map.circles()) {
+      const float rr = (r + c.r) * (r + c.r);
 #pragma omp simd
-    for (int i = 0; i < m; ++i) {
-      const float dx = x[b + i] - c.cx, dy = y[b + i] - c.cy;
-      contact[i] |= dx * dx + dy * dy < rr;
+      for (int i = 0; i < m; ++i) {
+        const float dx = x[b + i] - c.cx, dy = y[b + i] - c.cy;
+        contact[i] |= dx * dx + dy * dy < rr;
+      }
     }
   }
   if (st.n_moving > 0)

@@ -81,6 +81,8 @@ ConfigSchema bind_settings(Settings& s) {
   c.add("target.clearance", &s.target_clearance, 0.0, 100.0,
         "reject targets nearer than this to a collider, m");
 
+  c.add("map.broadphase", &s.broadphase, {"auto", "on", "off"},
+        "LiDAR broad-phase tree: auto = above 64 colliders");
   c.add("moving.omega", &s.moving_omega, -100.0, 100.0, "rotating obstacles' rate, rad/s");
   c.add("moving.speed", &s.moving_speed, 0.0, 100.0, "loop obstacles' speed, m/s");
   return c;

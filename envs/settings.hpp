@@ -84,6 +84,9 @@ struct Settings {
   std::string target_reject = "nav_bars";  // none | nav_bars | robotis
   float target_clearance = 0.0f;  // reject targets nearer than this to any collider
 
+  // map
+  std::string broadphase = "auto";  // auto | on | off: b2DynamicTree culling for the LiDAR
+
   // moving obstacles
   float moving_omega = 0.5f;  // rad/s, rotating obstacles (ROBOTIS stage 3)
   float moving_speed = 0.1f;  // m/s along waypoint loops (ROBOTIS stage 4)

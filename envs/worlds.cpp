@@ -191,6 +191,32 @@ const std::vector<WorldPreset> kPresets = {
          ++placed;
        }
      }},
+    {"bench_sparse400",
+     "benchmark scene: 50 x 50 m area with 400 random boxes and 100 trees (broad-phase matters)",
+     [](Settings& s) {
+       nav8(s);
+       s.target_reject = "none";
+       s.target_clearance = 0.3f;
+       s.target_x_min = s.target_y_min = -24.0f;
+       s.target_x_max = s.target_y_max = 24.0f;
+       s.distance_norm = 70.0f;
+     },
+     [](World& w) {
+       square_room(w.map, 25.0f, 50.0f, 0.2f);
+       CounterRng rng(stream_key(0xbe7c4, 400));
+       for (int placed = 0; placed < 400;) {
+         const float cx = rng.uniform(-24.5f, 24.5f), cy = rng.uniform(-24.5f, 24.5f);
+         if (std::hypot(cx, cy) < 1.0f) continue;
+         w.map.add_box({cx, cy, rng.uniform(0.1f, 0.6f), rng.uniform(0.1f, 0.6f), rng.uniform(-kPi, kPi)});
+         ++placed;
+       }
+       for (int placed = 0; placed < 100;) {
+         const float cx = rng.uniform(-24.5f, 24.5f), cy = rng.uniform(-24.5f, 24.5f);
+         if (std::hypot(cx, cy) < 1.0f) continue;
+         w.map.add_circle({cx, cy, rng.uniform(0.1f, 0.4f)});
+         ++placed;
+       }
+     }},
 };
 
 }  // namespace
@@ -219,6 +245,9 @@ World build_world(const Settings& s) {
   World w;
   w.name = p->name;
   p->build(w);
+  w.map.finalize(s.broadphase == "on"    ? Map::Broadphase::kOn
+                 : s.broadphase == "off" ? Map::Broadphase::kOff
+                                         : Map::Broadphase::kAuto);
   for (auto& m : w.moving) {
     const bool box = m.hx > 0.0f;
     w.moving_r.push_back(box ? std::hypot(m.hx, m.hy) : m.r);
