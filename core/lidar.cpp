@@ -144,7 +144,9 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
   V16 dx[NV], dy[NV], ix[NV], iy[NV], dist[NV];
   // Culling a collider beyond the range saves work on large maps but costs a hard-to-predict
   // branch per collider; below kCullAbove colliders it is cheaper to test them all.
-  const float rmax2 = map.n_colliders() > kCullAbove ? rmax * rmax : kInf;
+  const bool cull = map.n_colliders() > kCullAbove;
+  const float rmax2 = rmax * rmax;
+  auto in_range = [&](const Aabb& b) { return !cull || squared_distance_point_aabb(ox, oy, b) <= rmax2; };
   for (int j = 0; j < NV; ++j) {
     const V16 vc = load16(rc + 16 * j), vs = load16(rs + 16 * j);
     dx[j] = c * vc - s * vs;
@@ -165,12 +167,12 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
     for (; k + 1 < nb; k += 2) {
       const Aabb& a = box_at(k);
       const Aabb& b = box_at(k + 1);
-      if (squared_distance_point_aabb(ox, oy, a) <= rmax2)
+      if (in_range(a))
         slab<NV>(a.min_x - ox, a.max_x - ox, a.min_y - oy, a.max_y - oy, ix, iy, dist);
-      if (squared_distance_point_aabb(ox, oy, b) <= rmax2)
+      if (in_range(b))
         slab<NV>(b.min_x - ox, b.max_x - ox, b.min_y - oy, b.max_y - oy, ix, iy, other);
     }
-    if (k < nb && squared_distance_point_aabb(ox, oy, box_at(k)) <= rmax2) {
+    if (k < nb && in_range(box_at(k))) {
       const Aabb& a = box_at(k);
       slab<NV>(a.min_x - ox, a.max_x - ox, a.min_y - oy, a.max_y - oy, ix, iy, dist);
     }
@@ -181,7 +183,7 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
   const size_t n_obb = sub ? sub->obb.size() : obbs.size();
   for (size_t q = 0; q < n_obb; ++q) {
     const Map::OrientedBox& b = obbs[sub ? size_t(sub->obb[q]) : q];
-    if (squared_distance_point_aabb(ox, oy, b.bounds) > rmax2) continue;
+    if (!in_range(b.bounds)) continue;
     oriented<NV>(ox, oy, b, dx, dy, dist);
   }
 
@@ -190,7 +192,7 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
   const size_t n_seg = sub ? sub->seg.size() : segs.size();
   for (size_t q = 0; q < n_seg; ++q) {
     const size_t k = sub ? size_t(sub->seg[q]) : q;
-    if (squared_distance_point_aabb(ox, oy, sbounds[k]) > rmax2) continue;
+    if (!in_range(sbounds[k])) continue;
     const Segment& g = segs[k];
     const float ex = g.x1 - g.x0, ey = g.y1 - g.y0, qx = g.x0 - ox, qy = g.y0 - oy;
     const float q_cross_e = qx * ey - qy * ex;
@@ -206,7 +208,7 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
 
   auto circle = [&](float cx, float cy, float r) {
     const float px = ox - cx, py = oy - cy, reach = rmax + r;
-    if (rmax2 != kInf && px * px + py * py > reach * reach) return;
+    if (cull && px * px + py * py > reach * reach) return;
     circle_hits<NV>(px, py, r, dx, dy, dist);
   };
   const auto& circles = map.circles();
@@ -226,7 +228,11 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
     oriented<NV>(ox, oy, box, dx, dy, dist);
   }
 
-  for (int j = 0; j < NV; ++j) std::memcpy(out + 16 * j, &dist[j], sizeof(V16));
+  const V16 vrmax = splat(rmax);
+  for (int j = 0; j < NV; ++j) {
+    dist[j] = dist[j] <= vrmax ? dist[j] : splat(kInf);  // hits beyond the range do not count
+    std::memcpy(out + 16 * j, &dist[j], sizeof(V16));
+  }
 }
 
 }  // namespace

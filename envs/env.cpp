@@ -207,9 +207,12 @@ Vec2 BatchEnv::target_candidate(CounterRng& rng) const {
 bool BatchEnv::target_acceptable(Vec2 p, bool respawn, Vec2 prev) const {
   if (reject_ == Reject::kNavBars && in_nav_bar_box(p.x, p.y, respawn)) return false;
   if (reject_ == Reject::kRobotis) {
+    // RML compares decimal grid values in double; 1e-4 absorbs the float grid's rounding so
+    // that a point exactly 0.4 from a centre is rejected as there.
+    constexpr float kBox = 0.4f + 1e-4f;
     for (const Vec2& c : world_.exclusion)
-      if (std::fabs(p.x - c.x) <= 0.4f && std::fabs(p.y - c.y) <= 0.4f) return false;
-    if (std::fabs(p.x - prev.x) < 1.0f && std::fabs(p.y - prev.y) < 1.0f) return false;
+      if (std::fabs(p.x - c.x) <= kBox && std::fabs(p.y - c.y) <= kBox) return false;
+    if (std::fabs(p.x - prev.x) < 1.0f - 1e-4f && std::fabs(p.y - prev.y) < 1.0f - 1e-4f) return false;
   }
   const float c = settings_.target_clearance;
   return !(c > 0.0f && world_.map.squared_distance_to_nearest(p.x, p.y) < c * c);
