@@ -1,0 +1,168 @@
+// The b2DynamicTree broad-phase must not change any result, and moving boxes must be cast and
+// collided like static ones.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "core/box2d_bridge.hpp"
+#include "core/collision.hpp"
+#include "core/lidar.hpp"
+#include "core/parallel.hpp"
+#include "core/rng.hpp"
+#include "test_helpers.hpp"
+
+namespace {
+
+using namespace batchnav;
+
+Map big_scene(uint64_t seed, int n) {
+  tst::Rng g(seed);
+  Map m = tst::random_scene(g, n, 20.0);
+  return m;
+}
+
+TEST(Broadphase, LidarDistancesIdenticalWithAndWithoutTree) {
+  Map with = big_scene(41, 300), without = with;
+  with.finalize(Map::Broadphase::kOn);
+  without.finalize(Map::Broadphase::kOff);
+  ASSERT_NE(with.broadphase(), nullptr);
+  ASSERT_EQ(without.broadphase(), nullptr);
+  LidarSpec spec;
+  spec.n_rays = 360;
+  spec.fov_deg = 360;
+  const Lidar lidar(spec);
+  tst::Rng g(7);
+  alignas(64) float a[kMaxRays], b[kMaxRays];
+  const int scans = tst::scaled(400, 60);
+  for (int k = 0; k < scans; ++k) {
+    const float x = float(g.u(-21, 21)), y = float(g.u(-21, 21)), yaw = float(g.u(-3.14, 3.14));
+    lidar.cast(with, {}, x, y, std::cos(yaw), std::sin(yaw), a);
+    lidar.cast(without, {}, x, y, std::cos(yaw), std::sin(yaw), b);
+    for (int r = 0; r < spec.n_rays; ++r) ASSERT_EQ(a[r], b[r]) << "scan " << k << " ray " << r;
+  }
+}
+
+TEST(Broadphase, TreeQueryFindsEveryOverlappingCollider) {
+  const Map m = big_scene(43, 200);
+  std::vector<Aabb> boxes;
+  std::vector<int> tags;
+  for (size_t i = 0; i < m.aabbs().size(); ++i) boxes.push_back(m.aabbs()[i]), tags.push_back(int(i));
+  const Box2DTree tree(boxes, tags);
+  tst::Rng g(9);
+  std::vector<int> got;
+  for (int k = 0; k < 200; ++k) {
+    const float x = float(g.u(-20, 20)), y = float(g.u(-20, 20)), h = float(g.u(0.1, 4));
+    const Aabb q{x - h, y - h, x + h, y + h};
+    tree.query(q, got);
+    for (size_t i = 0; i < boxes.size(); ++i) {
+      const Aabb& b = boxes[i];
+      const bool overlap = b.min_x <= q.max_x && b.max_x >= q.min_x && b.min_y <= q.max_y && b.max_y >= q.min_y;
+      const bool found = std::find(got.begin(), got.end(), int(i)) != got.end();
+      if (overlap) {
+        EXPECT_TRUE(found) << "box " << i << " missed by the tree";
+      }
+    }
+  }
+}
+
+TEST(Broadphase, ContactsIdenticalWithAndWithoutTree) {
+  Map with = big_scene(47, 300), without = with;
+  with.finalize(Map::Broadphase::kOn);
+  without.finalize(Map::Broadphase::kOff);
+  tst::Rng g(3);
+  int hits = 0;
+  for (int k = 0; k < 20000; ++k) {
+    const float x = float(g.u(-21, 21)), y = float(g.u(-21, 21));
+    const bool a = circle_hits_map(with, x, y, 0.105f), b = circle_hits_map(without, x, y, 0.105f);
+    ASSERT_EQ(a, b) << "at " << x << ", " << y;
+    hits += a;
+  }
+  EXPECT_GT(hits, 100);  // the scene is dense enough for the test to mean something
+}
+
+TEST(Broadphase, EnvStateHashIdenticalWithAndWithoutTree) {
+  auto run = [](const char* mode) {
+    auto env = tst::make_env("bench_sparse400", {"run.n_envs=64", std::string("map.broadphase=") + mode});
+    std::vector<float> a(64 * 2);
+    for (int t = 0; t < tst::scaled(300, 40); ++t) {
+      CounterRng r(stream_key(5, uint64_t(t)));
+      for (size_t k = 0; k < a.size(); k += 2) a[k] = r.uniform(), a[k + 1] = r.uniform(-1, 1);
+      env->step(a);
+    }
+    return env->state().hash();
+  };
+  EXPECT_EQ(run("on"), run("off"));
+}
+
+TEST(MovingBoxes, LidarMatchesBruteForceReference) {
+  // Three moving boxes and one moving circle around a scene of static colliders.
+  tst::Rng g(21);
+  const Map m = tst::random_scene(g, 12, 3.0);
+  std::vector<float> cx = {1.0f, -1.5f, 0.3f, 2.0f}, cy = {0.5f, 1.0f, -2.0f, -1.0f};
+  std::vector<float> r = {0.3f, 0.4f, 0.5f, 0.25f}, ang = {0.3f, -1.2f, 2.5f, 0.0f};
+  std::vector<float> hx = {0.2f, 0.35f, 0.1f, 0.0f}, hy = {0.1f, 0.15f, 0.45f, 0.0f};
+  MovingSpan moving{cx.data(), cy.data(), r.data(), 4, ang.data(), hx.data(), hy.data()};
+  LidarSpec spec;
+  spec.n_rays = 90;
+  spec.fov_deg = 360;
+  spec.range_max = 8.0f;
+  const Lidar lidar(spec);
+  alignas(64) float dist[kMaxRays];
+  int checked = 0, hit_moving = 0;
+  for (int k = 0; k < 300; ++k) {
+    double x, y;
+    if (!tst::sample_free_point(g, m, 3.5, 0.01, x, y)) continue;
+    bool inside = false;
+    for (int j = 0; j < 4; ++j) inside |= squared_distance_to_moving(moving, j, float(x), float(y)) < 1e-4f;
+    if (inside) continue;
+    const float yaw = float(g.u(-3, 3));
+    lidar.cast(m, moving, float(x), float(y), std::cos(yaw), std::sin(yaw), dist);
+    const Map empty;
+    for (int q = 0; q < spec.n_rays; ++q) {
+      const double a = double(yaw) + double(lidar.ray_angle(q));
+      const double ref = cast_ray_reference(m, moving, x, y, std::cos(a), std::sin(a), spec.range_max);
+      const double mv = cast_ray_reference(empty, moving, x, y, std::cos(a), std::sin(a), spec.range_max);
+      if (std::isfinite(ref) && std::fabs(ref - spec.range_max) < 1e-3) continue;
+      if (std::isinf(ref)) {
+        EXPECT_TRUE(!(dist[q] <= spec.range_max)) << "ray " << q;
+      } else {
+        EXPECT_NEAR(dist[q], ref, 1e-4) << "scan " << k << " ray " << q;
+        hit_moving += mv == ref;
+      }
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 10000);
+  EXPECT_GT(hit_moving, 200);  // many rays end on a moving obstacle
+}
+
+TEST(MovingBoxes, ContactMatchesBox2DOverlap) {
+  std::vector<float> cx = {0.4f}, cy = {-0.2f}, r = {0.0f}, ang = {0.7f}, hx = {0.3f}, hy = {0.12f};
+  MovingSpan moving{cx.data(), cy.data(), r.data(), 1, ang.data(), hx.data(), hy.data()};
+  Map as_static;
+  as_static.add_box({0.4f, -0.2f, 0.3f, 0.12f, 0.7f});
+  const Box2DScene b2(as_static);
+  tst::Rng g(2);
+  for (int k = 0; k < 20000; ++k) {
+    const float x = float(g.u(-1, 2)), y = float(g.u(-1.5, 1.2));
+    const double d = tst::dist_box(x, y, as_static.boxes()[0]);
+    if (std::fabs(d - 0.105) < 1e-4) continue;
+    EXPECT_EQ(circle_hits_moving(moving, x, y, 0.105f), b2.circle_overlaps(x, y, 0.105f)) << x << ", " << y;
+  }
+}
+
+TEST(MovingBoxes, Stage3BoxesRotateWithTheGroup) {
+  auto env = tst::make_env("robotis_stage3_boxes", {"run.n_envs=2", "sensor.noise=0"});
+  const BatchState& st = env->state();
+  ASSERT_EQ(st.n_moving, 4);
+  for (int t = 0; t < 10; ++t) tst::step_all(*env, 0.0f, 0.0f);  // stand still for 2 s
+  // After t = 2 s at 0.5 rad/s, each box has turned 1 rad about the origin and about itself.
+  const double turn = 1.0;
+  const double x0 = -0.6, y0 = -0.6;  // first obstacle's start
+  EXPECT_NEAR(st.moving_x[0], x0 * std::cos(turn) - y0 * std::sin(turn), 1e-5);
+  EXPECT_NEAR(st.moving_y[0], x0 * std::sin(turn) + y0 * std::cos(turn), 1e-5);
+  EXPECT_NEAR(st.moving_a[0], turn, 1e-5);
+}
+
+}  // namespace

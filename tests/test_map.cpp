@@ -1,0 +1,204 @@
+// core/map.hpp: collider storage, the AABB / oriented-box split, bounds and distances.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <set>
+#include <stdexcept>
+#include <vector>
+
+#include "core/box2d_bridge.hpp"
+#include "core/map.hpp"
+#include "test_helpers.hpp"
+
+using namespace batchnav;
+using tst::kPiD;
+
+TEST(Map, BoxesAtMultiplesOf90DegreesBecomeAabbs) {
+  Map m;
+  m.add_box({1.0f, 2.0f, 0.5f, 0.25f, 0.0f});
+  m.add_box({-1.0f, 0.0f, 0.5f, 0.25f, float(kPiD / 2)});   // extents swap
+  m.add_box({0.0f, -3.0f, 0.5f, 0.25f, float(kPiD)});       // no swap
+  m.add_box({0.0f, 3.0f, 0.5f, 0.25f, float(-kPiD / 2)});   // swap
+  m.add_box({0.0f, 0.0f, 0.5f, 0.25f, float(3 * kPiD / 2)}); // swap
+  m.add_box({4.0f, 4.0f, 0.5f, 0.25f, 0.3f});                // rotated
+  ASSERT_EQ(m.boxes().size(), 6u);
+  ASSERT_EQ(m.aabbs().size(), 5u);
+  ASSERT_EQ(m.oriented_boxes().size(), 1u);
+  EXPECT_EQ(m.n_colliders(), 6);
+  const struct {
+    double x0, y0, x1, y1;
+  } want[] = {{0.5, 1.75, 1.5, 2.25},
+              {-1.25, -0.5, -0.75, 0.5},
+              {-0.5, -3.25, 0.5, -2.75},
+              {-0.25, 2.5, 0.25, 3.5},
+              {-0.25, -0.5, 0.25, 0.5}};
+  for (int i = 0; i < 5; ++i) {
+    const Aabb& a = m.aabbs()[i];
+    EXPECT_NEAR(a.min_x, want[i].x0, 1e-6) << i;
+    EXPECT_NEAR(a.min_y, want[i].y0, 1e-6) << i;
+    EXPECT_NEAR(a.max_x, want[i].x1, 1e-6) << i;
+    EXPECT_NEAR(a.max_y, want[i].y1, 1e-6) << i;
+  }
+  const Map::OrientedBox& o = m.oriented_boxes()[0];
+  EXPECT_NEAR(o.ux, std::cos(0.3), 1e-6);
+  EXPECT_NEAR(o.uy, std::sin(0.3), 1e-6);
+  EXPECT_FLOAT_EQ(o.hx, 0.5f);
+  EXPECT_FLOAT_EQ(o.hy, 0.25f);
+  // Its bounds contain its four corners and are tight.
+  const double c = std::cos(0.3), s = std::sin(0.3);
+  const double ex = c * 0.5 + s * 0.25, ey = s * 0.5 + c * 0.25;
+  EXPECT_NEAR(o.bounds.min_x, 4.0 - ex, 1e-6);
+  EXPECT_NEAR(o.bounds.max_x, 4.0 + ex, 1e-6);
+  EXPECT_NEAR(o.bounds.min_y, 4.0 - ey, 1e-6);
+  EXPECT_NEAR(o.bounds.max_y, 4.0 + ey, 1e-6);
+}
+
+TEST(Map, BoundsCoverEveryCollider) {
+  Map empty;
+  const Aabb e = empty.bounds();
+  EXPECT_EQ(e.min_x, 0.0f);
+  EXPECT_EQ(e.max_x, 0.0f);
+  EXPECT_EQ(e.min_y, 0.0f);
+  EXPECT_EQ(e.max_y, 0.0f);
+  EXPECT_TRUE(std::isinf(empty.squared_distance_to_nearest(1.0f, 1.0f)));
+
+  Map m;
+  m.add_segment({-5.0f, 1.0f, -4.0f, 2.0f});
+  m.add_circle({3.0f, 3.0f, 0.5f});
+  m.add_box({0.0f, -2.0f, 1.0f, 0.5f, 0.0f});
+  const Aabb b = m.bounds();
+  EXPECT_FLOAT_EQ(b.min_x, -5.0f);
+  EXPECT_FLOAT_EQ(b.max_x, 3.5f);
+  EXPECT_FLOAT_EQ(b.min_y, -2.5f);
+  EXPECT_FLOAT_EQ(b.max_y, 3.5f);
+  ASSERT_EQ(m.segment_bounds().size(), 1u);
+  EXPECT_FLOAT_EQ(m.segment_bounds()[0].min_x, -5.0f);
+  EXPECT_FLOAT_EQ(m.segment_bounds()[0].max_y, 2.0f);
+}
+
+TEST(Map, RejectsInvalidColliders) {
+  Map m;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(m.add_box({nan, 0, 1, 1, 0}), std::invalid_argument);
+  EXPECT_THROW(m.add_box({0, 0, 1, 1, inf}), std::invalid_argument);
+  EXPECT_THROW(m.add_box({0, 0, 0, 1, 0}), std::invalid_argument);
+  EXPECT_THROW(m.add_box({0, 0, 1, -1, 0}), std::invalid_argument);
+  EXPECT_THROW(m.add_segment({0, 0, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(m.add_segment({0, 0, inf, 1}), std::invalid_argument);
+  EXPECT_THROW(m.add_circle({0, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(m.add_circle({0, nan, 1}), std::invalid_argument);
+  EXPECT_EQ(m.n_colliders(), 0);
+}
+
+TEST(Map, DistancesMatchDoubleReference) {
+  tst::Rng g(stream_key(0x3a9, 1));
+  for (int scene = 0; scene < 20; ++scene) {
+    const Map m = tst::random_scene(g, 3 + g.below(10));
+    for (int i = 0; i < 500; ++i) {
+      const float px = float(g.u(-5, 5)), py = float(g.u(-5, 5));
+      const double want = tst::map_distance(m, px, py);
+      const double got = std::sqrt(double(m.squared_distance_to_nearest(px, py)));
+      ASSERT_NEAR(got, want, 1e-5) << "scene " << scene << " at (" << px << ", " << py << ")";
+    }
+    // The per-collider functions.
+    for (size_t k = 0; k < m.segments().size(); ++k)
+      for (int i = 0; i < 50; ++i) {
+        const float px = float(g.u(-5, 5)), py = float(g.u(-5, 5));
+        ASSERT_NEAR(std::sqrt(squared_distance_point_segment(px, py, m.segments()[k])),
+                    tst::dist_segment(px, py, m.segments()[k]), 1e-5);
+      }
+    for (const Circle& c : m.circles())
+      for (int i = 0; i < 50; ++i) {
+        const float px = float(g.u(-5, 5)), py = float(g.u(-5, 5));
+        ASSERT_NEAR(std::sqrt(squared_distance_point_circle(px, py, c)),
+                    tst::dist_circle(px, py, c.cx, c.cy, c.r), 1e-5);
+      }
+  }
+  // Inside a solid the distance is 0.
+  Map m;
+  m.add_box({0, 0, 1, 1, 0.4f});
+  m.add_circle({5, 5, 1});
+  EXPECT_EQ(m.squared_distance_to_nearest(0.1f, 0.2f), 0.0f);
+  EXPECT_EQ(m.squared_distance_to_nearest(5.3f, 4.8f), 0.0f);
+  EXPECT_NEAR(m.squared_distance_to_nearest(5.0f, 7.0f), 1.0f, 1e-6);
+}
+
+TEST(Map, OrientedBoxDistanceByHand) {
+  // A square of half size 1 rotated 45 degrees: its corner points along +x at x = sqrt(2).
+  Map m;
+  m.add_box({0, 0, 1, 1, float(kPiD / 4)});
+  ASSERT_EQ(m.oriented_boxes().size(), 1u);
+  const auto& b = m.oriented_boxes()[0];
+  EXPECT_NEAR(std::sqrt(squared_distance_point_box(3.0f, 0.0f, b)), 3.0 - std::sqrt(2.0), 1e-5);
+  // Perpendicular to a face: the face is at distance 1 from the centre along 45 degrees.
+  EXPECT_NEAR(std::sqrt(squared_distance_point_box(2.0f, 2.0f, b)), std::sqrt(8.0) - 1.0, 1e-5);
+  EXPECT_EQ(squared_distance_point_box(0.5f, 0.5f, b), 0.0f);
+}
+
+TEST(Map, FinalizeBuildsTheBroadphaseWhenAsked) {
+  tst::Rng g(stream_key(0x3a9, 2));
+  Map small = tst::random_scene(g, Map::kBroadphaseAbove);
+  small.finalize();
+  EXPECT_EQ(small.broadphase(), nullptr) << "kAuto at the threshold: no tree";
+  small.finalize(Map::Broadphase::kOn);
+  EXPECT_NE(small.broadphase(), nullptr);
+  small.add_circle({0, 0, 1});
+  EXPECT_EQ(small.broadphase(), nullptr) << "adding a collider drops a stale tree";
+  small.finalize();
+  EXPECT_NE(small.broadphase(), nullptr) << "now above the threshold";
+  small.finalize(Map::Broadphase::kOff);
+  EXPECT_EQ(small.broadphase(), nullptr);
+}
+
+TEST(Map, BroadphaseQueriesFindEveryOverlap) {
+  tst::Rng g(stream_key(0x3a9, 3));
+  Map m = tst::random_scene(g, 200, 10.0);
+  m.finalize(Map::Broadphase::kOn);
+  ASSERT_NE(m.broadphase(), nullptr);
+  const Box2DScene scene(m);
+  // Bounding boxes by kind, in the tree's tag order (kind << kTagShift | index).
+  auto bounds_of = [&](int tag) -> Aabb {
+    const int kind = tag >> Map::kTagShift, k = tag & ((1 << Map::kTagShift) - 1);
+    if (kind == 0) return m.aabbs().at(size_t(k));
+    if (kind == 1) return m.oriented_boxes().at(size_t(k)).bounds;
+    if (kind == 2) return m.segment_bounds().at(size_t(k));
+    const Circle& c = m.circles().at(size_t(k));
+    return {c.cx - c.r, c.cy - c.r, c.cx + c.r, c.cy + c.r};
+  };
+  auto overlap = [](const Aabb& a, const Aabb& b, float pad) {
+    return a.min_x <= b.max_x + pad && b.min_x <= a.max_x + pad && a.min_y <= b.max_y + pad &&
+           b.min_y <= a.max_y + pad;
+  };
+  std::vector<int> all_tags;
+  for (size_t k = 0; k < m.aabbs().size(); ++k) all_tags.push_back(int(k));
+  for (size_t k = 0; k < m.oriented_boxes().size(); ++k) all_tags.push_back(1 << Map::kTagShift | int(k));
+  for (size_t k = 0; k < m.segment_bounds().size(); ++k) all_tags.push_back(2 << Map::kTagShift | int(k));
+  for (size_t k = 0; k < m.circles().size(); ++k) all_tags.push_back(3 << Map::kTagShift | int(k));
+  ASSERT_EQ(int(all_tags.size()), m.n_colliders());
+  std::vector<int> got, got_scene;
+  for (int q = 0; q < 300; ++q) {
+    const float cx = float(g.u(-11, 11)), cy = float(g.u(-11, 11)), h = float(g.u(0.01, 4.0));
+    const Aabb box{cx - h, cy - h, cx + h, cy + h};
+    m.broadphase()->query(box, got);
+    const std::set<int> found(got.begin(), got.end());
+    EXPECT_EQ(found.size(), got.size()) << "duplicates";
+    for (int t : all_tags) {
+      const bool must = overlap(bounds_of(t), box, 0.0f);
+      if (must) {
+        EXPECT_TRUE(found.count(t)) << "query " << q << " misses tag " << t;
+      }
+    }
+    for (int t : got) {
+      ASSERT_TRUE(std::find(all_tags.begin(), all_tags.end(), t) != all_tags.end()) << "bad tag " << t;
+      EXPECT_TRUE(overlap(bounds_of(t), box, 0.2f)) << "query " << q << " returns a far collider";
+    }
+    // The bridge's own tree indexes colliders as segments, boxes, circles.
+    scene.query(box, got_scene);
+    int must_count = 0;
+    for (int t : all_tags) must_count += overlap(bounds_of(t), box, 0.0f);
+    EXPECT_GE(int(got_scene.size()), must_count);
+  }
+}
