@@ -106,7 +106,7 @@ const std::vector<WorldPreset> kPresets = {
     {"robotis_stage1", "ROBOTIS stage 1: 3.7 m free square, no obstacles", robotis,
      [](World& w) {
        build_stage_square(w);
-       robotis_goals(w, false);
+       robotis_goals(w, true);  // RML rejects the obstacle boxes in every stage 1-3
      }},
     {"robotis_stage2", "ROBOTIS stage 2: stage 1 plus four static cylinders at (+-0.6, +-0.6)",
      robotis,

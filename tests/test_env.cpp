@@ -824,7 +824,9 @@ TEST(EnvTargets, Lili4x4UniformWithoutRejection) {
 
 TEST(EnvTargets, RobotisGridWithExclusions) {
   for (const char* world : {"robotis_stage1", "robotis_stage2", "robotis_stage3"}) {
-    const bool obstacles = std::string(world) != "robotis_stage1";
+    // RML's respawnGoal applies the obstacle boxes in every stage 1-3 (the code path is shared),
+    // including stage 1, which has no obstacles.
+    const bool obstacles = true;
     auto env = tst::make_env(world, {"run.n_envs=64", "env.max_steps=1"});
     // The first target of the run is (0.6, 0).
     for (int i = 0; i < env->n_envs(); ++i) {
@@ -874,12 +876,6 @@ TEST(EnvTargets, RobotisGridWithExclusions) {
                                 << " targets within the 1 m box of the previous goal, e.g. " << first_previous;
     EXPECT_GE(n, 3800);
     EXPECT_GT(cells.size(), 100u) << world;  // the grid is well covered
-    // Stage 1 has no obstacles: targets do land in the boxes around (+-0.6, +-0.6) there.
-    if (!obstacles) {
-      int in_box = 0;
-      for (const auto& c : cells) in_box += std::abs(std::abs(c.first) - 6) <= 4 && std::abs(std::abs(c.second) - 6) <= 4;
-      EXPECT_GT(in_box, 0);
-    }
   }
 }
 
