@@ -152,7 +152,7 @@ int cmd_rollout(const Common& c, const RolloutArgs& r) {
   run_rollout(env, r.actions, r.steps, [&](int t) {
     for (int i = 0; i < st.n; ++i) {
       os << t << ',' << i << ',' << st.x[i] << ',' << st.y[i] << ',' << st.yaw[i];
-      for (int k = 0; k < st.n_readings; ++k) os << ',' << st.ranges[size_t(i) * st.n_readings + k];
+      for (int k = 0; k < st.n_readings; ++k) os << ',' << st.ranges_of(i)[k];
       os << ',' << st.reward[i] << ',' << int(st.terminated[i]) << ',' << int(st.truncated[i]) << ','
          << st.target_x[i] << ',' << st.target_y[i] << ',' << int(st.outcome[i]) << '\n';
       arrivals += st.outcome[i] == kArrival;

@@ -7,6 +7,7 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
   obs_dim = obs_width;
   n_readings = readings;
   n_moving = moving;
+  ranges_stride = (readings + 15) / 16 * 16;
   const size_t N = size_t(n);
   for (Column<float>* c : {&x, &y, &yaw, &cos_yaw, &sin_yaw, &v, &w, &wheel_l, &wheel_r, &prev_a0,
                            &prev_a1, &target_x, &target_y, &prev_dist, &segment_return, &time,
@@ -20,7 +21,7 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
   moving_x.assign(N * moving, 0.0f);
   moving_y.assign(N * moving, 0.0f);
   moving_a.assign(N * moving, 0.0f);
-  ranges.assign(N * readings, 0.0f);
+  ranges.assign(N * ranges_stride, 0.0f);
   obs.assign(N * obs_width, 0.0f);
   final_obs.assign(N * obs_width, 0.0f);
   action.assign(N * kActDim, 0.0f);

@@ -18,6 +18,7 @@ struct BatchState {
   int obs_dim = 0;     // observation width
   int n_readings = 0;  // LiDAR readings per instance (after pooling)
   int n_moving = 0;    // moving obstacles per instance
+  int ranges_stride = 0;  // floats per row of `ranges` (n_readings rounded up to 16)
   static constexpr int kActDim = 2;
 
   // Hot, per step (n).
@@ -36,7 +37,7 @@ struct BatchState {
   // Moving obstacles (n x n_moving): centre and rotation.
   Column<float> moving_x, moving_y, moving_a;
 
-  // Sensor (n x n_readings), metres.
+  // Sensor (n x ranges_stride), metres: row i's first n_readings floats are its readings.
   Column<float> ranges;
 
   // Exported blocks.
@@ -48,6 +49,7 @@ struct BatchState {
   Column<uint8_t> outcome;  // (n) 0 none, 1 arrival, 2 collision, 3 timeout
 
   void resize(int n_instances, int obs_width, int readings, int moving);
+  const float* ranges_of(int i) const { return ranges.data() + size_t(i) * ranges_stride; }
 
   // FNV-1a over every column's bytes (determinism tests).
   uint64_t hash() const;

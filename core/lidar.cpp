@@ -271,12 +271,13 @@ void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, f
   }
 }
 
-// (The attribute keeps GCC from turning the short copy at the end into a memmove call.)
-__attribute__((optimize("no-tree-loop-distribute-patterns"))) void Lidar::to_readings(
-    const float* __restrict dist, uint32_t noise_word, float* __restrict out) const {
-  alignas(64) float r[kMaxRays];
-  // Loops run over the padded width (a multiple of 16) so they vectorise even for 10 rays.
-  const int n = padded_;
+void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word,
+                               float* __restrict out) const {
+  alignas(64) float scratch[kMaxRays];
+  const int p = spec_.pool, m = spec_.n_rays / p;
+  // Without pooling the readings go straight to out (padded() == readings_stride() then).
+  float* __restrict r = p == 1 ? out : scratch;
+  const int n = padded_;  // a multiple of 16: the loops vectorise without a scalar tail
   const float rmin = spec_.range_min, rmax = spec_.range_max, none = spec_.no_return;
   const float sigma = spec_.noise_sigma;
   if (sigma > 0.0f) {
@@ -295,17 +296,20 @@ __attribute__((optimize("no-tree-loop-distribute-patterns"))) void Lidar::to_rea
       r[k] = d <= rmax ? clamped : none;
     }
   }
-  const int p = spec_.pool, m = spec_.n_rays / p;
-  if (p == 1) {
-#pragma omp simd
-    for (int k = 0; k < m; ++k) out[k] = r[k];
-    return;
-  }
+  if (p == 1) return;
+  const int stride = readings_stride();
   for (int j = 0; j < m; ++j) {
     float v = r[j * p];
     for (int q = 1; q < p; ++q) v = std::min(v, r[j * p + q]);
     out[j] = v;
   }
+  for (int j = m; j < stride; ++j) out[j] = none;
+}
+
+void Lidar::to_readings(const float* dist, uint32_t noise_word, float* out) const {
+  alignas(64) float padded_out[kMaxRays];
+  to_readings_padded(dist, noise_word, padded_out);
+  std::copy_n(padded_out, n_readings(), out);
 }
 
 double cast_ray_reference(const Map& map, const MovingSpan& moving, double ox, double oy, double dx,

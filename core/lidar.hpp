@@ -70,6 +70,11 @@ class Lidar {
   // Turns distances into readings: noise, range limits, no-return value, pooling.
   // `out` holds n_readings() floats. `noise_word` seeds this scan's noise.
   void to_readings(const float* dist, uint32_t noise_word, float* out) const;
+  // The same readings written as whole 16-lane vectors: `out` holds readings_stride() floats,
+  // of which the first n_readings() are the readings (the rest is padding). The step uses this
+  // form, with rows of this stride, so no partial vector is ever stored.
+  void to_readings_padded(const float* dist, uint32_t noise_word, float* out) const;
+  int readings_stride() const { return (n_readings() + 15) / 16 * 16; }
 
  private:
   LidarSpec spec_;

@@ -244,7 +244,7 @@ void BatchEnv::sense(int i) {
   lidar_.cast(world_.map, moving_of(i), ox, oy, st.cos_yaw[i], st.sin_yaw[i], dist);
   const uint32_t word = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
   ++st.rng_counter[i];
-  lidar_.to_readings(dist, word, st.ranges.data() + size_t(i) * st.n_readings);
+  lidar_.to_readings_padded(dist, word, st.ranges.data() + size_t(i) * st.ranges_stride);
 }
 
 // The non-range features of one observation (ref16: 6, dra14: 4). Branch-free so that
@@ -330,7 +330,7 @@ void features_range(const BatchState& st, float dn, int b, int e, float (*f)[64]
 
 void BatchEnv::observe(int i, float* out) const {
   const BatchState& st = state_;
-  const float* r = st.ranges.data() + size_t(i) * st.n_readings;
+  const float* r = st.ranges_of(i);
   const int n = st.n_readings;
   const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
   for (int k = 0; k < n; ++k) out[k] = r[k] * scale;
@@ -347,7 +347,7 @@ void BatchEnv::observe_range(int b, int e) {
   const int n = st.n_readings, od = st.obs_dim, nf = od - n;
   const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
   for (int i = b; i < e; ++i) {
-    const float* r = st.ranges.data() + size_t(i) * n;
+    const float* r = st.ranges_of(i);
     float* o = st.obs.data() + size_t(i) * od;
 #pragma omp simd
     for (int k = 0; k < n; ++k) o[k] = r[k] * scale;
@@ -568,7 +568,7 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
   float min_range[kChunk], obstacle_sum[kChunk], contact_f[kChunk];
   for (int i = b; i < e; ++i) {
     contact_f[i - b] = contact[i - b] ? 1.0f : 0.0f;
-    const float* r = st.ranges.data() + size_t(i) * n;
+    const float* r = st.ranges_of(i);
     float v = r[0];
     for (int k = 1; k < n; ++k) v = std::min(v, r[k]);
     min_range[i - b] = v;

@@ -336,7 +336,7 @@ TEST(EnvReward, CollisionResetsToStart) {
   auto env = tst::make_env("tb3_4x4_simple", with_target({"run.n_envs=1", "sensor.noise=0", "start.x=1.75"},
                                                          -1.0, 0.0));
   const BatchState& st = env->state();
-  const double r0 = *std::min_element(st.ranges.begin(), st.ranges.end());
+  const double r0 = *std::min_element(st.ranges_of(0), st.ranges_of(0) + st.n_readings);
   EXPECT_NEAR(r0, (1.95 - 1.718) / std::cos(10 * kDeg), 1e-5);
   tst::step_all(*env, 1.0f, 0.0f);
   EXPECT_FLOAT_EQ(st.reward[0], -100.0f);
@@ -584,7 +584,7 @@ TEST(EnvObs, Ref16UnroundedByHand) {
   ASSERT_NEAR(st.x[0], x, 1e-5);
   // Ranges here come from the env's own scan (the 8x8 complex room is not a plain square); the
   // scalar features are checked by hand.
-  std::vector<double> readings(st.ranges.begin(), st.ranges.begin() + 10);
+  std::vector<double> readings(st.ranges_of(0), st.ranges_of(0) + 10);
   expect_obs(obs_row(*env, 0), ref16(readings, 3.5, 10.748, 0.9, 0.8, x, y, yaw, 2.71, -3.02, false), 2e-5,
              "unrounded");
 }

@@ -447,7 +447,7 @@ TEST(Worlds, EnvScansSeeMovingObstaclesWhereTheyAre) {
                                                      : std::clamp(double(d), double(s.sensor.range_min),
                                                                   double(s.sensor.range_max));
           ++compared;
-          ASSERT_NEAR(st.ranges[size_t(i) * 36 + r], want, 2e-4) << name << " step " << k << " env " << i << " ray " << r;
+          ASSERT_NEAR(st.ranges_of(i)[r], want, 2e-4) << name << " step " << k << " env " << i << " ray " << r;
         }
       }
     }

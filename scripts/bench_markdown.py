@@ -1,0 +1,24 @@
+#!/usr/bin/env python3
+"""Turns `batchnav bench --json FILE` output into the Markdown table of docs/BENCHMARKS.md."""
+import json
+import sys
+
+
+def main() -> int:
+    if len(sys.argv) != 2:
+        print("usage: scripts/bench_markdown.py BENCH.json", file=sys.stderr)
+        return 2
+    with open(sys.argv[1]) as f:
+        data = json.load(f)
+    print(f"Machine: {data['machine']}\n")
+    print("| world | rays | n_envs | threads | colliders | tree | robot steps/s | Box2D baseline steps/s | x Box2D |")
+    print("|---|---:|---:|---:|---:|---|---:|---:|---:|")
+    for r in data["rows"]:
+        print(f"| {r['world']} | {r['n_rays']} | {r['n_envs']} | {r['threads']} | {r['colliders']} | "
+              f"{'yes' if r.get('broadphase') else 'no'} | {r['steps_per_s']:.3g} | "
+              f"{r['box2d_steps_per_s']:.3g} | {r['speedup_vs_box2d']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
