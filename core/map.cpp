@@ -57,10 +57,12 @@ void Map::add_circle(const Circle& c) {
   circles_.push_back(c);
 }
 
-void Map::finalize(Broadphase mode) {
+void Map::finalize(Broadphase mode, float reach) {
   tree_.reset();
-  if (mode == Broadphase::kOff || (mode == Broadphase::kAuto && n_colliders() <= kBroadphaseAbove))
-    return;
+  const Aabb b = bounds();
+  const float area = (b.max_x - b.min_x) * (b.max_y - b.min_y);
+  const bool large = n_colliders() > kBroadphaseAbove && area > kBroadphaseArea * 4.0f * reach * reach;
+  if (mode == Broadphase::kOff || (mode == Broadphase::kAuto && !large)) return;
   std::vector<Aabb> boxes;
   std::vector<int> tags;
   auto add = [&](const Aabb& b, int kind, size_t i) {

@@ -51,10 +51,13 @@ class Map {
 
   // Broad-phase for large maps: a b2DynamicTree over the colliders' bounding boxes, whose tags
   // encode (kind << 28 | index) with kind 0 aabb, 1 oriented box, 2 segment, 3 circle. Built by
-  // finalize() when the map has more than kBroadphaseAbove colliders (or always / never).
+  // finalize() in auto mode when the map has more than kBroadphaseAbove colliders and covers
+  // more than kBroadphaseArea times the square a sensor of range `reach` sees (2 reach)^2:
+  // only then does a query skip most of the colliders. kOn / kOff force it.
   static constexpr int kBroadphaseAbove = 64;
+  static constexpr float kBroadphaseArea = 4.0f;
   enum class Broadphase { kAuto, kOn, kOff };
-  void finalize(Broadphase mode = Broadphase::kAuto);
+  void finalize(Broadphase mode = Broadphase::kAuto, float reach = 3.5f);
   const Box2DTree* broadphase() const { return tree_.get(); }
   static constexpr int kTagShift = 28;
 

@@ -19,7 +19,11 @@ template <class F>
 void parallel_for_chunks(int n, int grain, F&& f) {
   const int chunks = (n + grain - 1) / grain;
   const int threads = std::min(thread_budget(), chunks);
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  if (threads <= 1) {  // no OpenMP region at all: a small batch pays no fork/join
+    for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
+    return;
+  }
+#pragma omp parallel for schedule(static) num_threads(threads)
   for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
 }
 

@@ -247,7 +247,8 @@ World build_world(const Settings& s) {
   p->build(w);
   w.map.finalize(s.broadphase == "on"    ? Map::Broadphase::kOn
                  : s.broadphase == "off" ? Map::Broadphase::kOff
-                                         : Map::Broadphase::kAuto);
+                                         : Map::Broadphase::kAuto,
+                 s.sensor.range_max);
   for (auto& m : w.moving) {
     const bool box = m.hx > 0.0f;
     w.moving_r.push_back(box ? std::hypot(m.hx, m.hy) : m.r);

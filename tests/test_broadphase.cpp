@@ -93,6 +93,8 @@ TEST(Broadphase, EnvStateHashIdenticalWithAndWithoutTree) {
     return env->state().hash();
   };
   EXPECT_EQ(run("on"), run("off"));
+  EXPECT_NE(tst::make_env("bench_sparse400", {"run.n_envs=1"})->world().map.broadphase(), nullptr)
+      << "auto builds the tree on a 50 x 50 m map";
 }
 
 TEST(MovingBoxes, LidarMatchesBruteForceReference) {

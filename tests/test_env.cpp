@@ -970,12 +970,13 @@ TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
 }
 
 TEST(EnvDeterminism, BroadphaseDoesNotChangeResults) {
-  // bench_dense64 (68 colliders) builds the tree under map.broadphase=auto.
+  // bench_dense64 has 68 colliders in an 8 x 8 m room: auto keeps it flat (the sensor sees most
+  // of the room); the tree is forced on for the comparison.
   auto with_tree = tst::make_env("bench_dense64", {"run.n_envs=64", "map.broadphase=on"});
   auto auto_tree = tst::make_env("bench_dense64", {"run.n_envs=64"});
   auto flat = tst::make_env("bench_dense64", {"run.n_envs=64", "map.broadphase=off"});
   ASSERT_NE(with_tree->world().map.broadphase(), nullptr);
-  ASSERT_NE(auto_tree->world().map.broadphase(), nullptr);
+  ASSERT_EQ(auto_tree->world().map.broadphase(), nullptr);
   ASSERT_EQ(flat->world().map.broadphase(), nullptr);
   int outcomes = 0;
   for (int k = 0; k < tst::scaled(300, 200); ++k) {

@@ -140,7 +140,8 @@ TEST(Map, OrientedBoxDistanceByHand) {
 
 TEST(Map, FinalizeBuildsTheBroadphaseWhenAsked) {
   tst::Rng g(stream_key(0x3a9, 2));
-  Map small = tst::random_scene(g, Map::kBroadphaseAbove);
+  // Spread over 40 x 40 m: far larger than the (2 x 3.5 m)^2 a sensor sees.
+  Map small = tst::random_scene(g, Map::kBroadphaseAbove, 20.0);
   small.finalize();
   EXPECT_EQ(small.broadphase(), nullptr) << "kAuto at the threshold: no tree";
   small.finalize(Map::Broadphase::kOn);
@@ -151,6 +152,11 @@ TEST(Map, FinalizeBuildsTheBroadphaseWhenAsked) {
   EXPECT_NE(small.broadphase(), nullptr) << "now above the threshold";
   small.finalize(Map::Broadphase::kOff);
   EXPECT_EQ(small.broadphase(), nullptr);
+  // The same number of colliders packed into a small room: auto keeps it flat.
+  tst::Rng h(stream_key(0x3a9, 4));
+  Map packed = tst::random_scene(h, Map::kBroadphaseAbove + 10, 3.0);
+  packed.finalize();
+  EXPECT_EQ(packed.broadphase(), nullptr);
 }
 
 TEST(Map, BroadphaseQueriesFindEveryOverlap) {
