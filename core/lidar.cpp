@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 #include <string>
 
@@ -61,6 +62,21 @@ Lidar::Lidar(const LidarSpec& spec) : spec_(spec) {
     ray_c_[k] = ray_c_[0];
     ray_s_[k] = ray_s_[0];
   }
+  // Packed groups for ray counts that leave a vector partly empty: the smallest number of
+  // robots whose rays fill whole vectors (10 rays: 8 robots in 5 vectors), up to 64 lanes per
+  // robot.
+  if (spec.n_rays % 16 != 0 && spec.n_rays <= 48) {
+    group_ = 16 / std::gcd(spec.n_rays, 16);
+    const int lanes = group_ * spec.n_rays;
+    lane_c_.resize(lanes);
+    lane_s_.resize(lanes);
+    lane_robot_.resize(lanes);
+    for (int l = 0; l < lanes; ++l) {
+      lane_c_[l] = ray_c_[l % spec.n_rays];
+      lane_s_[l] = ray_s_[l % spec.n_rays];
+      lane_robot_[l] = l / spec.n_rays;
+    }
+  }
 }
 
 namespace {
@@ -69,6 +85,7 @@ namespace {
 // ones on a portable build. A block of up to four such vectors stays in registers across the
 // whole loop over colliders, so the running minimum never goes through memory.
 typedef float V16 __attribute__((vector_size(64)));
+typedef int32_t V16I __attribute__((vector_size(64)));
 
 inline V16 splat(float x) { return V16{} + x; }
 inline V16 vmin(V16 a, V16 b) { return a < b ? a : b; }
@@ -237,6 +254,93 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
 
 }  // namespace
 
+// Packed lanes: the rays of several robots share the vectors (robot g's ray k in lane
+// g * n_rays + k), so 10-ray scans fill whole vectors. Every lane has its own origin. The
+// arithmetic per lane is exactly that of cast_block (same operations on the same values), so a
+// robot's distances are bit-identical to a cast() of its own. Small static maps only (no culling,
+// no moving obstacles, no broad-phase).
+template <int NV>
+void cast_lanes(const Map& map, V16 rox, V16 roy, V16 rcos, V16 rsin, const int32_t* robot_of_lane,
+                const float* rc, const float* rs, float rmax, float* out) {
+  V16 OX[NV], OY[NV], dx[NV], dy[NV], ix[NV], iy[NV], dist[NV], other[NV];
+  for (int j = 0; j < NV; ++j) {
+    // Each lane takes its robot's origin and heading: one permute per vector.
+    V16I idx;
+    std::memcpy(&idx, robot_of_lane + 16 * j, sizeof idx);
+    OX[j] = __builtin_shuffle(rox, idx);
+    OY[j] = __builtin_shuffle(roy, idx);
+    const V16 c = __builtin_shuffle(rcos, idx), s = __builtin_shuffle(rsin, idx);
+    const V16 vc = load16(rc + 16 * j), vs = load16(rs + 16 * j);
+    dx[j] = c * vc - s * vs;
+    dy[j] = s * vc + c * vs;
+    ix[j] = safe_reciprocal16(dx[j]);
+    iy[j] = safe_reciprocal16(dy[j]);
+    dist[j] = other[j] = splat(kInf);
+  }
+  const V16 zero = splat(0.0f), inf = splat(kInf);
+  auto slab_lanes = [&](const V16* x0, const V16* x1, const V16* y0, const V16* y1, const V16* lix,
+                        const V16* liy, V16* acc) {
+    for (int j = 0; j < NV; ++j) {
+      const V16 tx0 = x0[j] * lix[j], tx1 = x1[j] * lix[j], ty0 = y0[j] * liy[j], ty1 = y1[j] * liy[j];
+      const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
+      const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
+      const V16 hit = vmax(tmin, zero);
+      acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
+    }
+  };
+  int parity = 0;
+  for (const Aabb& b : map.aabbs()) {
+    V16 x0[NV], x1[NV], y0[NV], y1[NV];
+    for (int j = 0; j < NV; ++j) {
+      x0[j] = b.min_x - OX[j], x1[j] = b.max_x - OX[j];
+      y0[j] = b.min_y - OY[j], y1[j] = b.max_y - OY[j];
+    }
+    slab_lanes(x0, x1, y0, y1, ix, iy, (parity ^= 1) ? dist : other);
+  }
+  for (const Map::OrientedBox& b : map.oriented_boxes()) {
+    V16 x0[NV], x1[NV], y0[NV], y1[NV], lix[NV], liy[NV];
+    for (int j = 0; j < NV; ++j) {
+      const V16 rx = OX[j] - b.cx, ry = OY[j] - b.cy;
+      const V16 lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
+      x0[j] = -b.hx - lx, x1[j] = b.hx - lx, y0[j] = -b.hy - ly, y1[j] = b.hy - ly;
+      lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
+      liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
+    }
+    slab_lanes(x0, x1, y0, y1, lix, liy, (parity ^= 1) ? dist : other);
+  }
+  for (const Segment& g : map.segments()) {
+    const float ex = g.x1 - g.x0, ey = g.y1 - g.y0;
+    for (int j = 0; j < NV; ++j) {
+      const V16 qx = g.x0 - OX[j], qy = g.y0 - OY[j];
+      const V16 q_cross_e = qx * ey - qy * ex;
+      const V16 denom = dx[j] * ey - dy[j] * ex;
+      const V16 inv = safe_reciprocal16(denom);
+      const V16 t = q_cross_e * inv;
+      const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
+      const V16 adenom = denom < 0.0f ? -denom : denom;
+      dist[j] = vmin(dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : inf);
+    }
+  }
+  for (const Circle& ci : map.circles()) {
+    for (int j = 0; j < NV; ++j) {
+      const V16 px = OX[j] - ci.cx, py = OY[j] - ci.cy;
+      const V16 cc = px * px + py * py - ci.r * ci.r;
+      const V16 b = px * dx[j] + py * dy[j];
+      const V16 disc = b * b - cc;
+      const V16 root = vsqrt(vmax(disc, zero));
+      const V16 far = root - b;
+      const V16 hit = vmax(-b - root, zero);
+      dist[j] = vmin(dist[j], ((disc >= 0.0f) & (far >= 0.0f)) ? hit : inf);
+    }
+  }
+  const V16 vrmax = splat(rmax);
+  for (int j = 0; j < NV; ++j) {
+    const V16 d = vmin(dist[j], other[j]);
+    const V16 v = d <= vrmax ? d : inf;
+    std::memcpy(out + 16 * j, &v, sizeof(V16));
+  }
+}
+
 // Rays go through the kernel in blocks of up to 64 (four vectors of 16). On a map with a
 // broad-phase tree, one query per scan picks the colliders within range first.
 void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
@@ -271,6 +375,33 @@ void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, f
   }
 }
 
+bool Lidar::packs(const Map& map, const MovingSpan& moving) const {
+  return group_ > 1 && moving.n == 0 && map.broadphase() == nullptr && map.n_colliders() <= kCullAbove;
+}
+
+void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const float* c,
+                       const float* s, int count, float* __restrict dist) const {
+  const int lanes = int(lane_c_.size());
+  V16 rox, roy, rc, rs;  // robot values, a short group repeating its last robot
+  for (int g = 0; g < 16; ++g) {
+    const int k = std::min(g, count - 1);
+    rox[g] = ox[k], roy[g] = oy[k], rc[g] = c[k], rs[g] = s[k];
+  }
+  const float rmax = spec_.range_max;
+  // Blocks of at most 2 vectors: with per-lane origins, more would spill registers.
+  for (int k = 0; k < lanes;) {
+    const int nv = std::min(2, (lanes - k) / 16);
+    const int32_t* lr = lane_robot_.data() + k;
+    if (nv == 2)
+      cast_lanes<2>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax, dist + k);
+    else
+      cast_lanes<1>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax, dist + k);
+    k += 16 * nv;
+  }
+  // The last robot's padded row reaches past the lanes: give those floats a defined value.
+  std::fill(dist + lanes, dist + lanes + padded_, kInf);
+}
+
 void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word,
                                float* __restrict out) const {
   alignas(64) float scratch[kMaxRays];
@@ -278,6 +409,7 @@ void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word
   // Without pooling the readings go straight to out (padded() == readings_stride() then).
   float* __restrict r = p == 1 ? out : scratch;
   const int n = padded_;  // a multiple of 16: the loops vectorise without a scalar tail
+  const int n_real = spec_.n_rays;  // rays past this are padding: they read no_return
   const float rmin = spec_.range_min, rmax = spec_.range_max, none = spec_.no_return;
   const float sigma = spec_.noise_sigma;
   if (sigma > 0.0f) {
@@ -286,14 +418,14 @@ void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word
       const float d = dist[k];
       const float noisy = d + sigma * noise_normal(noise_word + uint32_t(k) * 0x9E3779B9u);
       const float clamped = std::min(std::max(noisy, rmin), rmax);
-      r[k] = d <= rmax ? clamped : none;
+      r[k] = (d <= rmax && k < n_real) ? clamped : none;
     }
   } else {
 #pragma omp simd
     for (int k = 0; k < n; ++k) {
       const float d = dist[k];
       const float clamped = std::min(std::max(d, rmin), rmax);
-      r[k] = d <= rmax ? clamped : none;
+      r[k] = (d <= rmax && k < n_real) ? clamped : none;
     }
   }
   if (p == 1) return;

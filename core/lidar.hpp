@@ -67,8 +67,18 @@ class Lidar {
   void cast(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
             float* dist) const;
 
+  // Packed casting for several robots at once (see lidar.cpp): group() robots per call, on
+  // small static maps (packs() tells). Robot g's n_rays distances start at dist + g * n_rays,
+  // each bit-identical to what cast() gives that robot alone; dist holds group() * n_rays + 64
+  // floats (to_readings_padded reads a padded row from any robot's start).
+  int group() const { return group_; }
+  bool packs(const Map& map, const MovingSpan& moving) const;
+  void cast_group(const Map& map, const float* ox, const float* oy, const float* c,
+                  const float* s, int count, float* dist) const;
+
   // Turns distances into readings: noise, range limits, no-return value, pooling.
-  // `out` holds n_readings() floats. `noise_word` seeds this scan's noise.
+  // `out` holds n_readings() floats. `noise_word` seeds this scan's noise. `dist` holds padded()
+  // floats; those past n_rays are ignored.
   void to_readings(const float* dist, uint32_t noise_word, float* out) const;
   // The same readings written as whole 16-lane vectors: `out` holds readings_stride() floats,
   // of which the first n_readings() are the readings (the rest is padding). The step uses this
@@ -79,7 +89,10 @@ class Lidar {
  private:
   LidarSpec spec_;
   int padded_ = 16;
+  int group_ = 1;
   std::vector<float> angle_, ray_c_, ray_s_;
+  std::vector<float> lane_c_, lane_s_;  // group_ x n_rays lanes
+  std::vector<int32_t> lane_robot_;
 };
 
 // Brute-force scalar reference in double precision (a test oracle): distance from (ox, oy)

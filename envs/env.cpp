@@ -328,6 +328,34 @@ void features_range(const BatchState& st, float dn, int b, int e, float (*f)[64]
 
 }  // namespace
 
+// Scans of robots b..e: packed groups on small static maps, one robot at a time otherwise. Both
+// give the same bits (tested).
+void BatchEnv::sense_range(int b, int e) {
+  if (!lidar_.packs(world_.map, moving_of(b))) {
+    for (int i = b; i < e; ++i) sense(i);
+    return;
+  }
+  BatchState& st = state_;
+  const int g = lidar_.group(), n_rays = lidar_.n_rays();
+  const float off = settings_.sensor.offset_x;
+  alignas(64) float dist[kMaxRays];  // g x n_rays + 64 <= 16 x 47 + 64 floats
+  float ox[16], oy[16];
+  for (int i0 = b; i0 < e; i0 += g) {
+    const int count = std::min(g, e - i0);
+    for (int k = 0; k < count; ++k) {
+      ox[k] = st.x[i0 + k] + off * st.cos_yaw[i0 + k];
+      oy[k] = st.y[i0 + k] + off * st.sin_yaw[i0 + k];
+    }
+    lidar_.cast_group(world_.map, ox, oy, st.cos_yaw.data() + i0, st.sin_yaw.data() + i0, count, dist);
+    for (int k = 0; k < count; ++k) {
+      const int i = i0 + k;
+      const uint32_t word = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
+      ++st.rng_counter[i];
+      lidar_.to_readings_padded(dist + size_t(k) * n_rays, word, st.ranges.data() + size_t(i) * st.ranges_stride);
+    }
+  }
+}
+
 void BatchEnv::observe(int i, float* out) const {
   const BatchState& st = state_;
   const float* r = st.ranges_of(i);
@@ -400,7 +428,7 @@ void BatchEnv::step_range(int b, int e) {
   move_robots(b, e, px, py);
   move_obstacles(b, e);
   resolve_contacts(b, e, px, py, contact);
-  for (int i = b; i < e; ++i) sense(i);
+  sense_range(b, e);
   evaluate(b, e, contact);
   observe_range(b, e);
   auto_reset(b, e);

@@ -69,6 +69,7 @@ class BatchEnv {
   void move_obstacles(int b, int e);
   void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact);
   void sense(int i);
+  void sense_range(int b, int e);
   void evaluate(int b, int e, const uint8_t* contact);
   void observe_range(int b, int e);
   void auto_reset(int b, int e);

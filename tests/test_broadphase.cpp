@@ -168,3 +168,59 @@ TEST(MovingBoxes, Stage3BoxesRotateWithTheGroup) {
 }
 
 }  // namespace
+
+namespace {
+
+using namespace batchnav;
+
+// The packed kernel (several robots' rays in one vector) must give every robot exactly the
+// distances cast() gives it alone.
+TEST(LidarPacked, GroupCastBitIdenticalToSingleCasts) {
+  for (int n_rays : {10, 30, 7, 45}) {
+    tst::Rng g(100 + uint64_t(n_rays));
+    const Map m = tst::random_scene(g, 20, 3.0);
+    LidarSpec spec;
+    spec.n_rays = n_rays;
+    const Lidar lidar(spec);
+    ASSERT_GT(lidar.group(), 1) << n_rays;
+    ASSERT_TRUE(lidar.packs(m, {}));
+    const int G = lidar.group();
+    std::vector<float> ox(G), oy(G), c(G), s(G);
+    alignas(64) float group[kMaxRays], one[kMaxRays];
+    for (int trial = 0; trial < 50; ++trial) {
+      const int count = 1 + trial % G;
+      for (int k = 0; k < count; ++k) {
+        double x, y;
+        ASSERT_TRUE(tst::sample_free_point(g, m, 3.5, 0.01, x, y));
+        const float yaw = float(g.u(-3.14, 3.14));
+        ox[k] = float(x), oy[k] = float(y), c[k] = std::cos(yaw), s[k] = std::sin(yaw);
+      }
+      lidar.cast_group(m, ox.data(), oy.data(), c.data(), s.data(), count, group);
+      for (int k = 0; k < count; ++k) {
+        lidar.cast(m, {}, ox[k], oy[k], c[k], s[k], one);
+        for (int r = 0; r < n_rays; ++r) {
+          const float a = group[k * n_rays + r], b = one[r];
+          ASSERT_TRUE(a == b || (std::isinf(a) && std::isinf(b))) << n_rays << " rays, robot " << k << " ray " << r << ": " << a << " vs " << b;
+        }
+      }
+    }
+  }
+}
+
+TEST(LidarPacked, NotUsedWhereItDoesNotApply) {
+  LidarSpec spec;
+  spec.n_rays = 32;  // whole vectors already
+  EXPECT_EQ(Lidar(spec).group(), 1);
+  spec.n_rays = 10;
+  const Lidar l(spec);
+  Map big = big_scene(5, 100);
+  big.finalize(Map::Broadphase::kOn);
+  EXPECT_FALSE(l.packs(big, {}));  // broad-phase maps cull per robot
+  std::vector<float> mx = {0}, my = {0}, mr = {0.1f};
+  Map small;
+  small.add_box({0, 0, 1, 1, 0});
+  EXPECT_FALSE(l.packs(small, MovingSpan{mx.data(), my.data(), mr.data(), 1}));
+  EXPECT_TRUE(l.packs(small, {}));
+}
+
+}  // namespace
