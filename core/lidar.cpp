@@ -71,10 +71,12 @@ Lidar::Lidar(const LidarSpec& spec) : spec_(spec) {
     lane_c_.resize(lanes);
     lane_s_.resize(lanes);
     lane_robot_.resize(lanes);
+    lane_ray_.resize(lanes);
     for (int l = 0; l < lanes; ++l) {
       lane_c_[l] = ray_c_[l % spec.n_rays];
       lane_s_[l] = ray_s_[l % spec.n_rays];
       lane_robot_[l] = l / spec.n_rays;
+      lane_ray_[l] = l % spec.n_rays;
     }
   }
 }
@@ -86,6 +88,20 @@ namespace {
 // whole loop over colliders, so the running minimum never goes through memory.
 typedef float V16 __attribute__((vector_size(64)));
 typedef int32_t V16I __attribute__((vector_size(64)));
+typedef uint32_t V16U __attribute__((vector_size(64)));
+
+// noise_normal (rng.hpp) for 16 words at once, the same operations lane by lane.
+inline V16 noise_normal16(V16U x) {
+  x ^= x >> 16;
+  x *= 0x7feb352du;
+  x ^= x >> 15;
+  x *= 0x846ca68bu;
+  x ^= x >> 16;
+  const V16 b0 = __builtin_convertvector(x & 0xFFu, V16), b1 = __builtin_convertvector((x >> 8) & 0xFFu, V16);
+  const V16 b2 = __builtin_convertvector((x >> 16) & 0xFFu, V16), b3 = __builtin_convertvector(x >> 24, V16);
+  const V16 sum = b0 + b1 + b2 + b3;
+  return (sum - 510.0f) * 0.006765875086793228f;
+}
 
 inline V16 splat(float x) { return V16{} + x; }
 inline V16 vmin(V16 a, V16 b) { return a < b ? a : b; }
@@ -400,6 +416,48 @@ void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const f
   }
   // The last robot's padded row reaches past the lanes: give those floats a defined value.
   std::fill(dist + lanes, dist + lanes + padded_, kInf);
+}
+
+void Lidar::readings_group(const float* __restrict dist, const uint32_t* words, int count,
+                           float* __restrict ranges, int stride) const {
+  const int n = spec_.n_rays;
+  if (spec_.pool != 1) {  // pooling regroups rays: one robot at a time
+    for (int g = 0; g < count; ++g) to_readings_padded(dist + size_t(g) * n, words[g], ranges + size_t(g) * stride);
+    return;
+  }
+  // Readings for every lane at once (same arithmetic as to_readings_padded, lane by lane)...
+  const int lanes = int(lane_c_.size());
+  alignas(64) float r[kMaxLanes + 64];
+  const float rmin = spec_.range_min, rmax = spec_.range_max, none = spec_.no_return;
+  const float sigma = spec_.noise_sigma;
+  V16U w16;
+  for (int g = 0; g < 16; ++g) w16[g] = words[std::min(g, count - 1)];
+  for (int l = 0; l < lanes; l += 16) {
+    V16I idx, ray;
+    std::memcpy(&idx, lane_robot_.data() + l, sizeof idx);
+    std::memcpy(&ray, lane_ray_.data() + l, sizeof ray);
+    const V16 d = load16(dist + l);
+    V16 noisy = d;
+    if (sigma > 0.0f) {
+      const V16U word = __builtin_shuffle(w16, idx) + V16U(ray) * 0x9E3779B9u;
+      noisy = d + sigma * noise_normal16(word);
+    }
+    const V16 clamped = vmin(vmax(noisy, splat(rmin)), splat(rmax));
+    const V16 v = d <= rmax ? clamped : splat(none);
+    std::memcpy(r + l, &v, sizeof v);
+  }
+  for (int l = lanes; l < lanes + 64; ++l) r[l] = none;
+  // ... then each robot's row as whole vectors, the lanes past its n rays set to no_return.
+  const V16I lane = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
+  const V16 vnone = splat(none);
+  for (int g = 0; g < count; ++g) {
+    const float* src = r + size_t(g) * n;
+    float* dst = ranges + size_t(g) * stride;
+    for (int j = 0; j < stride; j += 16) {
+      const V16 v = (lane + j) < n ? load16(src + j) : vnone;
+      std::memcpy(dst + j, &v, sizeof v);
+    }
+  }
 }
 
 void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word,

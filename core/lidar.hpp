@@ -22,6 +22,8 @@
 namespace batchnav {
 
 inline constexpr int kMaxRays = 2048;
+// Packed groups: at most 16 robots x 47 rays; buffers hold this many floats plus 64.
+inline constexpr int kMaxLanes = 16 * 48;
 
 struct LidarSpec {
   int n_rays = 10;           // physical rays
@@ -75,6 +77,11 @@ class Lidar {
   bool packs(const Map& map, const MovingSpan& moving) const;
   void cast_group(const Map& map, const float* ox, const float* oy, const float* c,
                   const float* s, int count, float* dist) const;
+  // Readings of a cast_group() result, robot g's into ranges + g * stride (stride a multiple of
+  // 16, at least readings_stride()), with noise word words[g]: the same values as
+  // to_readings_padded() gives each robot.
+  void readings_group(const float* dist, const uint32_t* words, int count, float* ranges,
+                      int stride) const;
 
   // Turns distances into readings: noise, range limits, no-return value, pooling.
   // `out` holds n_readings() floats. `noise_word` seeds this scan's noise. `dist` holds padded()
@@ -92,7 +99,7 @@ class Lidar {
   int group_ = 1;
   std::vector<float> angle_, ray_c_, ray_s_;
   std::vector<float> lane_c_, lane_s_;  // group_ x n_rays lanes
-  std::vector<int32_t> lane_robot_;
+  std::vector<int32_t> lane_robot_, lane_ray_;
 };
 
 // Brute-force scalar reference in double precision (a test oracle): distance from (ox, oy)

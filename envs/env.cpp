@@ -336,9 +336,9 @@ void BatchEnv::sense_range(int b, int e) {
     return;
   }
   BatchState& st = state_;
-  const int g = lidar_.group(), n_rays = lidar_.n_rays();
+  const int g = lidar_.group();
   const float off = settings_.sensor.offset_x;
-  alignas(64) float dist[kMaxRays];  // g x n_rays + 64 <= 16 x 47 + 64 floats
+  alignas(64) float dist[kMaxLanes + 64];
   float ox[16], oy[16];
   for (int i0 = b; i0 < e; i0 += g) {
     const int count = std::min(g, e - i0);
@@ -347,12 +347,14 @@ void BatchEnv::sense_range(int b, int e) {
       oy[k] = st.y[i0 + k] + off * st.sin_yaw[i0 + k];
     }
     lidar_.cast_group(world_.map, ox, oy, st.cos_yaw.data() + i0, st.sin_yaw.data() + i0, count, dist);
+    uint32_t words[16];
     for (int k = 0; k < count; ++k) {
       const int i = i0 + k;
-      const uint32_t word = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
+      words[k] = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
       ++st.rng_counter[i];
-      lidar_.to_readings_padded(dist + size_t(k) * n_rays, word, st.ranges.data() + size_t(i) * st.ranges_stride);
     }
+    lidar_.readings_group(dist, words, count, st.ranges.data() + size_t(i0) * st.ranges_stride,
+                          st.ranges_stride);
   }
 }
 

@@ -207,6 +207,33 @@ TEST(LidarPacked, GroupCastBitIdenticalToSingleCasts) {
   }
 }
 
+TEST(LidarPacked, GroupReadingsBitIdenticalToSingleReadings) {
+  for (float noise : {0.0f, 0.01f})
+    for (int n_rays : {10, 30, 7}) {
+      LidarSpec spec;
+      spec.n_rays = n_rays;
+      spec.noise_sigma = noise;
+      const Lidar lidar(spec);
+      const int G = lidar.group(), stride = lidar.readings_stride();
+      tst::Rng g(uint64_t(n_rays) * 3 + (noise > 0));
+      alignas(64) float dist[kMaxRays], group_out[kMaxRays], one[kMaxRays];
+      for (int l = 0; l < G * n_rays + 64; ++l) {
+        const double u = g.u(0, 1);
+        dist[l] = u < 0.2 ? std::numeric_limits<float>::infinity() : u < 0.25 ? 0.05f : float(g.u(0.1, 3.6));
+      }
+      std::vector<uint32_t> words(G);
+      for (auto& w : words) w = uint32_t(g.u(0, 4e9));
+      for (int count : {G, G - 1, 1}) {
+        lidar.readings_group(dist, words.data(), count, group_out, stride);
+        for (int k = 0; k < count; ++k) {
+          lidar.to_readings_padded(dist + k * n_rays, words[k], one);
+          for (int r = 0; r < stride; ++r)
+            ASSERT_EQ(group_out[k * stride + r], one[r]) << n_rays << " rays, robot " << k << " reading " << r;
+        }
+      }
+    }
+}
+
 TEST(LidarPacked, NotUsedWhereItDoesNotApply) {
   LidarSpec spec;
   spec.n_rays = 32;  // whole vectors already
