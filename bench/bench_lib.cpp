@@ -49,6 +49,24 @@ struct ActionTape {
   const float* block(int step) const { return data.data() + size_t(step % kBlocks) * n * 2; }
 };
 
+// The machine is shared: another tenant can steal the core for a while. Each figure is the best
+// of three windows of min_seconds / 3, so a stall in one window does not set the number.
+template <class Work>
+double best_rate(double min_seconds, Work work) {
+  double best = 0.0;
+  for (int window = 0; window < 3; ++window) {
+    long done = 0;
+    const auto t0 = Clock::now();
+    double elapsed = 0.0;
+    do {
+      done += work();
+      elapsed = seconds_since(t0);
+    } while (elapsed < min_seconds / 3.0);
+    best = std::max(best, double(done) / elapsed);
+  }
+  return best;
+}
+
 }  // namespace
 
 double measure_env(const BenchCase& c, double min_seconds, int* colliders, bool* tree) {
@@ -65,17 +83,14 @@ double measure_env(const BenchCase& c, double min_seconds, int* colliders, bool*
     env.step();
   }
   long steps = 0;
-  const auto t0 = Clock::now();
-  double elapsed = 0.0;
-  do {
+  return best_rate(min_seconds, [&] {
     for (int k = 0; k < 8; ++k) {
       std::memcpy(act, tape.block(int(steps) + k), bytes);
       env.step();
     }
     steps += 8;
-    elapsed = seconds_since(t0);
-  } while (elapsed < min_seconds);
-  return double(steps) * c.n_envs / elapsed;
+    return 8L * c.n_envs;
+  });
 }
 
 double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots, double min_seconds) {
@@ -90,9 +105,7 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
   std::vector<float> ranges(n_rays);
   long steps = 0;
   double checksum = 0.0;
-  const auto t0 = Clock::now();
-  double elapsed = 0.0;
-  do {
+  const double rate = best_rate(min_seconds, [&] {
     const float* a = tape.block(int(steps / n_robots));
     for (int i = 0; i < n_robots; ++i) {
       PoseCS& p = pose[i];
@@ -114,10 +127,10 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
       }
     }
     steps += n_robots;
-    elapsed = seconds_since(t0);
-  } while (elapsed < min_seconds);
+    return long(n_robots);
+  });
   if (checksum == -1.0) std::puts("");  // keeps the work observable
-  return double(steps) / elapsed;
+  return rate;
 }
 
 std::vector<BenchCase> bench_grid(bool quick) {

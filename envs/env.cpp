@@ -419,9 +419,11 @@ void BatchEnv::step() {
   // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
   // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
   // no FMA contraction), so the chunk size changes speed only.
-  const int threads = thread_budget();
+  // A robot step costs about 40 ns per 16 rays: a thread gets at least ~10 us of work.
+  const int min_per_thread = std::max(8, 4096 / lidar_.padded());
+  const int threads = std::clamp(state_.n / min_per_thread, 1, thread_budget());
   const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
-  parallel_for_chunks(state_.n, grain, [this](int b, int e) { step_range(b, e); });
+  parallel_for_chunks(state_.n, grain, [this](int b, int e) { step_range(b, e); }, min_per_thread);
 }
 
 void BatchEnv::step_range(int b, int e) {
