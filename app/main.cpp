@@ -1,7 +1,6 @@
 // The batchnav command-line program. Every command accepts config overrides as trailing
 // key=value words (`batchnav config` lists the keys).
 #include <CLI/CLI.hpp>
-
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -53,7 +52,8 @@ std::vector<float> read_actions(const std::string& path, int steps, int envs) {
     ++lineno;
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty() || line[0] == '#') continue;
-    if (lineno == 1 && !(std::isdigit(uint8_t(line[0])) || line[0] == '-' || line[0] == '+')) continue;
+    if (lineno == 1 && !(std::isdigit(uint8_t(line[0])) || line[0] == '-' || line[0] == '+'))
+      continue;
     std::stringstream ss(line);
     std::string f[4], extra;
     for (auto& x : f)
@@ -63,28 +63,34 @@ std::vector<float> read_actions(const std::string& path, int steps, int envs) {
       throw std::runtime_error(where + "expected 4 fields step,env,a0,a1, got '" + line + "'");
     char* end;
     const long step = std::strtol(f[0].c_str(), &end, 10);
-    if (*end || f[0].empty()) throw std::runtime_error(where + "step '" + f[0] + "' is not an integer");
+    if (*end || f[0].empty())
+      throw std::runtime_error(where + "step '" + f[0] + "' is not an integer");
     const long env = std::strtol(f[1].c_str(), &end, 10);
-    if (*end || f[1].empty()) throw std::runtime_error(where + "env '" + f[1] + "' is not an integer");
+    if (*end || f[1].empty())
+      throw std::runtime_error(where + "env '" + f[1] + "' is not an integer");
     float v[2];
     for (int k = 0; k < 2; ++k) {
       v[k] = std::strtof(f[2 + k].c_str(), &end);
-      if (*end) throw std::runtime_error(where + "a" + std::to_string(k) + " '" + f[2 + k] + "' is not a number");
+      if (*end)
+        throw std::runtime_error(where + "a" + std::to_string(k) + " '" + f[2 + k] +
+                                 "' is not a number");
     }
     if (step < 0 || env < 0 || env >= envs)
       throw std::runtime_error(where + "env " + std::to_string(env) + " is outside [0, " +
                                std::to_string(envs - 1) + "] or step is negative");
     if (step >= steps) continue;  // beyond --steps: not used
     const size_t k = size_t(step) * envs + size_t(env);
-    if (seen[k]) throw std::runtime_error(where + "duplicate row for step " + f[0] + ", env " + f[1]);
+    if (seen[k])
+      throw std::runtime_error(where + "duplicate row for step " + f[0] + ", env " + f[1]);
     seen[k] = 1;
     a[2 * k] = v[0];
     a[2 * k + 1] = v[1];
   }
   for (size_t k = 0; k < seen.size(); ++k)
     if (!seen[k])
-      throw std::runtime_error(path + ": no action for step " + std::to_string(k / envs) + ", env " +
-                               std::to_string(k % envs) + " (every step of --steps needs a row per env)");
+      throw std::runtime_error(path + ": no action for step " + std::to_string(k / envs) +
+                               ", env " + std::to_string(k % envs) +
+                               " (every step of --steps needs a row per env)");
   return a;
 }
 
@@ -113,7 +119,8 @@ void run_rollout(BatchEnv& env, const std::string& actions, int steps, Row row) 
 }
 
 int cmd_worlds() {
-  for (const auto& p : world_presets()) std::printf("%-18s %s\n", p.name.c_str(), p.description.c_str());
+  for (const auto& p : world_presets())
+    std::printf("%-18s %s\n", p.name.c_str(), p.description.c_str());
   return 0;
 }
 
@@ -153,16 +160,18 @@ int cmd_rollout(const Common& c, const RolloutArgs& r) {
     for (int i = 0; i < st.n; ++i) {
       os << t << ',' << i << ',' << st.x[i] << ',' << st.y[i] << ',' << st.yaw[i];
       for (int k = 0; k < st.n_readings; ++k) os << ',' << st.ranges_of(i)[k];
-      os << ',' << st.reward[i] << ',' << int(st.terminated[i]) << ',' << int(st.truncated[i]) << ','
-         << st.target_x[i] << ',' << st.target_y[i] << ',' << int(st.outcome[i]) << '\n';
+      os << ',' << st.reward[i] << ',' << int(st.terminated[i]) << ',' << int(st.truncated[i])
+         << ',' << st.target_x[i] << ',' << st.target_y[i] << ',' << int(st.outcome[i]) << '\n';
       arrivals += st.outcome[i] == kArrival;
       collisions += st.outcome[i] == kCollision;
       timeouts += st.outcome[i] == kTimeout;
     }
   });
   f.commit();
-  std::fprintf(stderr, "rollout: %s, %d envs x %d steps -> %s (%ld arrivals, %ld collisions, %ld timeouts)\n",
-               s.world.c_str(), r.envs, r.steps, r.out.c_str(), arrivals, collisions, timeouts);
+  std::fprintf(
+      stderr,
+      "rollout: %s, %d envs x %d steps -> %s (%ld arrivals, %ld collisions, %ld timeouts)\n",
+      s.world.c_str(), r.envs, r.steps, r.out.c_str(), arrivals, collisions, timeouts);
   return 0;
 }
 
@@ -212,7 +221,8 @@ int cmd_bench(bool quick, const std::string& json, double seconds) {
   for (size_t k = 0; k < grid.size(); ++k) {
     const BenchCase& c = grid[k];
     const auto key = std::make_pair(c.world, c.n_rays);
-    if (!baseline.count(key)) baseline[key] = measure_box2d_baseline(c.world, c.n_rays, 64, seconds);
+    if (!baseline.count(key))
+      baseline[key] = measure_box2d_baseline(c.world, c.n_rays, 64, seconds);
     BenchRow row;
     row.c = c;
     row.seconds = seconds;
@@ -248,7 +258,8 @@ int main(int argc, char** argv) {
   add_common(config, common);
   config->add_flag("--describe", config_help, "add each key's help and allowed range");
 
-  auto* rollout = app.add_subcommand("rollout", "step a batch and write one CSV row per env per step");
+  auto* rollout =
+      app.add_subcommand("rollout", "step a batch and write one CSV row per env per step");
   add_common(rollout, common);
   rollout->add_option("--seed", ra.seed, "seed (default: run.seed)");
   rollout->add_option("--actions", ra.actions, "CSV of step,env,a0,a1 rows, or 'random'");
@@ -256,7 +267,8 @@ int main(int argc, char** argv) {
   rollout->add_option("--envs", ra.envs, "instances")->check(CLI::Range(1, 1 << 24));
   rollout->add_option("--out", ra.out, "output CSV")->required();
 
-  auto* render = app.add_subcommand("render", "draw the map, robot paths and targets (.svg or .png)");
+  auto* render =
+      app.add_subcommand("render", "draw the map, robot paths and targets (.svg or .png)");
   RolloutArgs rr;
   rr.steps = 200;
   add_common(render, common);
@@ -266,7 +278,8 @@ int main(int argc, char** argv) {
   render->add_option("--envs", rr.envs, "instances")->check(CLI::Range(1, 4096));
   render->add_option("--out", rr.out, "output picture (.svg or .png)")->required();
 
-  auto* bench = app.add_subcommand("bench", "measure robot steps/s against the naive Box2D baseline");
+  auto* bench =
+      app.add_subcommand("bench", "measure robot steps/s against the naive Box2D baseline");
   bool quick = false;
   std::string json;
   double seconds = 0.0;

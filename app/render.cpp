@@ -18,8 +18,8 @@ struct Rgb {
   uint8_t r, g, b;
 };
 
-const Rgb kPalette[] = {{31, 119, 180}, {255, 127, 14}, {44, 160, 44},  {214, 39, 40},
-                        {148, 103, 189}, {140, 86, 75}, {227, 119, 194}, {127, 127, 127},
+const Rgb kPalette[] = {{31, 119, 180},  {255, 127, 14}, {44, 160, 44},   {214, 39, 40},
+                        {148, 103, 189}, {140, 86, 75},  {227, 119, 194}, {127, 127, 127},
                         {188, 189, 34},  {23, 190, 207}};
 
 std::string hex(Rgb c) {
@@ -69,7 +69,8 @@ std::string svg(const Scene& s, const View& v) {
   os.precision(5);
   const Map& m = s.world->map;
   os << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << v.px << "\" height=\"" << v.px
-     << "\" viewBox=\"0 0 " << v.px << " " << v.px << "\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
+     << "\" viewBox=\"0 0 " << v.px << " " << v.px
+     << "\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   for (const Box& b : m.boxes()) {
     Vec2 c[4];
     box_corners(b, c);
@@ -124,7 +125,8 @@ struct Canvas {
   void polygon(const Vec2* p, int n, Rgb c) {  // convex, pixel coordinates
     float x0 = p[0].x, x1 = p[0].x, y0 = p[0].y, y1 = p[0].y;
     for (int i = 1; i < n; ++i)
-      x0 = std::min(x0, p[i].x), x1 = std::max(x1, p[i].x), y0 = std::min(y0, p[i].y), y1 = std::max(y1, p[i].y);
+      x0 = std::min(x0, p[i].x), x1 = std::max(x1, p[i].x), y0 = std::min(y0, p[i].y),
+      y1 = std::max(y1, p[i].y);
     for (int y = int(std::floor(y0)); y <= int(std::ceil(y1)); ++y)
       for (int x = int(std::floor(x0)); x <= int(std::ceil(x1)); ++x) {
         const float qx = x + 0.5f, qy = y + 0.5f;
@@ -177,7 +179,8 @@ std::string png(const Scene& s, const View& v) {
     for (auto& p : c) p = {v.X(p.x), v.Y(p.y)};
     cv.polygon(c, 4, wall);
   }
-  for (const Segment& g : m.segments()) cv.line(v.X(g.x0), v.Y(g.y0), v.X(g.x1), v.Y(g.y1), 2, wall);
+  for (const Segment& g : m.segments())
+    cv.line(v.X(g.x0), v.Y(g.y0), v.X(g.x1), v.Y(g.y1), 2, wall);
   for (const Circle& c : m.circles()) cv.disc(v.X(c.cx), v.Y(c.cy), c.r * v.scale, wall);
   for (size_t j = 0; j < s.moving.size(); ++j) {
     const size_t k = j % s.world->moving.size();
@@ -205,8 +208,8 @@ std::string png(const Scene& s, const View& v) {
   }
   uLongf zlen = compressBound(uLong(raw.size()));
   std::string z(zlen, '\0');
-  if (compress2(reinterpret_cast<Bytef*>(z.data()), &zlen, reinterpret_cast<const Bytef*>(raw.data()),
-                uLong(raw.size()), 6) != Z_OK)
+  if (compress2(reinterpret_cast<Bytef*>(z.data()), &zlen,
+                reinterpret_cast<const Bytef*>(raw.data()), uLong(raw.size()), 6) != Z_OK)
     throw std::runtime_error("png: compression failed");
   z.resize(zlen);
   std::string out = "\x89PNG\r\n\x1a\n";

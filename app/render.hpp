@@ -18,8 +18,8 @@ struct Scene {
   const World* world = nullptr;
   std::vector<Path> paths;
   std::vector<Vec2> targets;
-  std::vector<Vec2> moving;          // moving obstacle positions to draw (world->moving order)
-  std::vector<float> moving_angle;   // and rotations (boxes)
+  std::vector<Vec2> moving;         // moving obstacle positions to draw (world->moving order)
+  std::vector<float> moving_angle;  // and rotations (boxes)
   Vec2 start;
   float robot_radius = 0.105f;
 };

@@ -54,8 +54,8 @@ void BM_Lidar(benchmark::State& st) {
     lidar.cast(w.map, {}, p.x, p.y, p.cos_yaw, p.sin_yaw, dist);
     benchmark::DoNotOptimize(dist[0]);
   }
-  st.counters["rays"] = benchmark::Counter(double(st.iterations()) * s.sensor.n_rays,
-                                           benchmark::Counter::kIsRate);
+  st.counters["rays"] =
+      benchmark::Counter(double(st.iterations()) * s.sensor.n_rays, benchmark::Counter::kIsRate);
 }
 
 // The packed kernel the step uses on small static maps: group() robots per call.
@@ -100,8 +100,8 @@ void BM_LidarBox2D(benchmark::State& st) {
     }
     benchmark::DoNotOptimize(acc);
   }
-  st.counters["rays"] = benchmark::Counter(double(st.iterations()) * s.sensor.n_rays,
-                                           benchmark::Counter::kIsRate);
+  st.counters["rays"] =
+      benchmark::Counter(double(st.iterations()) * s.sensor.n_rays, benchmark::Counter::kIsRate);
 }
 
 void BM_Step(benchmark::State& st) {
@@ -110,12 +110,14 @@ void BM_Step(benchmark::State& st) {
   BatchEnv env(scene(int(st.range(0)), int(st.range(1)), envs));
   std::vector<float> actions(size_t(envs) * 2);
   CounterRng rng(stream_key(3, 0));
-  for (size_t k = 0; k < actions.size(); k += 2) actions[k] = rng.uniform(), actions[k + 1] = rng.uniform(-1, 1);
+  for (size_t k = 0; k < actions.size(); k += 2)
+    actions[k] = rng.uniform(), actions[k + 1] = rng.uniform(-1, 1);
   for (auto _ : st) {
     std::memcpy(env.action_block(), actions.data(), actions.size() * sizeof(float));
     env.step();
   }
-  st.counters["robot_steps"] = benchmark::Counter(double(st.iterations()) * envs, benchmark::Counter::kIsRate);
+  st.counters["robot_steps"] =
+      benchmark::Counter(double(st.iterations()) * envs, benchmark::Counter::kIsRate);
   st.counters["colliders"] = env.world().map.n_colliders();
   set_thread_budget(1);
 }
@@ -131,6 +133,11 @@ void BM_StepBox2DBaseline(benchmark::State& st) {
 BENCHMARK(BM_Lidar)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
 BENCHMARK(BM_LidarPacked)->ArgsProduct({{0}, {10, 30}});
 BENCHMARK(BM_LidarBox2D)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
-BENCHMARK(BM_Step)->ArgsProduct({{0, 1, 2}, {10, 30, 360}, {1, 64, 1024, 16384}, {1, 2}})->UseRealTime();
-BENCHMARK(BM_StepBox2DBaseline)->ArgsProduct({{0, 1, 2}, {10, 30, 360}})->Iterations(1)->UseRealTime();
+BENCHMARK(BM_Step)
+    ->ArgsProduct({{0, 1, 2}, {10, 30, 360}, {1, 64, 1024, 16384}, {1, 2}})
+    ->UseRealTime();
+BENCHMARK(BM_StepBox2DBaseline)
+    ->ArgsProduct({{0, 1, 2}, {10, 30, 360}})
+    ->Iterations(1)
+    ->UseRealTime();
 BENCHMARK_MAIN();

@@ -1,10 +1,10 @@
 #include "bench/bench_lib.hpp"
 
 #include <algorithm>
-#include <cstring>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -93,7 +93,8 @@ double measure_env(const BenchCase& c, double min_seconds, int* colliders, bool*
   });
 }
 
-double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots, double min_seconds) {
+double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots,
+                              double min_seconds) {
   const Settings s = bench_settings(world, n_rays, n_robots);
   const World w = build_world(s);
   const Box2DScene scene(w.map);
@@ -111,7 +112,8 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
       PoseCS& p = pose[i];
       integrate_unicycle(p, std::clamp(a[2 * i], 0.0f, 1.0f) * s.v_max,
                          std::clamp(a[2 * i + 1], -1.0f, 1.0f) * s.w_max, s.dt);
-      const float ox = p.x + s.sensor.offset_x * p.cos_yaw, oy = p.y + s.sensor.offset_x * p.sin_yaw;
+      const float ox = p.x + s.sensor.offset_x * p.cos_yaw,
+                  oy = p.y + s.sensor.offset_x * p.sin_yaw;
       float min_range = s.sensor.range_max;
       for (int k = 0; k < n_rays; ++k) {
         const float ang = p.yaw + lidar.ray_angle(k);
@@ -136,7 +138,8 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
 std::vector<BenchCase> bench_grid(bool quick) {
   std::vector<BenchCase> out;
   const std::vector<std::string> worlds = {"tb3_8x8_complex", "robotis_stage4", "bench_dense64"};
-  const std::vector<int> envs = quick ? std::vector<int>{64, 4096} : std::vector<int>{1, 64, 1024, 4096, 16384};
+  const std::vector<int> envs =
+      quick ? std::vector<int>{64, 4096} : std::vector<int>{1, 64, 1024, 4096, 16384};
   for (const auto& w : worlds)
     for (int rays : {10, 30, 360})
       for (int n : envs)
@@ -146,7 +149,8 @@ std::vector<BenchCase> bench_grid(bool quick) {
         }
   // A large sparse map, with and without the broad-phase tree.
   for (int rays : {10, 360})
-    for (const char* bp : {"auto", "off"}) out.push_back({"bench_sparse400", rays, quick ? 1024 : 4096, 1, bp});
+    for (const char* bp : {"auto", "off"})
+      out.push_back({"bench_sparse400", rays, quick ? 1024 : 4096, 1, bp});
   return out;
 }
 
@@ -185,10 +189,11 @@ std::string bench_json(const std::vector<BenchRow>& rows, const std::string& mac
     const auto& r = rows[i];
     os << "    {\"world\": \"" << r.c.world << "\", \"n_rays\": " << r.c.n_rays
        << ", \"n_envs\": " << r.c.n_envs << ", \"threads\": " << r.c.threads << ", \"mode\": \""
-       << r.mode << "\", \"colliders\": " << r.colliders << ", \"broadphase\": " << (r.tree ? "true" : "false")
+       << r.mode << "\", \"colliders\": " << r.colliders
+       << ", \"broadphase\": " << (r.tree ? "true" : "false")
        << ", \"steps_per_s\": " << r.steps_per_s
-       << ", \"box2d_steps_per_s\": " << r.box2d_steps_per_s
-       << ", \"speedup_vs_box2d\": " << (r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)
+       << ", \"box2d_steps_per_s\": " << r.box2d_steps_per_s << ", \"speedup_vs_box2d\": "
+       << (r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)
        << ", \"seconds\": " << r.seconds << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
   }
   os << "  ]\n}\n";

@@ -37,7 +37,8 @@ double measure_env(const BenchCase& c, double min_seconds, int* colliders = null
                    bool* tree = nullptr);
 
 // Robot steps per second of the naive Box2D baseline (always one thread).
-double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots, double min_seconds);
+double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots,
+                              double min_seconds);
 
 // The benchmark grid; quick = the subset that finishes within a minute on 2 cores.
 std::vector<BenchCase> bench_grid(bool quick);

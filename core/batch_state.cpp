@@ -9,9 +9,9 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
   n_moving = moving;
   ranges_stride = (readings + 15) / 16 * 16;
   const size_t N = size_t(n);
-  for (Column<float>* c : {&x, &y, &yaw, &cos_yaw, &sin_yaw, &v, &w, &wheel_l, &wheel_r, &prev_a0,
-                           &prev_a1, &target_x, &target_y, &prev_dist, &segment_return, &time,
-                           &reward})
+  for (Column<float>* c :
+       {&x, &y, &yaw, &cos_yaw, &sin_yaw, &v, &w, &wheel_l, &wheel_r, &prev_a0, &prev_a1, &target_x,
+        &target_y, &prev_dist, &segment_return, &time, &reward})
     c->assign(N, 0.0f);
   step_count.assign(N, 0);
   target_index.assign(N, 0);
@@ -43,10 +43,11 @@ void fnv(uint64_t& h, const C& c) {
 
 uint64_t BatchState::hash() const {
   uint64_t h = 0xcbf29ce484222325ull;
-  for (const Column<float>* c : {&x, &y, &yaw, &cos_yaw, &sin_yaw, &v, &w, &wheel_l, &wheel_r,
-                                 &prev_a0, &prev_a1, &target_x, &target_y, &prev_dist,
-                                 &segment_return, &time, &moving_x, &moving_y, &moving_a, &ranges, &obs,
-                                 &final_obs, &reward})
+  for (const Column<float>* c : {&x,       &y,         &yaw,      &cos_yaw,   &sin_yaw,
+                                 &v,       &w,         &wheel_l,  &wheel_r,   &prev_a0,
+                                 &prev_a1, &target_x,  &target_y, &prev_dist, &segment_return,
+                                 &time,    &moving_x,  &moving_y, &moving_a,  &ranges,
+                                 &obs,     &final_obs, &reward})
     fnv(h, *c);
   fnv(h, step_count);
   fnv(h, target_index);

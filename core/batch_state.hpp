@@ -14,10 +14,10 @@
 namespace batchnav {
 
 struct BatchState {
-  int n = 0;           // instances
-  int obs_dim = 0;     // observation width
-  int n_readings = 0;  // LiDAR readings per instance (after pooling)
-  int n_moving = 0;    // moving obstacles per instance
+  int n = 0;              // instances
+  int obs_dim = 0;        // observation width
+  int n_readings = 0;     // LiDAR readings per instance (after pooling)
+  int n_moving = 0;       // moving obstacles per instance
   int ranges_stride = 0;  // floats per row of `ranges` (n_readings rounded up to 16)
   static constexpr int kActDim = 2;
 
@@ -46,7 +46,7 @@ struct BatchState {
   Column<float> action;     // (n x 2), written by the caller before step()
   Column<float> reward;     // (n)
   Column<uint8_t> terminated, truncated;  // (n)
-  Column<uint8_t> outcome;  // (n) 0 none, 1 arrival, 2 collision, 3 timeout
+  Column<uint8_t> outcome;                // (n) 0 none, 1 arrival, 2 collision, 3 timeout
 
   void resize(int n_instances, int obs_width, int readings, int moving);
   const float* ranges_of(int i) const { return ranges.data() + size_t(i) * ranges_stride; }

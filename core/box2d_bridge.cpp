@@ -100,7 +100,8 @@ bool Box2DScene::circle_overlaps(float cx, float cy, float r) const {
   return false;
 }
 
-bool Box2DScene::circle_overlaps_circle(float ax, float ay, float ar, float bx, float by, float br) {
+bool Box2DScene::circle_overlaps_circle(float ax, float ay, float ar, float bx, float by,
+                                        float br) {
   b2CircleShape a, b;
   a.m_radius = ar;
   b.m_radius = br;

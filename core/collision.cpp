@@ -1,11 +1,11 @@
 #include "core/collision.hpp"
 
-#include "core/box2d_bridge.hpp"
-#include "core/fastmath.hpp"
-
 #include <cmath>
 #include <limits>
 #include <vector>
+
+#include "core/box2d_bridge.hpp"
+#include "core/fastmath.hpp"
 
 namespace batchnav {
 
@@ -33,7 +33,8 @@ bool circle_hits_map(const Map& map, float x, float y, float r) {
   for (const Aabb& b : map.aabbs())
     if (squared_distance_point_aabb(x, y, b) < r2) return true;
   for (const auto& b : map.oriented_boxes())
-    if (squared_distance_point_aabb(x, y, b.bounds) < r2 && squared_distance_point_box(x, y, b) < r2)
+    if (squared_distance_point_aabb(x, y, b.bounds) < r2 &&
+        squared_distance_point_box(x, y, b) < r2)
       return true;
   const auto& segs = map.segments();
   const auto& sb = map.segment_bounds();

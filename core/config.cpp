@@ -50,7 +50,8 @@ bool parse_int64(const std::string& s, int64_t& out) {
 
 }  // namespace
 
-void ConfigSchema::add(const std::string& name, float* f, double min, double max, const std::string& help) {
+void ConfigSchema::add(const std::string& name, float* f, double min, double max,
+                       const std::string& help) {
   keys_.push_back({name, ConfigKey::Type::kFloat, f, min, max, {}, help});
 }
 void ConfigSchema::add(const std::string& name, int* f, int min, int max, const std::string& help) {
@@ -93,7 +94,8 @@ std::string ConfigSchema::describe_range(const ConfigKey& k) const {
   return "";
 }
 
-void ConfigSchema::set(const std::string& name, const std::string& value, const std::string& where) const {
+void ConfigSchema::set(const std::string& name, const std::string& value,
+                       const std::string& where) const {
   const ConfigKey* k = find(name);
   if (!k) {
     std::string best;
@@ -182,7 +184,8 @@ YAML::Node load_yaml(const std::string& path) {
   try {
     return YAML::Load(in);
   } catch (const YAML::Exception& e) {
-    throw ConfigError(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
+    throw ConfigError(path + ":" + std::to_string(e.mark.line + 1) +
+                      ": YAML syntax error: " + e.msg);
   }
 }
 

@@ -28,9 +28,12 @@ inline void fast_sincos(float x, float& s, float& c) {
   r = r - q * 4.837512969970703125e-4f;
   r = r - q * 7.54978995489188216e-8f;
   const float r2 = r * r;
-  const float sp = r + r * r2 * (-1.6666654611e-1f + r2 * (8.3321608736e-3f + r2 * -1.9515295891e-4f));
-  const float cp = 1.0f - 0.5f * r2 +
-                   r2 * r2 * (4.166664568298827e-2f + r2 * (-1.388731625493765e-3f + r2 * 2.443315711809948e-5f));
+  const float sp =
+      r + r * r2 * (-1.6666654611e-1f + r2 * (8.3321608736e-3f + r2 * -1.9515295891e-4f));
+  const float cp =
+      1.0f - 0.5f * r2 +
+      r2 * r2 *
+          (4.166664568298827e-2f + r2 * (-1.388731625493765e-3f + r2 * 2.443315711809948e-5f));
   const bool swap = quadrant & 1;
   const float s0 = swap ? cp : sp, c0 = swap ? sp : cp;
   s = (quadrant == 2 || quadrant == 3) ? -s0 : s0;
@@ -46,9 +49,12 @@ inline float fast_atan2(float y, float x) {
   const bool big = t > 0.41421356f;        // atan(t) = pi/4 + atan((t - 1)/(t + 1))
   t = big ? (t - 1.0f) / (t + 1.0f) : t;
   const float t2 = t * t;
-  float a = (big ? 0.25f * kPi : 0.0f) +
-            t * (1.0f + t2 * (-1.0f / 3 + t2 * (1.0f / 5 + t2 * (-1.0f / 7 + t2 * (1.0f / 9 +
-                 t2 * (-1.0f / 11 + t2 * (1.0f / 13)))))));
+  float a =
+      (big ? 0.25f * kPi : 0.0f) +
+      t * (1.0f +
+           t2 * (-1.0f / 3 +
+                 t2 * (1.0f / 5 +
+                       t2 * (-1.0f / 7 + t2 * (1.0f / 9 + t2 * (-1.0f / 11 + t2 * (1.0f / 13)))))));
   a = ay > ax ? 0.5f * kPi - a : a;
   a = x < 0.0f ? kPi - a : a;
   return y < 0.0f ? -a : a;

@@ -12,7 +12,6 @@
 
 namespace batchnav {
 
-
 struct Vec2 {
   float x = 0.0f;
   float y = 0.0f;

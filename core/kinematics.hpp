@@ -29,8 +29,12 @@ struct PoseCS {
 // below 1e-9). Every step of the reference robots has |w dt| <= 0.2.
 inline float half_tan_over_angle(float th) {
   const float x2 = 0.25f * th * th;
-  return 0.5f * (1.0f + x2 * (1.0f / 3.0f + x2 * (2.0f / 15.0f + x2 * (17.0f / 315.0f +
-                 x2 * (62.0f / 2835.0f + x2 * (1382.0f / 155925.0f + x2 * (21844.0f / 6081075.0f)))))));
+  return 0.5f *
+         (1.0f + x2 * (1.0f / 3.0f +
+                       x2 * (2.0f / 15.0f +
+                             x2 * (17.0f / 315.0f +
+                                   x2 * (62.0f / 2835.0f + x2 * (1382.0f / 155925.0f +
+                                                                 x2 * (21844.0f / 6081075.0f)))))));
 }
 
 // Branch-free, so a loop over robots vectorises. For |th| >= 0.5 the textbook form is used,

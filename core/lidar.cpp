@@ -30,10 +30,11 @@ inline float safe_reciprocal(float d) {
 Lidar::Lidar(const LidarSpec& spec) : spec_(spec) {
   auto fail = [](const std::string& m) { throw std::invalid_argument("sensor: " + m); };
   if (spec.n_rays < 1 || spec.n_rays > kMaxRays)
-    fail("n_rays = " + std::to_string(spec.n_rays) + " is outside [1, " + std::to_string(kMaxRays) + "]");
+    fail("n_rays = " + std::to_string(spec.n_rays) + " is outside [1, " + std::to_string(kMaxRays) +
+         "]");
   if (spec.pool < 1 || spec.n_rays % spec.pool != 0)
-    fail("pool = " + std::to_string(spec.pool) + " must be >= 1 and divide n_rays = " +
-         std::to_string(spec.n_rays));
+    fail("pool = " + std::to_string(spec.pool) +
+         " must be >= 1 and divide n_rays = " + std::to_string(spec.n_rays));
   if (!(spec.fov_deg > 0.0f && spec.fov_deg <= 360.0f)) fail("fov_deg must be in (0, 360]");
   if (!(spec.range_min >= 0.0f && spec.range_max > spec.range_min))
     fail("need 0 <= range_min < range_max");
@@ -97,15 +98,23 @@ inline V16 noise_normal16(V16U x) {
   x ^= x >> 15;
   x *= 0x846ca68bu;
   x ^= x >> 16;
-  const V16 b0 = __builtin_convertvector(x & 0xFFu, V16), b1 = __builtin_convertvector((x >> 8) & 0xFFu, V16);
-  const V16 b2 = __builtin_convertvector((x >> 16) & 0xFFu, V16), b3 = __builtin_convertvector(x >> 24, V16);
+  const V16 b0 = __builtin_convertvector(x & 0xFFu, V16),
+            b1 = __builtin_convertvector((x >> 8) & 0xFFu, V16);
+  const V16 b2 = __builtin_convertvector((x >> 16) & 0xFFu, V16),
+            b3 = __builtin_convertvector(x >> 24, V16);
   const V16 sum = b0 + b1 + b2 + b3;
   return (sum - 510.0f) * 0.006765875086793228f;
 }
 
-inline V16 splat(float x) { return V16{} + x; }
-inline V16 vmin(V16 a, V16 b) { return a < b ? a : b; }
-inline V16 vmax(V16 a, V16 b) { return a > b ? a : b; }
+inline V16 splat(float x) {
+  return V16{} + x;
+}
+inline V16 vmin(V16 a, V16 b) {
+  return a < b ? a : b;
+}
+inline V16 vmax(V16 a, V16 b) {
+  return a > b ? a : b;
+}
 inline V16 load16(const float* p) {
   V16 v;
   std::memcpy(&v, p, sizeof v);
@@ -179,7 +188,9 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
   // branch per collider; below kCullAbove colliders it is cheaper to test them all.
   const bool cull = map.n_colliders() > kCullAbove;
   const float rmax2 = rmax * rmax;
-  auto in_range = [&](const Aabb& b) { return !cull || squared_distance_point_aabb(ox, oy, b) <= rmax2; };
+  auto in_range = [&](const Aabb& b) {
+    return !cull || squared_distance_point_aabb(ox, oy, b) <= rmax2;
+  };
   for (int j = 0; j < NV; ++j) {
     const V16 vc = load16(rc + 16 * j), vs = load16(rs + 16 * j);
     dx[j] = c * vc - s * vs;
@@ -235,7 +246,8 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
       const V16 t = q_cross_e * inv;
       const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
       const V16 adenom = denom < 0.0f ? -denom : denom;
-      dist[j] = vmin(dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : splat(kInf));
+      dist[j] = vmin(
+          dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : splat(kInf));
     }
   }
 
@@ -297,7 +309,8 @@ void cast_lanes(const Map& map, V16 rox, V16 roy, V16 rcos, V16 rsin, const int3
   auto slab_lanes = [&](const V16* x0, const V16* x1, const V16* y0, const V16* y1, const V16* lix,
                         const V16* liy, V16* acc) {
     for (int j = 0; j < NV; ++j) {
-      const V16 tx0 = x0[j] * lix[j], tx1 = x1[j] * lix[j], ty0 = y0[j] * liy[j], ty1 = y1[j] * liy[j];
+      const V16 tx0 = x0[j] * lix[j], tx1 = x1[j] * lix[j], ty0 = y0[j] * liy[j],
+                ty1 = y1[j] * liy[j];
       const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
       const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
       const V16 hit = vmax(tmin, zero);
@@ -334,7 +347,8 @@ void cast_lanes(const Map& map, V16 rox, V16 roy, V16 rcos, V16 rsin, const int3
       const V16 t = q_cross_e * inv;
       const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
       const V16 adenom = denom < 0.0f ? -denom : denom;
-      dist[j] = vmin(dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : inf);
+      dist[j] =
+          vmin(dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : inf);
     }
   }
   for (const Circle& ci : map.circles()) {
@@ -374,7 +388,11 @@ void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, f
     constexpr int mask = (1 << Map::kTagShift) - 1;
     for (int t : tags) {
       const int kind = t >> Map::kTagShift, index = t & mask;
-      (kind == 0 ? subset.aabb : kind == 1 ? subset.obb : kind == 2 ? subset.seg : subset.circ).push_back(index);
+      (kind == 0   ? subset.aabb
+       : kind == 1 ? subset.obb
+       : kind == 2 ? subset.seg
+                   : subset.circ)
+          .push_back(index);
     }
     // The tree's traversal order is fixed, and a minimum does not depend on order anyway.
     sub = &subset;
@@ -382,17 +400,26 @@ void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, f
   for (int k = 0; k < padded_;) {
     const int nv = std::min(4, (padded_ - k) / 16);
     switch (nv) {
-      case 4: cast_block<4>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
-      case 3: cast_block<3>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
-      case 2: cast_block<2>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
-      default: cast_block<1>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k); break;
+      case 4:
+        cast_block<4>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k);
+        break;
+      case 3:
+        cast_block<3>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k);
+        break;
+      case 2:
+        cast_block<2>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k);
+        break;
+      default:
+        cast_block<1>(map, sub, moving, ox, oy, c, s, rmax, rc + k, rs + k, dist + k);
+        break;
     }
     k += 16 * nv;
   }
 }
 
 bool Lidar::packs(const Map& map, const MovingSpan& moving) const {
-  return group_ > 1 && moving.n == 0 && map.broadphase() == nullptr && map.n_colliders() <= kCullAbove;
+  return group_ > 1 && moving.n == 0 && map.broadphase() == nullptr &&
+         map.n_colliders() <= kCullAbove;
 }
 
 void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const float* c,
@@ -409,9 +436,11 @@ void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const f
     const int nv = std::min(2, (lanes - k) / 16);
     const int32_t* lr = lane_robot_.data() + k;
     if (nv == 2)
-      cast_lanes<2>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax, dist + k);
+      cast_lanes<2>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
+                    dist + k);
     else
-      cast_lanes<1>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax, dist + k);
+      cast_lanes<1>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
+                    dist + k);
     k += 16 * nv;
   }
   // The last robot's padded row reaches past the lanes: give those floats a defined value.
@@ -422,7 +451,8 @@ void Lidar::readings_group(const float* __restrict dist, const uint32_t* words, 
                            float* __restrict ranges, int stride) const {
   const int n = spec_.n_rays;
   if (spec_.pool != 1) {  // pooling regroups rays: one robot at a time
-    for (int g = 0; g < count; ++g) to_readings_padded(dist + size_t(g) * n, words[g], ranges + size_t(g) * stride);
+    for (int g = 0; g < count; ++g)
+      to_readings_padded(dist + size_t(g) * n, words[g], ranges + size_t(g) * stride);
     return;
   }
   // Readings for every lane at once (same arithmetic as to_readings_padded, lane by lane)...
@@ -466,7 +496,7 @@ void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word
   const int p = spec_.pool, m = spec_.n_rays / p;
   // Without pooling the readings go straight to out (padded() == readings_stride() then).
   float* __restrict r = p == 1 ? out : scratch;
-  const int n = padded_;  // a multiple of 16: the loops vectorise without a scalar tail
+  const int n = padded_;            // a multiple of 16: the loops vectorise without a scalar tail
   const int n_real = spec_.n_rays;  // rays past this are padding: they read no_return
   const float rmin = spec_.range_min, rmax = spec_.range_max, none = spec_.no_return;
   const float sigma = spec_.noise_sigma;

@@ -26,14 +26,14 @@ inline constexpr int kMaxRays = 2048;
 inline constexpr int kMaxLanes = 16 * 48;
 
 struct LidarSpec {
-  int n_rays = 10;           // physical rays
-  float fov_deg = 180.0f;    // field of view; 360 = full circle
-  int pool = 1;              // min-pool groups of this many rays (n_rays % pool == 0)
-  float range_min = 0.12f;   // m
-  float range_max = 3.5f;    // m
-  float no_return = 3.5f;    // reading reported when nothing is hit
-  float noise_sigma = 0.01f; // m, Gaussian; 0 = exact
-  float offset_x = -0.032f;  // sensor position ahead of the robot centre along its heading, m
+  int n_rays = 10;            // physical rays
+  float fov_deg = 180.0f;     // field of view; 360 = full circle
+  int pool = 1;               // min-pool groups of this many rays (n_rays % pool == 0)
+  float range_min = 0.12f;    // m
+  float range_max = 3.5f;     // m
+  float no_return = 3.5f;     // reading reported when nothing is hit
+  float noise_sigma = 0.01f;  // m, Gaussian; 0 = exact
+  float offset_x = -0.032f;   // sensor position ahead of the robot centre along its heading, m
 };
 
 // Moving obstacles of one instance, n of them; may be empty. Obstacle j is centred at
@@ -75,8 +75,8 @@ class Lidar {
   // floats (to_readings_padded reads a padded row from any robot's start).
   int group() const { return group_; }
   bool packs(const Map& map, const MovingSpan& moving) const;
-  void cast_group(const Map& map, const float* ox, const float* oy, const float* c,
-                  const float* s, int count, float* dist) const;
+  void cast_group(const Map& map, const float* ox, const float* oy, const float* c, const float* s,
+                  int count, float* dist) const;
   // Readings of a cast_group() result, robot g's into ranges + g * stride (stride a multiple of
   // 16, at least readings_stride()), with noise word words[g]: the same values as
   // to_readings_padded() gives each robot.

@@ -1,11 +1,11 @@
 #include "core/map.hpp"
 
-#include "core/box2d_bridge.hpp"
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+
+#include "core/box2d_bridge.hpp"
 
 namespace batchnav {
 
@@ -21,11 +21,10 @@ void Map::add_segment(const Segment& s) {
   tree_.reset();
   if (!finite_all({s.x0, s.y0, s.x1, s.y1}))
     throw std::invalid_argument("map: segment with a non-finite coordinate");
-  if (s.x0 == s.x1 && s.y0 == s.y1)
-    throw std::invalid_argument("map: segment of zero length");
+  if (s.x0 == s.x1 && s.y0 == s.y1) throw std::invalid_argument("map: segment of zero length");
   segments_.push_back(s);
-  segment_bounds_.push_back({std::min(s.x0, s.x1), std::min(s.y0, s.y1), std::max(s.x0, s.x1),
-                             std::max(s.y0, s.y1)});
+  segment_bounds_.push_back(
+      {std::min(s.x0, s.x1), std::min(s.y0, s.y1), std::max(s.x0, s.x1), std::max(s.y0, s.y1)});
 }
 
 void Map::add_box(const Box& b) {
@@ -47,12 +46,14 @@ void Map::add_box(const Box& b) {
   const float ux = std::cos(b.angle), uy = std::sin(b.angle);
   const float ex = std::fabs(ux) * b.hx + std::fabs(uy) * b.hy;
   const float ey = std::fabs(uy) * b.hx + std::fabs(ux) * b.hy;
-  oriented_.push_back({b.cx, b.cy, ux, uy, b.hx, b.hy, {b.cx - ex, b.cy - ey, b.cx + ex, b.cy + ey}});
+  oriented_.push_back(
+      {b.cx, b.cy, ux, uy, b.hx, b.hy, {b.cx - ex, b.cy - ey, b.cx + ex, b.cy + ey}});
 }
 
 void Map::add_circle(const Circle& c) {
   tree_.reset();
-  if (!finite_all({c.cx, c.cy, c.r})) throw std::invalid_argument("map: circle with a non-finite value");
+  if (!finite_all({c.cx, c.cy, c.r}))
+    throw std::invalid_argument("map: circle with a non-finite value");
   if (!(c.r > 0.0f)) throw std::invalid_argument("map: circle radius must be > 0");
   circles_.push_back(c);
 }
@@ -61,7 +62,8 @@ void Map::finalize(Broadphase mode, float reach) {
   tree_.reset();
   const Aabb b = bounds();
   const float area = (b.max_x - b.min_x) * (b.max_y - b.min_y);
-  const bool large = n_colliders() > kBroadphaseAbove && area > kBroadphaseArea * 4.0f * reach * reach;
+  const bool large =
+      n_colliders() > kBroadphaseAbove && area > kBroadphaseArea * 4.0f * reach * reach;
   if (mode == Broadphase::kOff || (mode == Broadphase::kAuto && !large)) return;
   std::vector<Aabb> boxes;
   std::vector<int> tags;

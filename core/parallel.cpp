@@ -22,6 +22,8 @@ int set_thread_budget(int n) {
   return g_budget;
 }
 
-int thread_budget() { return g_budget; }
+int thread_budget() {
+  return g_budget;
+}
 
 }  // namespace batchnav

@@ -20,7 +20,8 @@ int thread_budget();
 template <class F>
 void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
   const int chunks = (n + grain - 1) / grain;
-  const int threads = std::min({thread_budget(), chunks, std::max(1, n / std::max(1, min_per_thread))});
+  const int threads =
+      std::min({thread_budget(), chunks, std::max(1, n / std::max(1, min_per_thread))});
   if (threads <= 1) {  // no OpenMP region at all: a small batch pays no fork/join
     for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
     return;

@@ -7,8 +7,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <stdexcept>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 
 #include "core/collision.hpp"
@@ -24,7 +24,9 @@ namespace {
 constexpr int kChunk = 64;
 constexpr int kMaxTargetAttempts = 10000;
 
-inline float distance(float dx, float dy) { return std::sqrt(dx * dx + dy * dy); }
+inline float distance(float dx, float dy) {
+  return std::sqrt(dx * dx + dy * dy);
+}
 
 // Angle in [-pi, pi] to degrees in [0, 360).
 inline float rad_to_deg_0_360(float a) {
@@ -38,7 +40,9 @@ inline float wrap_deg_180(float d) {
 }
 
 // Python's round(): half to even (nearbyint in the default rounding mode).
-inline float round_even(float v) { return std::nearbyint(v); }
+inline float round_even(float v) {
+  return std::nearbyint(v);
+}
 
 // NAV's rejection boxes around the four bars (spec 1.4): (lo, hi, half-width) differ between
 // the first target of an episode and a respawn after arrival.
@@ -77,8 +81,8 @@ void RewardColumns::set(int i, const RewardWeights& w) {
 }
 
 RewardWeights RewardColumns::get(int i) const {
-  return {arrive[i],   collision[i], progress[i],       regress[i], regress_const[i],
-          g_dis[i],    distance[i],  obstacle[i],       obstacle_gamma[i], step[i]};
+  return {arrive[i], collision[i], progress[i], regress[i],        regress_const[i],
+          g_dis[i],  distance[i],  obstacle[i], obstacle_gamma[i], step[i]};
 }
 
 BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), lidar_(s.sensor) {
@@ -212,7 +216,8 @@ bool BatchEnv::target_acceptable(Vec2 p, bool respawn, Vec2 prev) const {
     constexpr float kBox = 0.4f + 1e-4f;
     for (const Vec2& c : world_.exclusion)
       if (std::fabs(p.x - c.x) <= kBox && std::fabs(p.y - c.y) <= kBox) return false;
-    if (std::fabs(p.x - prev.x) < 1.0f - 1e-4f && std::fabs(p.y - prev.y) < 1.0f - 1e-4f) return false;
+    if (std::fabs(p.x - prev.x) < 1.0f - 1e-4f && std::fabs(p.y - prev.y) < 1.0f - 1e-4f)
+      return false;
   }
   const float c = settings_.target_clearance;
   return !(c > 0.0f && world_.map.squared_distance_to_nearest(p.x, p.y) < c * c);
@@ -230,8 +235,8 @@ void BatchEnv::check_target_region() const {
     std::ostringstream os;
     os << "no target can be drawn: the region target.x_min..x_max = " << s.target_x_min << ".."
        << s.target_x_max << ", target.y_min..y_max = " << s.target_y_min << ".." << s.target_y_max
-       << " with target.reject = " << s.target_reject << " and target.clearance = "
-       << s.target_clearance << " rejects every point tried";
+       << " with target.reject = " << s.target_reject
+       << " and target.clearance = " << s.target_clearance << " rejects every point tried";
     throw ConfigError(os.str());
   }
 }
@@ -346,7 +351,8 @@ void BatchEnv::sense_range(int b, int e) {
       ox[k] = st.x[i0 + k] + off * st.cos_yaw[i0 + k];
       oy[k] = st.y[i0 + k] + off * st.sin_yaw[i0 + k];
     }
-    lidar_.cast_group(world_.map, ox, oy, st.cos_yaw.data() + i0, st.sin_yaw.data() + i0, count, dist);
+    lidar_.cast_group(world_.map, ox, oy, st.cos_yaw.data() + i0, st.sin_yaw.data() + i0, count,
+                      dist);
     uint32_t words[16];
     for (int k = 0; k < count; ++k) {
       const int i = i0 + k;
@@ -367,9 +373,11 @@ void BatchEnv::observe(int i, float* out) const {
   const float dn = settings_.distance_norm;
   const bool round = settings_.round_angles;
   if (ref16_)
-    round ? features_one<true, true>(st, dn, i, out + n) : features_one<true, false>(st, dn, i, out + n);
+    round ? features_one<true, true>(st, dn, i, out + n)
+          : features_one<true, false>(st, dn, i, out + n);
   else
-    round ? features_one<false, true>(st, dn, i, out + n) : features_one<false, false>(st, dn, i, out + n);
+    round ? features_one<false, true>(st, dn, i, out + n)
+          : features_one<false, false>(st, dn, i, out + n);
 }
 
 void BatchEnv::observe_range(int b, int e) {
@@ -387,9 +395,11 @@ void BatchEnv::observe_range(int b, int e) {
   const float dn = settings_.distance_norm;
   const bool round = settings_.round_angles;
   if (ref16_)
-    round ? features_range<true, true>(st, dn, b, e, f) : features_range<true, false>(st, dn, b, e, f);
+    round ? features_range<true, true>(st, dn, b, e, f)
+          : features_range<true, false>(st, dn, b, e, f);
   else
-    round ? features_range<false, true>(st, dn, b, e, f) : features_range<false, false>(st, dn, b, e, f);
+    round ? features_range<false, true>(st, dn, b, e, f)
+          : features_range<false, false>(st, dn, b, e, f);
   for (int i = b; i < e; ++i)
     for (int j = 0; j < nf; ++j) st.obs[size_t(i) * od + n + j] = f[j][i - b];
 }
@@ -423,7 +433,8 @@ void BatchEnv::step() {
   const int min_per_thread = std::max(8, 4096 / lidar_.padded());
   const int threads = std::clamp(state_.n / min_per_thread, 1, thread_budget());
   const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
-  parallel_for_chunks(state_.n, grain, [this](int b, int e) { step_range(b, e); }, min_per_thread);
+  parallel_for_chunks(
+      state_.n, grain, [this](int b, int e) { step_range(b, e); }, min_per_thread);
 }
 
 void BatchEnv::step_range(int b, int e) {
@@ -566,7 +577,8 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
     }
   }
   if (st.n_moving > 0)
-    for (int i = 0; i < m; ++i) contact[i] |= circle_hits_moving(moving_of(b + i), x[b + i], y[b + i], r);
+    for (int i = 0; i < m; ++i)
+      contact[i] |= circle_hits_moving(moving_of(b + i), x[b + i], y[b + i], r);
   if (collision_rule_ == 0) {
 #pragma omp simd
     for (int i = 0; i < m; ++i) {
@@ -604,7 +616,8 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
     float v = r[0];
     for (int k = 1; k < n; ++k) v = std::min(v, r[k]);
     min_range[i - b] = v;
-    obstacle_sum[i - b] = rc.obstacle[i] != 0.0f ? obstacle_penalty_sum(i, rc.obstacle_gamma[i]) : 0.0f;
+    obstacle_sum[i - b] =
+        rc.obstacle[i] != 0.0f ? obstacle_penalty_sum(i, rc.obstacle_gamma[i]) : 0.0f;
   }
   const float c_o = s.collision_range, c_d = s.arrival_radius;
   const int rule = collision_rule_, max_steps = s.max_steps;
@@ -652,8 +665,9 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
     prev[i] = d;
     const int32_t steps = steps_col[i] + 1;
     steps_col[i] = steps;
-    code[i - b] = arrived ? int32_t(kArrival)
-                          : (collided ? int32_t(kCollision) : (steps >= max_steps ? int32_t(kTimeout) : 0));
+    code[i - b] =
+        arrived ? int32_t(kArrival)
+                : (collided ? int32_t(kCollision) : (steps >= max_steps ? int32_t(kTimeout) : 0));
   }
   for (int i = b; i < e; ++i) {
     const int32_t c = code[i - b];

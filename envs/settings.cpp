@@ -91,8 +91,8 @@ ConfigSchema bind_settings(Settings& s) {
 void validate_settings(const Settings& s) {
   auto fail = [](const std::string& m) { throw ConfigError(m); };
   if (s.sensor.n_rays % s.sensor.pool != 0)
-    fail("sensor.pool = " + std::to_string(s.sensor.pool) + " must divide sensor.n_rays = " +
-         std::to_string(s.sensor.n_rays));
+    fail("sensor.pool = " + std::to_string(s.sensor.pool) +
+         " must divide sensor.n_rays = " + std::to_string(s.sensor.n_rays));
   if (!(s.sensor.range_min < s.sensor.range_max))
     fail("sensor.range_min must be below sensor.range_max");
   if (s.target_x_min > s.target_x_max) fail("target.x_min must not exceed target.x_max");

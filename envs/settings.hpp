@@ -70,8 +70,8 @@ struct Settings {
   // episode
   int max_steps = 800;
   float arrival_radius = 0.2f;
-  float collision_range = 0.2f;         // c_o: minimum reading below this is a collision
-  std::string collision_rule = "lidar";  // lidar | contact | either
+  float collision_range = 0.2f;            // c_o: minimum reading below this is a collision
+  std::string collision_rule = "lidar";    // lidar | contact | either
   std::string nonfinite_action = "error";  // error | zero
 
   // start pose
@@ -82,7 +82,7 @@ struct Settings {
   float target_x_min = -3.6f, target_x_max = 3.6f, target_y_min = -3.6f, target_y_max = 3.6f;
   float target_grid = 0.1f;
   std::string target_reject = "nav_bars";  // none | nav_bars | robotis
-  float target_clearance = 0.0f;  // reject targets nearer than this to any collider
+  float target_clearance = 0.0f;           // reject targets nearer than this to any collider
 
   // map
   std::string broadphase = "auto";  // auto | on | off: b2DynamicTree culling for the LiDAR

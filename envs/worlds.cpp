@@ -59,7 +59,7 @@ void lili4(Settings& s) {
 
 void robotis(Settings& s) {
   nav8(s);
-  s.distance_norm = 5.233f;  // diagonal of the 3.7 m free square
+  s.distance_norm = 5.233f;   // diagonal of the 3.7 m free square
   s.collision_range = 0.13f;  // RML
   s.arrival_radius = 0.2f;
   s.target_mode = "grid";
@@ -86,7 +86,9 @@ void robotis_goals(World& w, bool obstacles) {
       for (float y : {-0.6f, 0.6f}) w.exclusion.push_back({x, y});
 }
 
-void build_stage_square(World& w) { square_room(w.map, 1.925f, 4.0f, 0.15f); }
+void build_stage_square(World& w) {
+  square_room(w.map, 1.925f, 4.0f, 0.15f);
+}
 
 const std::vector<WorldPreset> kPresets = {
     {"tb3_8x8_simple", "8 x 8 m room, walls only (seed 001 simple; NAV train_world1)", nav8,
@@ -156,8 +158,9 @@ const std::vector<WorldPreset> kPresets = {
          float x, y;
          bool vertical;
        };
-       const W inner[] = {{-1.937f, -1.467f, false}, {-0.22f, -1.866f, true}, {1.195f, -1.002f, true},
-                          {1.288f, 1.93f, true},     {1.911f, 0.463f, false}, {0.204f, 0.215f, true},
+       const W inner[] = {{-1.937f, -1.467f, false}, {-0.22f, -1.866f, true},
+                          {1.195f, -1.002f, true},   {1.288f, 1.93f, true},
+                          {1.911f, 0.463f, false},   {0.204f, 0.215f, true},
                           {-1.064f, 1.548f, false},  {-1.502f, 0.092f, true}};
        for (const W& i : inner) wall(w.map, i.x, i.y, 1.0f, 0.15f, i.vertical);
        // The ROBOTIS scripts' exact waypoints are not public in the spec [U]; these loops start
@@ -165,9 +168,10 @@ const std::vector<WorldPreset> kPresets = {
        MovingObstacle a, b;
        a.r = b.r = 0.12f;
        a.rotating = b.rotating = false;
-       a.loop = {{2.0f, 2.0f}, {2.0f, 1.0f}, {0.6f, 1.0f}, {0.6f, -0.8f}, {0.6f, 1.0f}, {2.0f, 1.0f}};
-       b.loop = {{-2.0f, -2.0f}, {-0.8f, -2.0f}, {-0.8f, -0.9f}, {-2.0f, -0.9f}, {-0.8f, -0.9f},
-                 {-0.8f, -2.0f}};
+       a.loop = {{2.0f, 2.0f},  {2.0f, 1.0f}, {0.6f, 1.0f},
+                 {0.6f, -0.8f}, {0.6f, 1.0f}, {2.0f, 1.0f}};
+       b.loop = {{-2.0f, -2.0f}, {-0.8f, -2.0f}, {-0.8f, -0.9f},
+                 {-2.0f, -0.9f}, {-0.8f, -0.9f}, {-0.8f, -2.0f}};
        w.moving = {a, b};
        w.goal_list = {{0.6f, 0.0f},  {1.9f, -0.5f}, {0.5f, -1.9f}, {0.2f, 1.5f}, {-0.8f, -0.9f},
                       {-1.0f, 1.0f}, {-1.9f, 1.1f}, {0.5f, -1.5f}, {2.0f, 1.5f}, {0.5f, 1.8f},
@@ -207,7 +211,8 @@ const std::vector<WorldPreset> kPresets = {
        for (int placed = 0; placed < 400;) {
          const float cx = rng.uniform(-24.5f, 24.5f), cy = rng.uniform(-24.5f, 24.5f);
          if (std::hypot(cx, cy) < 1.0f) continue;
-         w.map.add_box({cx, cy, rng.uniform(0.1f, 0.6f), rng.uniform(0.1f, 0.6f), rng.uniform(-kPi, kPi)});
+         w.map.add_box(
+             {cx, cy, rng.uniform(0.1f, 0.6f), rng.uniform(0.1f, 0.6f), rng.uniform(-kPi, kPi)});
          ++placed;
        }
        for (int placed = 0; placed < 100;) {
@@ -221,7 +226,9 @@ const std::vector<WorldPreset> kPresets = {
 
 }  // namespace
 
-const std::vector<WorldPreset>& world_presets() { return kPresets; }
+const std::vector<WorldPreset>& world_presets() {
+  return kPresets;
+}
 
 const WorldPreset* find_world(const std::string& name) {
   for (const auto& p : kPresets)

@@ -29,20 +29,20 @@ struct World {
   std::string name;
   Map map;
   std::vector<MovingObstacle> moving;
-  std::vector<float> moving_r;        // radii, parallel to `moving` (boxes: bounding radius)
+  std::vector<float> moving_r;              // radii, parallel to `moving` (boxes: bounding radius)
   std::vector<float> moving_hx, moving_hy;  // box half extents (0 for circles)
-  bool moving_boxes = false;          // any moving obstacle is a box
-  std::vector<Vec2> goal_list;        // target_mode = list
-  std::vector<Vec2> exclusion;        // target_reject = robotis: 0.4 m boxes around these
-  bool has_first_goal = false;        // the ROBOTIS stages start with a fixed goal
+  bool moving_boxes = false;                // any moving obstacle is a box
+  std::vector<Vec2> goal_list;              // target_mode = list
+  std::vector<Vec2> exclusion;              // target_reject = robotis: 0.4 m boxes around these
+  bool has_first_goal = false;              // the ROBOTIS stages start with a fixed goal
   Vec2 first_goal;
 };
 
 struct WorldPreset {
   std::string name;
   std::string description;
-  void (*apply)(Settings&);       // preset values of the config keys
-  void (*build)(World&);          // geometry and target data
+  void (*apply)(Settings&);  // preset values of the config keys
+  void (*build)(World&);     // geometry and target data
 };
 
 const std::vector<WorldPreset>& world_presets();

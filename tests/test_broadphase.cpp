@@ -47,7 +47,8 @@ TEST(Broadphase, TreeQueryFindsEveryOverlappingCollider) {
   const Map m = big_scene(43, 200);
   std::vector<Aabb> boxes;
   std::vector<int> tags;
-  for (size_t i = 0; i < m.aabbs().size(); ++i) boxes.push_back(m.aabbs()[i]), tags.push_back(int(i));
+  for (size_t i = 0; i < m.aabbs().size(); ++i)
+    boxes.push_back(m.aabbs()[i]), tags.push_back(int(i));
   const Box2DTree tree(boxes, tags);
   tst::Rng g(9);
   std::vector<int> got;
@@ -57,7 +58,8 @@ TEST(Broadphase, TreeQueryFindsEveryOverlappingCollider) {
     tree.query(q, got);
     for (size_t i = 0; i < boxes.size(); ++i) {
       const Aabb& b = boxes[i];
-      const bool overlap = b.min_x <= q.max_x && b.max_x >= q.min_x && b.min_y <= q.max_y && b.max_y >= q.min_y;
+      const bool overlap =
+          b.min_x <= q.max_x && b.max_x >= q.min_x && b.min_y <= q.max_y && b.max_y >= q.min_y;
       const bool found = std::find(got.begin(), got.end(), int(i)) != got.end();
       if (overlap) {
         EXPECT_TRUE(found) << "box " << i << " missed by the tree";
@@ -83,7 +85,8 @@ TEST(Broadphase, ContactsIdenticalWithAndWithoutTree) {
 
 TEST(Broadphase, EnvStateHashIdenticalWithAndWithoutTree) {
   auto run = [](const char* mode) {
-    auto env = tst::make_env("bench_sparse400", {"run.n_envs=64", std::string("map.broadphase=") + mode});
+    auto env =
+        tst::make_env("bench_sparse400", {"run.n_envs=64", std::string("map.broadphase=") + mode});
     std::vector<float> a(64 * 2);
     for (int t = 0; t < tst::scaled(300, 40); ++t) {
       CounterRng r(stream_key(5, uint64_t(t)));
@@ -116,15 +119,18 @@ TEST(MovingBoxes, LidarMatchesBruteForceReference) {
     double x, y;
     if (!tst::sample_free_point(g, m, 3.5, 0.01, x, y)) continue;
     bool inside = false;
-    for (int j = 0; j < 4; ++j) inside |= squared_distance_to_moving(moving, j, float(x), float(y)) < 1e-4f;
+    for (int j = 0; j < 4; ++j)
+      inside |= squared_distance_to_moving(moving, j, float(x), float(y)) < 1e-4f;
     if (inside) continue;
     const float yaw = float(g.u(-3, 3));
     lidar.cast(m, moving, float(x), float(y), std::cos(yaw), std::sin(yaw), dist);
     const Map empty;
     for (int q = 0; q < spec.n_rays; ++q) {
       const double a = double(yaw) + double(lidar.ray_angle(q));
-      const double ref = cast_ray_reference(m, moving, x, y, std::cos(a), std::sin(a), spec.range_max);
-      const double mv = cast_ray_reference(empty, moving, x, y, std::cos(a), std::sin(a), spec.range_max);
+      const double ref =
+          cast_ray_reference(m, moving, x, y, std::cos(a), std::sin(a), spec.range_max);
+      const double mv =
+          cast_ray_reference(empty, moving, x, y, std::cos(a), std::sin(a), spec.range_max);
       if (std::isfinite(ref) && std::fabs(ref - spec.range_max) < 1e-3) continue;
       if (std::isinf(ref)) {
         EXPECT_TRUE(!(dist[q] <= spec.range_max)) << "ray " << q;
@@ -150,7 +156,8 @@ TEST(MovingBoxes, ContactMatchesBox2DOverlap) {
     const float x = float(g.u(-1, 2)), y = float(g.u(-1.5, 1.2));
     const double d = tst::dist_box(x, y, as_static.boxes()[0]);
     if (std::fabs(d - 0.105) < 1e-4) continue;
-    EXPECT_EQ(circle_hits_moving(moving, x, y, 0.105f), b2.circle_overlaps(x, y, 0.105f)) << x << ", " << y;
+    EXPECT_EQ(circle_hits_moving(moving, x, y, 0.105f), b2.circle_overlaps(x, y, 0.105f))
+        << x << ", " << y;
   }
 }
 
@@ -200,7 +207,8 @@ TEST(LidarPacked, GroupCastBitIdenticalToSingleCasts) {
         lidar.cast(m, {}, ox[k], oy[k], c[k], s[k], one);
         for (int r = 0; r < n_rays; ++r) {
           const float a = group[k * n_rays + r], b = one[r];
-          ASSERT_TRUE(a == b || (std::isinf(a) && std::isinf(b))) << n_rays << " rays, robot " << k << " ray " << r << ": " << a << " vs " << b;
+          ASSERT_TRUE(a == b || (std::isinf(a) && std::isinf(b)))
+              << n_rays << " rays, robot " << k << " ray " << r << ": " << a << " vs " << b;
         }
       }
     }
@@ -219,7 +227,9 @@ TEST(LidarPacked, GroupReadingsBitIdenticalToSingleReadings) {
       alignas(64) float dist[kMaxRays], group_out[kMaxRays], one[kMaxRays];
       for (int l = 0; l < G * n_rays + 64; ++l) {
         const double u = g.u(0, 1);
-        dist[l] = u < 0.2 ? std::numeric_limits<float>::infinity() : u < 0.25 ? 0.05f : float(g.u(0.1, 3.6));
+        dist[l] = u < 0.2    ? std::numeric_limits<float>::infinity()
+                  : u < 0.25 ? 0.05f
+                             : float(g.u(0.1, 3.6));
       }
       std::vector<uint32_t> words(G);
       for (auto& w : words) w = uint32_t(g.u(0, 4e9));
@@ -228,7 +238,8 @@ TEST(LidarPacked, GroupReadingsBitIdenticalToSingleReadings) {
         for (int k = 0; k < count; ++k) {
           lidar.to_readings_padded(dist + k * n_rays, words[k], one);
           for (int r = 0; r < stride; ++r)
-            ASSERT_EQ(group_out[k * stride + r], one[r]) << n_rays << " rays, robot " << k << " reading " << r;
+            ASSERT_EQ(group_out[k * stride + r], one[r])
+                << n_rays << " rays, robot " << k << " reading " << r;
         }
       }
     }

@@ -30,7 +30,8 @@ TEST(CollisionVsBox2D, RandomScenesAndPositions) {
       const bool got = circle_hits_map(map, x, y, r);
       ++compared;
       overlaps += want_b2;
-      ASSERT_EQ(want_b2, want_double) << "Box2D vs double reference at (" << x << ", " << y << ") r " << r;
+      ASSERT_EQ(want_b2, want_double)
+          << "Box2D vs double reference at (" << x << ", " << y << ") r " << r;
       ASSERT_EQ(got, want_b2) << "scene " << scene << " at (" << x << ", " << y << ") r " << r
                               << ", distance to nearest solid " << d;
     }

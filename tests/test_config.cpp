@@ -1,7 +1,6 @@
 // core/config.hpp and envs/settings.hpp: the key tree, YAML files, overrides, and the error
 // messages for every kind of bad input.
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <cstdio>
@@ -58,8 +57,9 @@ std::string config_error(F&& f) {
   return "";
 }
 
-#define EXPECT_CONTAINS(msg, part) \
-  EXPECT_NE(std::string(msg).find(part), std::string::npos) << "message: \"" << (msg) << "\" lacks \"" << (part) << "\""
+#define EXPECT_CONTAINS(msg, part)                          \
+  EXPECT_NE(std::string(msg).find(part), std::string::npos) \
+      << "message: \"" << (msg) << "\" lacks \"" << (part) << "\""
 
 }  // namespace
 
@@ -221,7 +221,8 @@ TEST(ResolveSettings, PresetThenFileThenOverrides) {
   EXPECT_EQ(f.max_steps, 500);
   EXPECT_FLOAT_EQ(f.reward.arrive, 200.0f);
   // Overrides beat the file, and world= in the overrides beats both.
-  const Settings o = resolve_settings("tb3_4x4_simple", y, {"env.max_steps=7", "world=tb3_8x8_complex"});
+  const Settings o =
+      resolve_settings("tb3_4x4_simple", y, {"env.max_steps=7", "world=tb3_8x8_complex"});
   EXPECT_EQ(o.world, "tb3_8x8_complex");
   EXPECT_EQ(o.max_steps, 7);
   EXPECT_FLOAT_EQ(o.sensor.noise_sigma, 0.02f);  // still from the file
@@ -233,7 +234,8 @@ TEST(ResolveSettings, PresetThenFileThenOverrides) {
 
 TEST(ResolveSettings, YamlLookup) {
   TempDir dir;
-  const std::string y = dir.write("l.yaml", "world: tb3_4x4_complex\nsensor:\n  noise: 0.5\nobs.layout: dra14\n");
+  const std::string y =
+      dir.write("l.yaml", "world: tb3_4x4_complex\nsensor:\n  noise: 0.5\nobs.layout: dra14\n");
   std::string v;
   ASSERT_TRUE(yaml_file_lookup(y, "world", v));
   EXPECT_EQ(v, "tb3_4x4_complex");
@@ -246,8 +248,9 @@ TEST(ResolveSettings, YamlLookup) {
 }
 
 TEST(ResolveSettings, UnknownWorld) {
-  for (const auto& call : {std::function<void()>([] { resolve_settings("tb3_9x9", "", {}); }),
-                           std::function<void()>([] { resolve_settings("", "", {"world=tb3_9x9"}); })}) {
+  for (const auto& call :
+       {std::function<void()>([] { resolve_settings("tb3_9x9", "", {}); }),
+        std::function<void()>([] { resolve_settings("", "", {"world=tb3_9x9"}); })}) {
     const std::string m = config_error(call);
     EXPECT_CONTAINS(m, "tb3_9x9");
     EXPECT_CONTAINS(m, "tb3_8x8_simple");  // lists the known worlds
@@ -260,7 +263,8 @@ TEST(ResolveSettings, UnknownWorld) {
 }
 
 TEST(ResolveSettings, UnknownKeyWithDidYouMean) {
-  const std::string m = config_error([] { resolve_settings("tb3_8x8_simple", "", {"sensor.nosie=0.1"}); });
+  const std::string m =
+      config_error([] { resolve_settings("tb3_8x8_simple", "", {"sensor.nosie=0.1"}); });
   EXPECT_CONTAINS(m, "sensor.nosie");
   EXPECT_CONTAINS(m, "did you mean 'sensor.noise'");
   const std::string m2 = config_error([] { resolve_settings("", "", {"env.max_step=3"}); });
@@ -334,7 +338,8 @@ TEST(ResolveSettings, UnreadableYamlFile) {
 
 TEST(ResolveSettings, YamlSyntaxError) {
   TempDir dir;
-  const std::string y = dir.write("syntax.yaml", "world: tb3_4x4_simple\nsensor: {noise: 0.1\nenv:\n  max_steps: 3\n");
+  const std::string y = dir.write(
+      "syntax.yaml", "world: tb3_4x4_simple\nsensor: {noise: 0.1\nenv:\n  max_steps: 3\n");
   const std::string m = config_error([&] { resolve_settings("", y, {}); });
   EXPECT_CONTAINS(m, y + ":");
   EXPECT_CONTAINS(m, "YAML syntax error");
@@ -355,6 +360,7 @@ TEST(ResolveSettings, EveryPresetResolvesAndEveryKeyRoundTrips) {
     EXPECT_EQ(s.world, name);
     // Each key accepts its own printed value.
     const ConfigSchema c = bind_settings(s);
-    for (const ConfigKey& k : c.keys()) EXPECT_NO_THROW(c.set(k.name, c.value_text(k), "self")) << name << " " << k.name;
+    for (const ConfigKey& k : c.keys())
+      EXPECT_NO_THROW(c.set(k.name, c.value_text(k), "self")) << name << " " << k.name;
   }
 }

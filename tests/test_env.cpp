@@ -60,8 +60,9 @@ void guard_tie(double v, double scale) {
 }
 
 // NAV PPO 16-D observation (spec section 3), written from the spec in double precision.
-std::vector<double> ref16(const std::vector<double>& readings, double range_norm, double D, double a0,
-                          double a1, double x, double y, double yaw, double tx, double ty, bool round) {
+std::vector<double> ref16(const std::vector<double>& readings, double range_norm, double D,
+                          double a0, double a1, double x, double y, double yaw, double tx,
+                          double ty, bool round) {
   std::vector<double> o;
   for (double r : readings) o.push_back(r / range_norm);
   double dx = tx - x, dy = ty - y;
@@ -89,8 +90,8 @@ std::vector<double> ref16(const std::vector<double>& readings, double range_norm
 }
 
 // DRA 14-D observation (spec section 3).
-std::vector<double> dra14(const std::vector<double>& readings, double v, double w, double x, double y,
-                          double yaw, double tx, double ty, bool round) {
+std::vector<double> dra14(const std::vector<double>& readings, double v, double w, double x,
+                          double y, double yaw, double tx, double ty, bool round) {
   std::vector<double> o(readings);
   double heading = tst::wrap_rad(std::atan2(ty - y, tx - x) - yaw);
   double d = std::hypot(tx - x, ty - y);
@@ -109,8 +110,8 @@ std::vector<double> dra14(const std::vector<double>& readings, double v, double 
 
 // Compares an observation row with a reference; hand-made scenarios (strict) must be clear of
 // rounding ties, random ones skip rows that are not.
-void expect_obs(const float* got, const std::vector<double>& want, double tol, const std::string& what,
-                bool strict = true) {
+void expect_obs(const float* got, const std::vector<double>& want, double tol,
+                const std::string& what, bool strict = true) {
   if (g_near_tie) {
     g_near_tie = false;
     if (strict) ADD_FAILURE() << what << ": scenario near a rounding tie";
@@ -133,7 +134,8 @@ std::string fixed_target(double x, double y) {
   const std::string xs = buf;
   std::snprintf(buf, sizeof buf, "%.9g", y);
   const std::string ys = buf;
-  return "target.x_min=" + xs + ",target.x_max=" + xs + ",target.y_min=" + ys + ",target.y_max=" + ys;
+  return "target.x_min=" + xs + ",target.x_max=" + xs + ",target.y_min=" + ys +
+         ",target.y_max=" + ys;
 }
 
 // Overrides with a fixed target (split on commas).
@@ -174,7 +176,8 @@ TEST(EnvStep, StartPoseAndStraightStep) {
 }
 
 TEST(EnvStep, ArcsMatchClosedFormAndActionsClamp) {
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=4", "sensor.noise=0"}, 3.0, 3.0));
+  auto env =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=4", "sensor.noise=0"}, 3.0, 3.0));
   const BatchState& st = env->state();
   // Per instance: raw action, and the clamped one the spec implies (a0 in [0,1], a1 in [-1,1]).
   const float raw[4][2] = {{0.6f, 0.7f}, {2.0f, -3.0f}, {-0.5f, 0.25f}, {0.3f, -1.0f}};
@@ -200,8 +203,8 @@ TEST(EnvStep, ArcsMatchClosedFormAndActionsClamp) {
 
 TEST(EnvStep, SubstepsFollowTheSameArc) {
   auto one = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 3, 3));
-  auto ten = tst::make_env("tb3_8x8_simple",
-                           with_target({"run.n_envs=1", "sensor.noise=0", "sim.substeps=10"}, 3, 3));
+  auto ten = tst::make_env(
+      "tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0", "sim.substeps=10"}, 3, 3));
   for (int k = 0; k < 10; ++k) {
     tst::step_all(*one, 0.8f, -0.6f);
     tst::step_all(*ten, 0.8f, -0.6f);
@@ -213,8 +216,9 @@ TEST(EnvStep, SubstepsFollowTheSameArc) {
 
 TEST(EnvStep, DiffDriveClampsWheelsToTb3Limit) {
   // v_cmd = 0.25 m/s needs 7.58 rad/s; the Burger's 6.67 rad/s limit gives 0.22 m/s.
-  auto env = tst::make_env("tb3_8x8_simple",
-                           with_target({"run.n_envs=1", "sensor.noise=0", "robot.drive=diff_drive"}, 3, 3));
+  auto env = tst::make_env(
+      "tb3_8x8_simple",
+      with_target({"run.n_envs=1", "sensor.noise=0", "robot.drive=diff_drive"}, 3, 3));
   tst::step_all(*env, 1.0f, 0.0f);
   const BatchState& st = env->state();
   EXPECT_NEAR(st.v[0], 0.033 * 6.67, 1e-6);
@@ -266,8 +270,8 @@ TEST(EnvStep, ContactRules) {
 
 TEST(EnvReward, ProgressRewardFromSampledTarget) {
   for (int seed = 0; seed < 5; ++seed) {
-    auto env = tst::make_env("tb3_8x8_simple",
-                             {"run.n_envs=1", "sensor.noise=0", "run.seed=" + std::to_string(seed)});
+    auto env = tst::make_env(
+        "tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "run.seed=" + std::to_string(seed)});
     const BatchState& st = env->state();
     const double tx = st.target_x[0], ty = st.target_y[0];
     const double d0 = std::hypot(tx, ty);
@@ -276,7 +280,8 @@ TEST(EnvReward, ProgressRewardFromSampledTarget) {
     tst::step_all(*env, 1.0f, 0.0f);
     const double d1 = std::hypot(tx - 0.05, ty);
     EXPECT_EQ(st.outcome[0], 0);
-    EXPECT_NEAR(st.reward[0], 500.0 * (d0 - d1), 2e-3) << "seed " << seed << " target " << tx << ", " << ty;
+    EXPECT_NEAR(st.reward[0], 500.0 * (d0 - d1), 2e-3)
+        << "seed " << seed << " target " << tx << ", " << ty;
     EXPECT_NEAR(st.segment_return[0], 500.0 * (d0 - d1), 2e-3);
     // A second step along an arc.
     double x = 0.05, y = 0.0, yaw = 0.0;
@@ -291,9 +296,9 @@ TEST(EnvReward, ProgressRewardFromSampledTarget) {
 TEST(EnvReward, ArrivalKeepsPoseAndDrawsNewTarget) {
   // Targets drawn from a 4 x 4 cm square around (0.22, 0): after one 0.05 m step forward the
   // robot is at most 0.191 m from it.
-  auto env = tst::make_env("tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "target.reject=none",
-                                              "target.x_min=0.2", "target.x_max=0.24", "target.y_min=-0.02",
-                                              "target.y_max=0.02"});
+  auto env = tst::make_env(
+      "tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "target.reject=none", "target.x_min=0.2",
+                         "target.x_max=0.24", "target.y_min=-0.02", "target.y_max=0.02"});
   const BatchState& st = env->state();
   const double tx = st.target_x[0], ty = st.target_y[0];
   tst::step_all(*env, 1.0f, 0.0f);
@@ -322,9 +327,10 @@ TEST(EnvReward, ArrivalKeepsPoseAndDrawsNewTarget) {
 
 TEST(EnvReward, ArrivalRadiusIsInclusive) {
   // d_t <= c_d arrives: target 0.5 ahead, c_d = 0.25, a 0.25 m step (all exact in float).
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0",
-                                                          "env.arrival_radius=0.25", "robot.v_max=1.25"},
-                                                         0.5, 0.0));
+  auto env = tst::make_env(
+      "tb3_8x8_simple",
+      with_target({"run.n_envs=1", "sensor.noise=0", "env.arrival_radius=0.25", "robot.v_max=1.25"},
+                  0.5, 0.0));
   tst::step_all(*env, 1.0f, 0.0f);  // 1.25 m/s * 0.2 s = 0.25 m: d = 0.25 exactly
   EXPECT_FLOAT_EQ(env->state().x[0], 0.25f);
   EXPECT_EQ(env->state().outcome[0], kArrival);
@@ -333,8 +339,8 @@ TEST(EnvReward, ArrivalRadiusIsInclusive) {
 TEST(EnvReward, CollisionResetsToStart) {
   // Inner face at 1.95; start at x = 1.75 facing it. After one step the centre is at 1.80, the
   // sensor at 1.768, and the +-10 degree rays read 0.182 / cos(10 deg) = 0.185 < c_o = 0.2.
-  auto env = tst::make_env("tb3_4x4_simple", with_target({"run.n_envs=1", "sensor.noise=0", "start.x=1.75"},
-                                                         -1.0, 0.0));
+  auto env = tst::make_env(
+      "tb3_4x4_simple", with_target({"run.n_envs=1", "sensor.noise=0", "start.x=1.75"}, -1.0, 0.0));
   const BatchState& st = env->state();
   const double r0 = *std::min_element(st.ranges_of(0), st.ranges_of(0) + st.n_readings);
   EXPECT_NEAR(r0, (1.95 - 1.718) / std::cos(10 * kDeg), 1e-5);
@@ -360,7 +366,8 @@ TEST(EnvReward, CollisionResetsToStart) {
 }
 
 TEST(EnvReward, TimeoutAfter800Steps) {
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 3.0, 3.0));
+  auto env =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 3.0, 3.0));
   const BatchState& st = env->state();
   for (int k = 1; k < 800; ++k) {
     tst::step_all(*env, 0.0f, 0.3f);  // spin in place: no progress, no collision
@@ -377,8 +384,9 @@ TEST(EnvReward, TimeoutAfter800Steps) {
   EXPECT_EQ(st.yaw[0], 0.0f) << "back at the start pose";
   EXPECT_EQ(st.episode[0], 1u);
   // env.max_steps changes the cap.
-  auto short_env = tst::make_env("tb3_8x8_simple",
-                                 with_target({"run.n_envs=1", "sensor.noise=0", "env.max_steps=5"}, 3.0, 3.0));
+  auto short_env =
+      tst::make_env("tb3_8x8_simple",
+                    with_target({"run.n_envs=1", "sensor.noise=0", "env.max_steps=5"}, 3.0, 3.0));
   for (int k = 1; k <= 4; ++k) {
     tst::step_all(*short_env, 0.0f, 0.0f);
     ASSERT_EQ(short_env->state().outcome[0], 0);
@@ -401,7 +409,8 @@ TEST(EnvReward, Seed002Eq5RegressConstant) {
   tst::step_all(*away, 0.0f, 0.0f);  // dd = 0 counts as not closer
   EXPECT_NEAR(away->state().reward[0], -3.0, 1e-6);
   // The default regress = c_r: 500 * dd either way.
-  auto plain = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, -2.0, 0.0));
+  auto plain =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, -2.0, 0.0));
   tst::step_all(*plain, 1.0f, 0.0f);
   EXPECT_NEAR(plain->state().reward[0], -500.0 * 0.05, 2e-3);
 }
@@ -418,8 +427,9 @@ TEST(EnvReward, Seed000Eq13DistanceSign) {
   tst::step_all(*away, 0.0f, 1.0f);  // no progress: -g_dis
   EXPECT_NEAR(away->state().reward[0], -2.0, 1e-6);
   // Together with the default progress term: 500 dd + g_dis.
-  auto both = tst::make_env("tb3_8x8_simple",
-                            with_target({"run.n_envs=1", "sensor.noise=0", "reward.g_dis=2"}, 2.0, 0.0));
+  auto both =
+      tst::make_env("tb3_8x8_simple",
+                    with_target({"run.n_envs=1", "sensor.noise=0", "reward.g_dis=2"}, 2.0, 0.0));
   tst::step_all(*both, 1.0f, 0.0f);
   EXPECT_NEAR(both->state().reward[0], 25.0 + 2.0, 2e-3);
 }
@@ -427,9 +437,9 @@ TEST(EnvReward, Seed000Eq13DistanceSign) {
 TEST(EnvReward, Seed003Eq13DistanceAndObstacleTerms) {
   // tb3_8x8_complex after one step to (0.05, 0): distances to the four bars and four walls.
   const double alpha = 0.5, beta = 1.5, gamma = 0.8;
-  const std::vector<std::string> base = {"run.n_envs=1", "sensor.noise=0", "reward.progress=0",
-                                         "reward.regress=0", "reward.distance=0.5", "reward.obstacle=1.5",
-                                         "reward.obstacle_gamma=0.8"};
+  const std::vector<std::string> base = {
+      "run.n_envs=1",        "sensor.noise=0",      "reward.progress=0",        "reward.regress=0",
+      "reward.distance=0.5", "reward.obstacle=1.5", "reward.obstacle_gamma=0.8"};
   auto env = tst::make_env("tb3_8x8_complex", with_target(base, 3.0, 3.0));
   tst::step_all(*env, 1.0f, 0.0f);
   const double dists[] = {1.85, 1.95, 1.9, 1.9, 3.85, 3.95, 3.9, 3.9};
@@ -439,7 +449,8 @@ TEST(EnvReward, Seed003Eq13DistanceAndObstacleTerms) {
   EXPECT_NEAR(env->state().reward[0], -alpha * d1 - beta * sum, 1e-4);
   // Cross-check the hand distances with the map.
   double map_sum = 0;
-  for (const Box& b : env->world().map.boxes()) map_sum += std::exp(-gamma * tst::dist_box(0.05, 0.0, b));
+  for (const Box& b : env->world().map.boxes())
+    map_sum += std::exp(-gamma * tst::dist_box(0.05, 0.0, b));
   EXPECT_NEAR(map_sum, sum, 1e-6);
   // Plus the progress term when it is on.
   auto with_progress = tst::make_env(
@@ -447,15 +458,16 @@ TEST(EnvReward, Seed003Eq13DistanceAndObstacleTerms) {
                                       "reward.obstacle=1.5", "reward.obstacle_gamma=0.8"},
                                      3.0, 3.0));
   tst::step_all(*with_progress, 1.0f, 0.0f);
-  EXPECT_NEAR(with_progress->state().reward[0], 500.0 * (std::sqrt(18.0) - d1) - alpha * d1 - beta * sum, 2e-3);
+  EXPECT_NEAR(with_progress->state().reward[0],
+              500.0 * (std::sqrt(18.0) - d1) - alpha * d1 - beta * sum, 2e-3);
 }
 
 TEST(EnvReward, Seed003ObstacleTermCountsMovingObstacles) {
   // robotis_stage3: the first target is (0.6, 0); after one step the robot is at (0.05, 0) and
   // the cylinders have turned by 0.5 rad/s * 0.2 s = 0.1 rad.
-  auto env = tst::make_env("robotis_stage3", {"run.n_envs=1", "sensor.noise=0", "reward.progress=0",
-                                              "reward.regress=0", "reward.distance=2", "reward.obstacle=3",
-                                              "reward.obstacle_gamma=1.5"});
+  auto env = tst::make_env(
+      "robotis_stage3", {"run.n_envs=1", "sensor.noise=0", "reward.progress=0", "reward.regress=0",
+                         "reward.distance=2", "reward.obstacle=3", "reward.obstacle_gamma=1.5"});
   ASSERT_FLOAT_EQ(env->state().target_x[0], 0.6f);
   tst::step_all(*env, 1.0f, 0.0f);
   ASSERT_EQ(env->state().outcome[0], 0);
@@ -463,15 +475,17 @@ TEST(EnvReward, Seed003ObstacleTermCountsMovingObstacles) {
   for (double d : {1.8, 1.9, 1.85, 1.85}) sum += std::exp(-1.5 * d);  // the four walls
   for (double sx : {-0.6, 0.6})
     for (double sy : {-0.6, 0.6}) {
-      const double px = sx * std::cos(0.1) - sy * std::sin(0.1), py = sx * std::sin(0.1) + sy * std::cos(0.1);
+      const double px = sx * std::cos(0.1) - sy * std::sin(0.1),
+                   py = sx * std::sin(0.1) + sy * std::cos(0.1);
       sum += std::exp(-1.5 * (std::hypot(px - 0.05, py) - 0.15));
     }
   EXPECT_NEAR(env->state().reward[0], -2.0 * 0.55 - 3.0 * sum, 1e-4);
 }
 
 TEST(EnvReward, StepPenalty) {
-  auto env = tst::make_env("tb3_8x8_simple",
-                           with_target({"run.n_envs=1", "sensor.noise=0", "reward.step=-0.5"}, 2.0, 0.0));
+  auto env =
+      tst::make_env("tb3_8x8_simple",
+                    with_target({"run.n_envs=1", "sensor.noise=0", "reward.step=-0.5"}, 2.0, 0.0));
   tst::step_all(*env, 1.0f, 0.0f);
   EXPECT_NEAR(env->state().reward[0], 25.0 - 0.5, 2e-3);
 }
@@ -479,34 +493,37 @@ TEST(EnvReward, StepPenalty) {
 TEST(EnvReward, NonExclusiveSumsTerms) {
   // Arrival: 500 * (0.22 - 0.17) + 120 = 145 (exclusive: 120).
   for (bool exclusive : {true, false}) {
-    auto env = tst::make_env("tb3_8x8_simple",
-                             with_target({"run.n_envs=1", "sensor.noise=0",
-                                          std::string("reward.exclusive=") + (exclusive ? "true" : "false")},
-                                         0.22, 0.0));
+    auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0",
+                                                            std::string("reward.exclusive=") +
+                                                                (exclusive ? "true" : "false")},
+                                                           0.22, 0.0));
     tst::step_all(*env, 1.0f, 0.0f);
     EXPECT_EQ(env->state().outcome[0], kArrival);
     EXPECT_NEAR(env->state().reward[0], exclusive ? 120.0 : 145.0, 2e-3) << exclusive;
   }
   // Collision moving away from the target: 500 * (2.75 - 2.80) - 100 = -125.
   for (bool exclusive : {true, false}) {
-    auto env = tst::make_env("tb3_4x4_simple",
-                             with_target({"run.n_envs=1", "sensor.noise=0", "start.x=1.75",
-                                          std::string("reward.exclusive=") + (exclusive ? "true" : "false")},
-                                         -1.0, 0.0));
+    auto env = tst::make_env(
+        "tb3_4x4_simple",
+        with_target({"run.n_envs=1", "sensor.noise=0", "start.x=1.75",
+                     std::string("reward.exclusive=") + (exclusive ? "true" : "false")},
+                    -1.0, 0.0));
     tst::step_all(*env, 1.0f, 0.0f);
     EXPECT_EQ(env->state().outcome[0], kCollision);
     EXPECT_NEAR(env->state().reward[0], exclusive ? -100.0 : -125.0, 2e-3) << exclusive;
   }
   // Custom terminal rewards (the paper's 100 / -120 reading).
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0", "reward.arrive=100",
-                                                          "reward.collision=-120"},
-                                                         0.22, 0.0));
+  auto env = tst::make_env(
+      "tb3_8x8_simple",
+      with_target({"run.n_envs=1", "sensor.noise=0", "reward.arrive=100", "reward.collision=-120"},
+                  0.22, 0.0));
   tst::step_all(*env, 1.0f, 0.0f);
   EXPECT_FLOAT_EQ(env->state().reward[0], 100.0f);
 }
 
 TEST(EnvReward, PerInstanceRewardColumns) {
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=4", "sensor.noise=0"}, 2.0, 0.0));
+  auto env =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=4", "sensor.noise=0"}, 2.0, 0.0));
   RewardWeights w1;
   w1.progress = 1000.0f;
   RewardWeights w2;
@@ -527,7 +544,8 @@ TEST(EnvReward, PerInstanceRewardColumns) {
   EXPECT_NEAR(st.reward[2], -7.0, 1e-6);
   EXPECT_NEAR(st.reward[3], 29.0, 2e-3);
   // Terminal rewards per instance too: every instance arrives at a target 0.22 ahead.
-  auto arr = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=2", "sensor.noise=0"}, 0.22, 0.0));
+  auto arr =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=2", "sensor.noise=0"}, 0.22, 0.0));
   RewardWeights big;
   big.arrive = 1000.0f;
   arr->reward_weights().set(1, big);
@@ -540,10 +558,10 @@ TEST(EnvReward, PerInstanceRewardColumns) {
 // Observations (spec section 3).
 
 TEST(EnvObs, Ref16RoundedByHand) {
-  auto env = tst::make_env("tb3_4x4_simple",
-                           with_target({"run.n_envs=1", "sensor.noise=0", "start.x=0.3", "start.y=-0.2",
-                                        "start.yaw=2.5"},
-                                       -1.23, 0.87));
+  auto env =
+      tst::make_env("tb3_4x4_simple", with_target({"run.n_envs=1", "sensor.noise=0", "start.x=0.3",
+                                                   "start.y=-0.2", "start.yaw=2.5"},
+                                                  -1.23, 0.87));
   const BatchState& st = env->state();
   ASSERT_EQ(env->obs_dim(), 16);
   double x = 0.3, y = -0.2, yaw = 2.5;
@@ -554,8 +572,9 @@ TEST(EnvObs, Ref16RoundedByHand) {
   EXPECT_NEAR(o[12], std::hypot(-1.53, 1.07) / 2.828, 1e-5);
   EXPECT_EQ(o[10], 0.0f);
   EXPECT_EQ(o[11], 0.0f);
-  expect_obs(o, ref16(room_readings(x, y, yaw, 1.95, 1.8), 1.8, 2.828, 0, 0, x, y, yaw, -1.23, 0.87, true),
-             2e-5, "reset");
+  expect_obs(
+      o, ref16(room_readings(x, y, yaw, 1.95, 1.8), 1.8, 2.828, 0, 0, x, y, yaw, -1.23, 0.87, true),
+      2e-5, "reset");
   const float acts[3][2] = {{0.6f, -0.4f}, {1.0f, 1.0f}, {0.2f, 0.9f}};
   for (const auto& a : acts) {
     tst::step_all(*env, a[0], a[1]);
@@ -563,15 +582,16 @@ TEST(EnvObs, Ref16RoundedByHand) {
     ASSERT_NEAR(st.x[0], x, 1e-5);
     ASSERT_NEAR(st.y[0], y, 1e-5);
     expect_obs(obs_row(*env, 0),
-               ref16(room_readings(x, y, yaw, 1.95, 1.8), 1.8, 2.828, a[0], a[1], x, y, yaw, -1.23, 0.87, true),
+               ref16(room_readings(x, y, yaw, 1.95, 1.8), 1.8, 2.828, a[0], a[1], x, y, yaw, -1.23,
+                     0.87, true),
                2e-5, "after step");
   }
 }
 
 TEST(EnvObs, Ref16UnroundedByHand) {
   auto env = tst::make_env("tb3_8x8_complex",
-                           with_target({"run.n_envs=1", "sensor.noise=0", "start.x=-0.4", "start.y=0.9",
-                                        "start.yaw=-2.2", "obs.round_angles=false"},
+                           with_target({"run.n_envs=1", "sensor.noise=0", "start.x=-0.4",
+                                        "start.y=0.9", "start.yaw=-2.2", "obs.round_angles=false"},
                                        2.71, -3.02));
   double x = -0.4, y = 0.9, yaw = -2.2;
   const float* o = obs_row(*env, 0);
@@ -585,20 +605,23 @@ TEST(EnvObs, Ref16UnroundedByHand) {
   // Ranges here come from the env's own scan (the 8x8 complex room is not a plain square); the
   // scalar features are checked by hand.
   std::vector<double> readings(st.ranges_of(0), st.ranges_of(0) + 10);
-  expect_obs(obs_row(*env, 0), ref16(readings, 3.5, 10.748, 0.9, 0.8, x, y, yaw, 2.71, -3.02, false), 2e-5,
+  expect_obs(obs_row(*env, 0),
+             ref16(readings, 3.5, 10.748, 0.9, 0.8, x, y, yaw, 2.71, -3.02, false), 2e-5,
              "unrounded");
 }
 
 TEST(EnvObs, Ref16ReadingsIn8x8ByHand) {
   // tb3_8x8_simple near a corner gives real readings (by hand, square room); from the origin
   // every wall is 3.95 m away, so all ten readings are the no-return value 3.5 -> 1.0.
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0", "start.x=3.0",
-                                                          "start.y=-3.3", "start.yaw=-0.3"},
-                                                         0.0, 0.0));
+  auto env =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0", "start.x=3.0",
+                                                   "start.y=-3.3", "start.yaw=-0.3"},
+                                                  0.0, 0.0));
   const double x = 3.0, y = -3.3, yaw = -0.3;
-  expect_obs(obs_row(*env, 0),
-             ref16(room_readings(x, y, yaw, 3.95, 3.5), 3.5, 10.748, 0, 0, x, y, yaw, 0.0, 0.0, true), 2e-5,
-             "near a corner");
+  expect_obs(
+      obs_row(*env, 0),
+      ref16(room_readings(x, y, yaw, 3.95, 3.5), 3.5, 10.748, 0, 0, x, y, yaw, 0.0, 0.0, true),
+      2e-5, "near a corner");
   auto centre = tst::make_env("tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0"});
   for (int k = 0; k < 10; ++k) EXPECT_FLOAT_EQ(obs_row(*centre, 0)[k], 1.0f) << k;
 }
@@ -606,11 +629,13 @@ TEST(EnvObs, Ref16ReadingsIn8x8ByHand) {
 TEST(EnvObs, RoundHalfEvenOnTargetOffset) {
   // dx = 1.25 and dy = -0.25 are exact ties: Python's round gives (1.2, -0.2), so the bearing
   // is atan2(-0.2, 1.2) = 350.54 deg (half away from zero would give 346.99 deg).
-  auto env = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 1.25, -0.25));
+  auto env =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 1.25, -0.25));
   const double bearing = 360.0 + std::atan2(-0.2, 1.2) / kDeg;
   EXPECT_NEAR(obs_row(*env, 0)[14], bearing / 360.0, 1e-6);
   EXPECT_NEAR(obs_row(*env, 0)[15], tst::wrap_deg(0.0 - bearing) / 180.0, 1e-6);
-  auto env2 = tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 0.25, 0.75));
+  auto env2 =
+      tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=1", "sensor.noise=0"}, 0.25, 0.75));
   EXPECT_NEAR(obs_row(*env2, 0)[14], std::atan2(0.8, 0.2) / kDeg / 360.0, 1e-6);
 }
 
@@ -631,34 +656,38 @@ TEST(EnvObs, DeltaWrapsToPlusMinus180) {
 
 TEST(EnvObs, Dra14ByHand) {
   for (bool round : {true, false}) {
-    auto env = tst::make_env(
-        "tb3_4x4_simple",
-        with_target({"run.n_envs=1", "sensor.noise=0", "obs.layout=dra14", "start.x=-0.5", "start.y=0.4",
-                     "start.yaw=1.1", std::string("obs.round_angles=") + (round ? "true" : "false")},
-                    1.37, -0.61));
+    auto env =
+        tst::make_env("tb3_4x4_simple",
+                      with_target({"run.n_envs=1", "sensor.noise=0", "obs.layout=dra14",
+                                   "start.x=-0.5", "start.y=0.4", "start.yaw=1.1",
+                                   std::string("obs.round_angles=") + (round ? "true" : "false")},
+                                  1.37, -0.61));
     ASSERT_EQ(env->obs_dim(), 14);
     double x = -0.5, y = 0.4, yaw = 1.1;
-    expect_obs(obs_row(*env, 0), dra14(room_readings(x, y, yaw, 1.95, 1.8), 0, 0, x, y, yaw, 1.37, -0.61, round),
+    expect_obs(obs_row(*env, 0),
+               dra14(room_readings(x, y, yaw, 1.95, 1.8), 0, 0, x, y, yaw, 1.37, -0.61, round),
                2e-5, "reset");
     tst::step_all(*env, 0.6f, -0.4f);
     arc(x, y, yaw, 0.15, -0.4, 0.2);
-    expect_obs(obs_row(*env, 0),
-               dra14(room_readings(x, y, yaw, 1.95, 1.8), 0.15, -0.4, x, y, yaw, 1.37, -0.61, round), 2e-5,
-               round ? "rounded" : "unrounded");
+    expect_obs(
+        obs_row(*env, 0),
+        dra14(room_readings(x, y, yaw, 1.95, 1.8), 0.15, -0.4, x, y, yaw, 1.37, -0.61, round), 2e-5,
+        round ? "rounded" : "unrounded");
   }
   // With 30 rays pooled by 3 the layout still has 10 + 4 entries.
-  auto pooled = tst::make_env("tb3_4x4_simple", {"run.n_envs=1", "obs.layout=dra14", "sensor.n_rays=30",
-                                                 "sensor.pool=3"});
+  auto pooled = tst::make_env(
+      "tb3_4x4_simple", {"run.n_envs=1", "obs.layout=dra14", "sensor.n_rays=30", "sensor.pool=3"});
   EXPECT_EQ(pooled->obs_dim(), 14);
-  auto pooled16 = tst::make_env("tb3_4x4_simple", {"run.n_envs=1", "sensor.n_rays=30", "sensor.pool=3"});
+  auto pooled16 =
+      tst::make_env("tb3_4x4_simple", {"run.n_envs=1", "sensor.n_rays=30", "sensor.pool=3"});
   EXPECT_EQ(pooled16->obs_dim(), 16);
 }
 
 TEST(EnvObs, FinalObsOnTimeoutHoldsEndState) {
   // env.max_steps = 1: every step times out. final_obs describes the moved robot and the old
   // target; obs the start pose, a fresh scan, zero previous action and the new target.
-  auto env = tst::make_env("tb3_4x4_simple",
-                           {"run.n_envs=3", "sensor.noise=0", "env.max_steps=1", "env.arrival_radius=0"});
+  auto env = tst::make_env("tb3_4x4_simple", {"run.n_envs=3", "sensor.noise=0", "env.max_steps=1",
+                                              "env.arrival_radius=0"});
   const BatchState& st = env->state();
   for (int k = 0; k < 5; ++k) {
     std::vector<double> old_tx(3), old_ty(3);
@@ -673,20 +702,21 @@ TEST(EnvObs, FinalObsOnTimeoutHoldsEndState) {
       ASSERT_EQ(st.outcome[i], kTimeout);
       EXPECT_NE(st.target_x[i], float(old_tx[i])) << "a new target";
       expect_obs(final_row(*env, i),
-                 ref16(room_readings(x, y, yaw, 1.95, 1.8), 1.8, 2.828, 1.0, 0.5, x, y, yaw, old_tx[i], old_ty[i], true),
+                 ref16(room_readings(x, y, yaw, 1.95, 1.8), 1.8, 2.828, 1.0, 0.5, x, y, yaw,
+                       old_tx[i], old_ty[i], true),
                  2e-5, "final_obs", false);
       expect_obs(obs_row(*env, i),
-                 ref16(room_readings(0, 0, 0, 1.95, 1.8), 1.8, 2.828, 0, 0, 0, 0, 0, st.target_x[i], st.target_y[i],
-                       true),
+                 ref16(room_readings(0, 0, 0, 1.95, 1.8), 1.8, 2.828, 0, 0, 0, 0, 0, st.target_x[i],
+                       st.target_y[i], true),
                  2e-5, "obs after reset", false);
     }
   }
 }
 
 TEST(EnvObs, FinalObsOnArrivalHoldsOldTarget) {
-  auto env = tst::make_env("tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "target.reject=none",
-                                              "target.x_min=0.2", "target.x_max=0.24", "target.y_min=-0.02",
-                                              "target.y_max=0.02"});
+  auto env = tst::make_env(
+      "tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "target.reject=none", "target.x_min=0.2",
+                         "target.x_max=0.24", "target.y_min=-0.02", "target.y_max=0.02"});
   const BatchState& st = env->state();
   const double tx = st.target_x[0], ty = st.target_y[0];
   tst::step_all(*env, 1.0f, 0.0f);
@@ -694,7 +724,8 @@ TEST(EnvObs, FinalObsOnArrivalHoldsOldTarget) {
   const float* f = final_row(*env, 0);
   const float* o = obs_row(*env, 0);
   EXPECT_NEAR(f[12], std::hypot(tx - 0.05, ty) / 10.748, 1e-6) << "final_obs: old target";
-  EXPECT_NEAR(o[12], std::hypot(st.target_x[0] - 0.05, st.target_y[0]) / 10.748, 1e-6) << "obs: new target";
+  EXPECT_NEAR(o[12], std::hypot(st.target_x[0] - 0.05, st.target_y[0]) / 10.748, 1e-6)
+      << "obs: new target";
   // Same pose, same scan, same previous action in both.
   for (int k = 0; k < 12; ++k) EXPECT_FLOAT_EQ(f[k], o[k]) << k;
   EXPECT_FLOAT_EQ(f[10], 1.0f);
@@ -716,8 +747,8 @@ TEST(EnvObs, ObserveMatchesObsBlockInBatches) {
           env->observe(i, out.data());
           const float* row = obs_row(*env, i);
           for (int j = 0; j < env->obs_dim(); ++j)
-            ASSERT_NEAR(out[j], row[j], 1e-6) << world << " " << layout << " step " << k << " env " << i
-                                              << " feature " << j;
+            ASSERT_NEAR(out[j], row[j], 1e-6)
+                << world << " " << layout << " step " << k << " env " << i << " feature " << j;
         }
       }
     }
@@ -743,7 +774,8 @@ struct Targets {
 Targets collect_targets(BatchEnv& env, int steps) {
   Targets t;
   t.per_env.resize(size_t(env.n_envs()));
-  for (int i = 0; i < env.n_envs(); ++i) t.per_env[i].push_back({env.state().target_x[i], env.state().target_y[i]});
+  for (int i = 0; i < env.n_envs(); ++i)
+    t.per_env[i].push_back({env.state().target_x[i], env.state().target_y[i]});
   for (int k = 0; k < steps; ++k) {
     tst::step_all(env, 0.0f, 0.0f);
     for (int i = 0; i < env.n_envs(); ++i) {
@@ -769,8 +801,8 @@ TEST(EnvTargets, Nav8x8UniformMinusBarBoxes) {
         ASSERT_LE(p.x, 3.6f) << world;
         ASSERT_GE(p.y, -3.6f) << world;
         ASSERT_LE(p.y, 3.6f) << world;
-        ASSERT_FALSE(in_nav_box(p.x, p.y, 1.7, 2.3, 1.2, 1e-6)) << world << ": target (" << p.x << ", " << p.y
-                                                                << ") inside a bar box";
+        ASSERT_FALSE(in_nav_box(p.x, p.y, 1.7, 2.3, 1.2, 1e-6))
+            << world << ": target (" << p.x << ", " << p.y << ") inside a bar box";
         between += in_nav_box(p.x, p.y, 1.6, 2.4, 1.4, 1e-6);
         lo_x = std::min(lo_x, double(p.x));
         hi_x = std::max(hi_x, double(p.x));
@@ -862,18 +894,22 @@ TEST(EnvTargets, RobotisGridWithExclusions) {
                 first_obstacle = text(p);
         if (k > 0) {
           // Never both |dx| < 1 and |dy| < 1 from the previous goal.
-          const int px = int(std::lround(seq[k - 1].x * 10.0)), py = int(std::lround(seq[k - 1].y * 10.0));
+          const int px = int(std::lround(seq[k - 1].x * 10.0)),
+                    py = int(std::lround(seq[k - 1].y * 10.0));
           if (std::abs(ix - px) < 10 && std::abs(iy - py) < 10 && near_previous++ == 0)
             first_previous = text(p) + " after " + text(seq[k - 1]);
         }
       }
     }
     EXPECT_EQ(near_origin, 0) << world << ": " << near_origin << " of " << n
-                              << " targets within the 0.4 m box of the origin, e.g. " << first_origin;
+                              << " targets within the 0.4 m box of the origin, e.g. "
+                              << first_origin;
     EXPECT_EQ(near_obstacle, 0) << world << ": " << near_obstacle << " of " << n
-                                << " targets within a 0.4 m box of an obstacle, e.g. " << first_obstacle;
+                                << " targets within a 0.4 m box of an obstacle, e.g. "
+                                << first_obstacle;
     EXPECT_EQ(near_previous, 0) << world << ": " << near_previous << " of " << n
-                                << " targets within the 1 m box of the previous goal, e.g. " << first_previous;
+                                << " targets within the 1 m box of the previous goal, e.g. "
+                                << first_previous;
     EXPECT_GE(n, 3800);
     EXPECT_GT(cells.size(), 100u) << world;  // the grid is well covered
   }
@@ -925,7 +961,8 @@ namespace {
 uint64_t run_hash(const std::string& world, int n_envs, int steps, int threads, uint64_t seed,
                   int* outcomes = nullptr) {
   set_thread_budget(threads);
-  auto env = tst::make_env(world, {"run.n_envs=" + std::to_string(n_envs), "run.seed=" + std::to_string(seed)});
+  auto env = tst::make_env(
+      world, {"run.n_envs=" + std::to_string(n_envs), "run.seed=" + std::to_string(seed)});
   std::vector<float> a(size_t(n_envs) * 2);
   int count = 0;
   for (int k = 0; k < steps; ++k) {
@@ -965,7 +1002,8 @@ TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
   const int steps = tst::scaled(300, 100);
   for (const char* world : {"robotis_stage3_boxes", "robotis_stage4", "tb3_4x4_complex"}) {
     const uint64_t h1 = run_hash(world, 200, steps, 1, 3);
-    for (int t : {2, 3, 4}) EXPECT_EQ(run_hash(world, 200, steps, t, 3), h1) << world << ", " << t << " threads";
+    for (int t : {2, 3, 4})
+      EXPECT_EQ(run_hash(world, 200, steps, t, 3), h1) << world << ", " << t << " threads";
   }
 }
 
@@ -1031,7 +1069,8 @@ TEST(EnvBadInput, NonFiniteActionThrowsAndLeavesStateUnchanged) {
   auto env = tst::make_env("tb3_8x8_simple", {"run.n_envs=8"});
   tst::step_all(*env, 0.5f, 0.1f);
   const uint64_t before = env->state().hash();
-  const float bad_values[] = {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+  const float bad_values[] = {std::numeric_limits<float>::quiet_NaN(),
+                              std::numeric_limits<float>::infinity(),
                               -std::numeric_limits<float>::infinity()};
   for (float bad : bad_values) {
     std::vector<float> a(16, 0.5f);
@@ -1062,10 +1101,12 @@ TEST(EnvBadInput, NonFiniteActionThrowsAndLeavesStateUnchanged) {
 TEST(EnvBadInput, NonFiniteActionZeroMode) {
   auto a = tst::make_env("tb3_8x8_complex", {"run.n_envs=6", "env.nonfinite_action=zero"});
   auto b = tst::make_env("tb3_8x8_complex", {"run.n_envs=6", "env.nonfinite_action=zero"});
-  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  const float nan = std::numeric_limits<float>::quiet_NaN(),
+              inf = std::numeric_limits<float>::infinity();
   for (int k = 0; k < 20; ++k) {
     std::vector<float> bad = {0.7f, nan, inf, 0.2f, 0.9f, -inf, nan, nan, 0.4f, 0.4f, -inf, inf};
-    std::vector<float> good = {0.7f, 0.0f, 0.0f, 0.2f, 0.9f, 0.0f, 0.0f, 0.0f, 0.4f, 0.4f, 0.0f, 0.0f};
+    std::vector<float> good = {0.7f, 0.0f, 0.0f, 0.2f, 0.9f, 0.0f,
+                               0.0f, 0.0f, 0.4f, 0.4f, 0.0f, 0.0f};
     ASSERT_NO_THROW(a->step(bad));
     b->step(good);
     ASSERT_EQ(a->state().hash(), b->state().hash()) << "step " << k;
@@ -1103,8 +1144,8 @@ TEST(EnvBadInput, BadSettingsThrow) {
   Settings l = tst::settings_for("tb3_8x8_simple", {"target.mode=list"});
   EXPECT_THROW(BatchEnv{l}, ConfigError);  // no goal list in this world
   // A target region the rejection rules empty: fails at construction, naming the keys.
-  Settings r = tst::settings_for("tb3_8x8_complex", {"target.x_min=1.9", "target.x_max=2.1", "target.y_min=-0.5",
-                                                     "target.y_max=0.5"});
+  Settings r = tst::settings_for("tb3_8x8_complex", {"target.x_min=1.9", "target.x_max=2.1",
+                                                     "target.y_min=-0.5", "target.y_max=0.5"});
   try {
     BatchEnv env(r);
     ADD_FAILURE() << "no exception for an empty target region";

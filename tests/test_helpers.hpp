@@ -26,7 +26,9 @@ inline bool sanitized() {
   const char* v = std::getenv("BATCHNAV_SANITIZED");
   return v != nullptr && *v != '\0' && std::string(v) != "0";
 }
-inline int scaled(int full, int small) { return sanitized() ? small : full; }
+inline int scaled(int full, int small) {
+  return sanitized() ? small : full;
+}
 
 // ---------------------------------------------------------------------------------------------
 // Independent geometry in double precision.
@@ -112,7 +114,9 @@ inline double wrap_rad(double a) {
   return a - kPiD;
 }
 // Smallest absolute difference between two angles (rad).
-inline double angle_diff(double a, double b) { return std::fabs(wrap_rad(a - b)); }
+inline double angle_diff(double a, double b) {
+  return std::fabs(wrap_rad(a - b));
+}
 
 // Degrees of an angle in [0, 360).
 inline double deg_0_360(double rad) {
@@ -128,7 +132,9 @@ inline double deg_0_360(double rad) {
 struct Rng {
   batchnav::CounterRng r;
   explicit Rng(uint64_t key) : r(key) {}
-  double u(double lo, double hi) { return lo + (hi - lo) * (double(r.next_u64() >> 11) * 0x1.0p-53); }
+  double u(double lo, double hi) {
+    return lo + (hi - lo) * (double(r.next_u64() >> 11) * 0x1.0p-53);
+  }
   int below(int n) { return int(r.below(uint32_t(n))); }
 };
 
@@ -182,7 +188,8 @@ inline bool sample_free_point(Rng& g, const batchnav::Map& m, double lim, double
 // ---------------------------------------------------------------------------------------------
 // Environments.
 
-inline batchnav::Settings settings_for(const std::string& world, std::vector<std::string> overrides) {
+inline batchnav::Settings settings_for(const std::string& world,
+                                       std::vector<std::string> overrides) {
   return batchnav::resolve_settings(world, "", overrides);
 }
 

@@ -41,7 +41,8 @@ PoseCS make_pose(double x, double y, double yaw) {
 void expect_pose_near(const PoseCS& got, const PoseD& want, double tol, const char* what) {
   EXPECT_NEAR(got.x, want.x, tol) << what;
   EXPECT_NEAR(got.y, want.y, tol) << what;
-  EXPECT_LT(tst::angle_diff(got.yaw, want.yaw), tol) << what << " yaw " << got.yaw << " vs " << want.yaw;
+  EXPECT_LT(tst::angle_diff(got.yaw, want.yaw), tol)
+      << what << " yaw " << got.yaw << " vs " << want.yaw;
   EXPECT_GE(got.yaw, -kPi) << what;
   EXPECT_LT(got.yaw, kPi) << what;
   // The cached cosine and sine describe the new heading.

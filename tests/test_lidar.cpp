@@ -31,13 +31,16 @@ LidarSpec full_circle(int n_rays, float range_max) {
 
 // World direction of ray k of a lidar at heading (c, s), as Lidar::cast builds it.
 void ray_dir(const Lidar& l, int k, float c, float s, float& dx, float& dy) {
-  const float rc = float(std::cos(double(l.ray_angle(k)))), rs = float(std::sin(double(l.ray_angle(k))));
+  const float rc = float(std::cos(double(l.ray_angle(k)))),
+              rs = float(std::sin(double(l.ray_angle(k))));
   dx = c * rc - s * rs;
   dy = s * rc + c * rs;
 }
 
 // Two distances agree to 1 cm (both infinite counts as agreeing).
-bool close(double a, double b) { return (std::isinf(a) && std::isinf(b)) || std::fabs(a - b) < 1e-2; }
+bool close(double a, double b) {
+  return (std::isinf(a) && std::isinf(b)) || std::fabs(a - b) < 1e-2;
+}
 
 struct CastStats {
   int compared = 0, hits = 0, misses = 0, skipped = 0;
@@ -56,7 +59,8 @@ TEST(LidarVsBox2D, RandomScenesAgreeWithin1e4) {
   CastStats st;
   const int n_scenes = 50, origins_per_scene = 15;  // 50 * 15 * 16 = 12,000 rays
   for (int scene = 0; scene < n_scenes; ++scene) {
-    const Map map = tst::random_scene(g, 6 + g.below(34));  // both sides of the LiDAR's cull threshold
+    const Map map =
+        tst::random_scene(g, 6 + g.below(34));  // both sides of the LiDAR's cull threshold
     const Box2DScene b2(map);
     for (int o = 0; o < origins_per_scene; ++o) {
       double oxd, oyd;
@@ -89,8 +93,8 @@ TEST(LidarVsBox2D, RandomScenesAgreeWithin1e4) {
           // Nothing within range: no finite distance inside the range (the strict +inf
           // contract is LidarContract.NoHitWithinRangeIsInfinite).
           ASSERT_TRUE(std::isinf(dist[k]) || dist[k] > rmax)
-              << "scene " << scene << " ray " << k << " from (" << ox << ", " << oy << ") dir (" << dx
-              << ", " << dy << "): lidar " << dist[k] << ", Box2D none within " << rmax;
+              << "scene " << scene << " ray " << k << " from (" << ox << ", " << oy << ") dir ("
+              << dx << ", " << dy << "): lidar " << dist[k] << ", Box2D none within " << rmax;
         } else {
           ++st.hits;
           ASSERT_NEAR(dist[k], ref, 1e-4) << "scene " << scene << " ray " << k << " from (" << ox
@@ -99,8 +103,8 @@ TEST(LidarVsBox2D, RandomScenesAgreeWithin1e4) {
       }
     }
   }
-  std::printf("[ stats    ] %d rays compared (%d hits, %d misses), %d skipped\n", st.compared, st.hits,
-              st.misses, st.skipped);
+  std::printf("[ stats    ] %d rays compared (%d hits, %d misses), %d skipped\n", st.compared,
+              st.hits, st.misses, st.skipped);
   EXPECT_GE(st.compared, 10000);
   EXPECT_LT(st.skipped, st.compared / 50) << "too many grazing rays skipped";
   EXPECT_GT(st.hits, 3000);
@@ -140,10 +144,30 @@ TEST(LidarContract, NoHitWithinRangeIsInfinite) {
     const char* what;
     Map map;
   } cases[] = {
-      {"aabb", [] { Map m; m.add_box({3.3f, 1.5f, 0.7f, 2.5f, 0.0f}); return m; }()},
-      {"rotated box", [] { Map m; m.add_box({3.3f, 1.5f, 0.7f, 2.5f, 0.01f}); return m; }()},
-      {"segment", [] { Map m; m.add_segment({2.6f, -1.0f, 2.6f, 4.0f}); return m; }()},
-      {"circle", [] { Map m; m.add_circle({3.6f, 2.6f, 1.0f}); return m; }()},
+      {"aabb",
+       [] {
+         Map m;
+         m.add_box({3.3f, 1.5f, 0.7f, 2.5f, 0.0f});
+         return m;
+       }()},
+      {"rotated box",
+       [] {
+         Map m;
+         m.add_box({3.3f, 1.5f, 0.7f, 2.5f, 0.01f});
+         return m;
+       }()},
+      {"segment",
+       [] {
+         Map m;
+         m.add_segment({2.6f, -1.0f, 2.6f, 4.0f});
+         return m;
+       }()},
+      {"circle",
+       [] {
+         Map m;
+         m.add_circle({3.6f, 2.6f, 1.0f});
+         return m;
+       }()},
   };
   const double r = std::sqrt(0.5);
   for (const auto& c : cases) {
@@ -194,12 +218,13 @@ TEST(LidarVsReference, RandomScenesAndMovingCircles) {
         ray_dir(lidar, k, c, s, dx, dy);
         const double far = cast_ray_reference(map, moving, ox, oy, dx, dy, 100.0);
         const double e = 2e-5;
-        const double fp = cast_ray_reference(map, moving, ox, oy, dx * std::cos(e) - dy * std::sin(e),
-                                             dx * std::sin(e) + dy * std::cos(e), 100.0);
-        const double fm = cast_ray_reference(map, moving, ox, oy, dx * std::cos(e) + dy * std::sin(e),
-                                             -dx * std::sin(e) + dy * std::cos(e), 100.0);
-        if (!(close(fp, far) && close(fm, far)) || std::fabs(far - rmax) < 1e-3)
-          continue;
+        const double fp =
+            cast_ray_reference(map, moving, ox, oy, dx * std::cos(e) - dy * std::sin(e),
+                               dx * std::sin(e) + dy * std::cos(e), 100.0);
+        const double fm =
+            cast_ray_reference(map, moving, ox, oy, dx * std::cos(e) + dy * std::sin(e),
+                               -dx * std::sin(e) + dy * std::cos(e), 100.0);
+        if (!(close(fp, far) && close(fm, far)) || std::fabs(far - rmax) < 1e-3) continue;
         ++compared;
         const double ref = cast_ray_reference(map, moving, ox, oy, dx, dy, rmax);
         if (far > rmax) {
@@ -251,8 +276,8 @@ TEST(LidarVsReference, SimdMatchesScalarFor10_30_360Rays) {
     int compared = 0;
     for (int scene = 0; scene < 12; ++scene) {
       const Map map = tst::random_scene(g, 6 + g.below(10));
-      std::vector<float> mx{float(g.u(-3, 3)), float(g.u(-3, 3))}, my{float(g.u(-3, 3)), float(g.u(-3, 3))},
-          mr{0.15f, 0.3f};
+      std::vector<float> mx{float(g.u(-3, 3)), float(g.u(-3, 3))},
+          my{float(g.u(-3, 3)), float(g.u(-3, 3))}, mr{0.15f, 0.3f};
       const CircleSpan moving{mx.data(), my.data(), mr.data(), 2};
       for (int o = 0; o < 10; ++o) {
         double oxd, oyd;
@@ -270,14 +295,16 @@ TEST(LidarVsReference, SimdMatchesScalarFor10_30_360Rays) {
           const double far = cast_ray_reference(map, moving, ox, oy, dx, dy, 100.0);
           if (std::fabs(far - 3.5) < 1e-3) continue;
           const double e = 2e-5;
-          const double fp = cast_ray_reference(map, moving, ox, oy, dx * std::cos(e) - dy * std::sin(e),
-                                               dx * std::sin(e) + dy * std::cos(e), 100.0);
+          const double fp =
+              cast_ray_reference(map, moving, ox, oy, dx * std::cos(e) - dy * std::sin(e),
+                                 dx * std::sin(e) + dy * std::cos(e), 100.0);
           if (!close(fp, far)) continue;
           ++compared;
           if (far > 3.5) {
             ASSERT_TRUE(std::isinf(dist[k]) || dist[k] > 3.5f) << cfg.n_rays << " rays, ray " << k;
           } else {
-            ASSERT_NEAR(dist[k], far, 1e-4) << cfg.n_rays << " rays, ray " << k << " scene " << scene;
+            ASSERT_NEAR(dist[k], far, 1e-4)
+                << cfg.n_rays << " rays, ray " << k << " scene " << scene;
           }
         }
       }
@@ -291,10 +318,10 @@ TEST(LidarCast, HandComputedDistances) {
   const Lidar lidar(spec);
   Column<float> dist(size_t(lidar.padded()), 0.0f);
   Map m;
-  m.add_box({3.0f, 0.0f, 0.5f, 0.5f, 0.0f});          // face at x = 2.5
-  m.add_circle({0.0f, 4.0f, 1.0f});                     // surface at y = 3
-  m.add_segment({-1.5f, -5.0f, -1.5f, 5.0f});           // x = -1.5
-  m.add_box({0.0f, -2.0f, 0.5f, 0.5f, float(kPiD / 4)}); // diamond, top corner at y = -2 + 0.707
+  m.add_box({3.0f, 0.0f, 0.5f, 0.5f, 0.0f});              // face at x = 2.5
+  m.add_circle({0.0f, 4.0f, 1.0f});                       // surface at y = 3
+  m.add_segment({-1.5f, -5.0f, -1.5f, 5.0f});             // x = -1.5
+  m.add_box({0.0f, -2.0f, 0.5f, 0.5f, float(kPiD / 4)});  // diamond, top corner at y = -2 + 0.707
   lidar.cast(m, {}, 0.0f, 0.0f, 1.0f, 0.0f, dist.data());
   EXPECT_NEAR(dist[0], 2.5, 1e-5);
   EXPECT_NEAR(dist[1], 3.0, 1e-5);
@@ -331,7 +358,7 @@ TEST(LidarCast, RaysAxisParallelToFaces) {
   const Lidar lidar(full_circle(8, 3.5f));
   Column<float> dist(size_t(lidar.padded()), 0.0f);
   Map m;
-  m.add_box({0.0f, 1.5f, 2.0f, 0.05f, 0.0f});   // y in [1.45, 1.55]
+  m.add_box({0.0f, 1.5f, 2.0f, 0.05f, 0.0f});  // y in [1.45, 1.55]
   m.add_box({0.0f, -1.5f, 2.0f, 0.05f, 0.0f});
   m.add_box({1.5f, 0.0f, 0.05f, 2.0f, 0.0f});
   m.add_box({-1.5f, 0.0f, 0.05f, 2.0f, 0.0f});
@@ -355,7 +382,8 @@ TEST(LidarAngles, TenRaysOver180Degrees) {
   LidarSpec s;  // defaults: 10 rays, 180 degrees
   const Lidar l(s);
   ASSERT_EQ(l.n_rays(), 10);
-  for (int k = 0; k < 10; ++k) EXPECT_NEAR(l.ray_angle(k), (-90.0 + 20.0 * k) * kPiD / 180.0, 1e-6) << k;
+  for (int k = 0; k < 10; ++k)
+    EXPECT_NEAR(l.ray_angle(k), (-90.0 + 20.0 * k) * kPiD / 180.0, 1e-6) << k;
 }
 
 TEST(LidarAngles, ThreeSixtyRaysAreWholeDegrees) {
@@ -370,7 +398,8 @@ TEST(LidarAngles, ThirtyRaysOver180AndSingleRay) {
   LidarSpec s;
   s.n_rays = 30;
   const Lidar l(s);
-  for (int k = 0; k < 30; ++k) EXPECT_NEAR(l.ray_angle(k), (-90.0 + 180.0 * k / 29.0) * kPiD / 180.0, 1e-6);
+  for (int k = 0; k < 30; ++k)
+    EXPECT_NEAR(l.ray_angle(k), (-90.0 + 180.0 * k / 29.0) * kPiD / 180.0, 1e-6);
   s.n_rays = 1;
   const Lidar one(s);
   EXPECT_NEAR(one.ray_angle(0), 0.0, 1e-7);  // straight ahead
@@ -592,7 +621,8 @@ TEST(LidarVsBox2D, MovingBoxesAndCircles) {
       mx.push_back(cx);
       my.push_back(cy);
       if (j % 2 == 0) {  // a box
-        const float hx = float(g.u(0.05, 0.4)), hy = float(g.u(0.05, 0.4)), a = float(g.u(-4.0, 4.0));
+        const float hx = float(g.u(0.05, 0.4)), hy = float(g.u(0.05, 0.4)),
+                    a = float(g.u(-4.0, 4.0));
         mhx.push_back(hx);
         mhy.push_back(hy);
         ma.push_back(a);

@@ -18,11 +18,11 @@ using tst::kPiD;
 TEST(Map, BoxesAtMultiplesOf90DegreesBecomeAabbs) {
   Map m;
   m.add_box({1.0f, 2.0f, 0.5f, 0.25f, 0.0f});
-  m.add_box({-1.0f, 0.0f, 0.5f, 0.25f, float(kPiD / 2)});   // extents swap
-  m.add_box({0.0f, -3.0f, 0.5f, 0.25f, float(kPiD)});       // no swap
-  m.add_box({0.0f, 3.0f, 0.5f, 0.25f, float(-kPiD / 2)});   // swap
-  m.add_box({0.0f, 0.0f, 0.5f, 0.25f, float(3 * kPiD / 2)}); // swap
-  m.add_box({4.0f, 4.0f, 0.5f, 0.25f, 0.3f});                // rotated
+  m.add_box({-1.0f, 0.0f, 0.5f, 0.25f, float(kPiD / 2)});     // extents swap
+  m.add_box({0.0f, -3.0f, 0.5f, 0.25f, float(kPiD)});         // no swap
+  m.add_box({0.0f, 3.0f, 0.5f, 0.25f, float(-kPiD / 2)});     // swap
+  m.add_box({0.0f, 0.0f, 0.5f, 0.25f, float(3 * kPiD / 2)});  // swap
+  m.add_box({4.0f, 4.0f, 0.5f, 0.25f, 0.3f});                 // rotated
   ASSERT_EQ(m.boxes().size(), 6u);
   ASSERT_EQ(m.aabbs().size(), 5u);
   ASSERT_EQ(m.oriented_boxes().size(), 1u);
@@ -180,8 +180,10 @@ TEST(Map, BroadphaseQueriesFindEveryOverlap) {
   };
   std::vector<int> all_tags;
   for (size_t k = 0; k < m.aabbs().size(); ++k) all_tags.push_back(int(k));
-  for (size_t k = 0; k < m.oriented_boxes().size(); ++k) all_tags.push_back(1 << Map::kTagShift | int(k));
-  for (size_t k = 0; k < m.segment_bounds().size(); ++k) all_tags.push_back(2 << Map::kTagShift | int(k));
+  for (size_t k = 0; k < m.oriented_boxes().size(); ++k)
+    all_tags.push_back(1 << Map::kTagShift | int(k));
+  for (size_t k = 0; k < m.segment_bounds().size(); ++k)
+    all_tags.push_back(2 << Map::kTagShift | int(k));
   for (size_t k = 0; k < m.circles().size(); ++k) all_tags.push_back(3 << Map::kTagShift | int(k));
   ASSERT_EQ(int(all_tags.size()), m.n_colliders());
   std::vector<int> got, got_scene;
@@ -198,7 +200,8 @@ TEST(Map, BroadphaseQueriesFindEveryOverlap) {
       }
     }
     for (int t : got) {
-      ASSERT_TRUE(std::find(all_tags.begin(), all_tags.end(), t) != all_tags.end()) << "bad tag " << t;
+      ASSERT_TRUE(std::find(all_tags.begin(), all_tags.end(), t) != all_tags.end())
+          << "bad tag " << t;
       EXPECT_TRUE(overlap(bounds_of(t), box, 0.2f)) << "query " << q << " returns a far collider";
     }
     // The bridge's own tree indexes colliders as segments, boxes, circles.

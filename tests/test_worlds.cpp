@@ -20,7 +20,9 @@ using tst::kPiD;
 
 namespace {
 
-World world_of(const std::string& name) { return build_world(tst::settings_for(name, {})); }
+World world_of(const std::string& name) {
+  return build_world(tst::settings_for(name, {}));
+}
 
 // Axis-aligned extents of every box of a map (all the presets' walls are axis aligned).
 std::vector<Extent> extents(const Map& m) {
@@ -31,7 +33,8 @@ std::vector<Extent> extents(const Map& m) {
 
 // An extent from centre, length and thickness (spec notation).
 Extent wall(double cx, double cy, double length, double thickness, bool vertical) {
-  const double hx = vertical ? thickness / 2 : length / 2, hy = vertical ? length / 2 : thickness / 2;
+  const double hx = vertical ? thickness / 2 : length / 2,
+               hy = vertical ? length / 2 : thickness / 2;
   return {cx - hx, cy - hy, cx + hx, cy + hy};
 }
 
@@ -41,7 +44,8 @@ std::vector<Extent> room(double centre, double length, double thickness) {
 }
 
 // Every expected extent matches exactly one box (order-free), and there are no others.
-void expect_same_boxes(const std::vector<Extent>& got, std::vector<Extent> want, const std::string& what) {
+void expect_same_boxes(const std::vector<Extent>& got, std::vector<Extent> want,
+                       const std::string& what) {
   ASSERT_EQ(got.size(), want.size()) << what;
   std::vector<bool> used(want.size(), false);
   for (const Extent& g : got) {
@@ -65,7 +69,8 @@ double ray_from(const Map& m, double x, double y, double deg) {
 }
 
 // Inner faces of the room: rays from (x, y) along +-x and +-y.
-void expect_inner_faces(const Map& m, double face, const std::string& what, double x = 0.3, double y = 0.7) {
+void expect_inner_faces(const Map& m, double face, const std::string& what, double x = 0.3,
+                        double y = 0.7) {
   EXPECT_NEAR(ray_from(m, x, y, 0), face - x, 1e-4) << what;
   EXPECT_NEAR(ray_from(m, x, y, 180), face + x, 1e-4) << what;
   EXPECT_NEAR(ray_from(m, x, y, 90), face - y, 1e-4) << what;
@@ -73,7 +78,8 @@ void expect_inner_faces(const Map& m, double face, const std::string& what, doub
 }
 
 // The room is closed: every one of 720 rays from each probe point hits something nearby.
-void expect_closed(const Map& m, double half, const std::vector<Vec2>& probes, const std::string& what) {
+void expect_closed(const Map& m, double half, const std::vector<Vec2>& probes,
+                   const std::string& what) {
   LidarSpec s;
   s.n_rays = 720;
   s.fov_deg = 360.0f;
@@ -83,17 +89,17 @@ void expect_closed(const Map& m, double half, const std::vector<Vec2>& probes, c
   for (const Vec2& p : probes) {
     l.cast(m, {}, p.x, p.y, 1.0f, 0.0f, dist.data());
     for (int k = 0; k < 720; ++k)
-      ASSERT_LT(dist[k], 2.0 * std::sqrt(2.0) * half) << what << ": ray " << k << " from (" << p.x << ", "
-                                                      << p.y << ") escapes";
+      ASSERT_LT(dist[k], 2.0 * std::sqrt(2.0) * half)
+          << what << ": ray " << k << " from (" << p.x << ", " << p.y << ") escapes";
   }
 }
 
 }  // namespace
 
 TEST(Worlds, PresetNamesAndLookup) {
-  const std::vector<std::string> want = {"tb3_8x8_simple", "tb3_8x8_complex", "tb3_4x4_simple",
-                                         "tb3_4x4_complex", "robotis_stage1", "robotis_stage2",
-                                         "robotis_stage3", "robotis_stage4", "bench_dense64"};
+  const std::vector<std::string> want = {"tb3_8x8_simple",  "tb3_8x8_complex", "tb3_4x4_simple",
+                                         "tb3_4x4_complex", "robotis_stage1",  "robotis_stage2",
+                                         "robotis_stage3",  "robotis_stage4",  "bench_dense64"};
   const std::vector<std::string> names = world_names();
   for (const auto& w : want) EXPECT_NE(std::find(names.begin(), names.end(), w), names.end()) << w;
   EXPECT_EQ(world_presets().size(), names.size());
@@ -137,8 +143,8 @@ TEST(Worlds, Nav8x8Simple) {
 TEST(Worlds, Nav8x8Complex) {
   const World w = world_of("tb3_8x8_complex");
   std::vector<Extent> want = room(4.0, 8.0, 0.2);
-  for (const Extent& e : {wall(2, 0, 2, 0.2, true), wall(-2, 0, 2, 0.2, true), wall(0, 2, 2, 0.2, false),
-                          wall(0, -2, 2, 0.2, false)})
+  for (const Extent& e : {wall(2, 0, 2, 0.2, true), wall(-2, 0, 2, 0.2, true),
+                          wall(0, 2, 2, 0.2, false), wall(0, -2, 2, 0.2, false)})
     want.push_back(e);
   expect_same_boxes(extents(w.map), want, "tb3_8x8_complex");
   // From the origin the bars are 1.9 m away along each axis.
@@ -161,7 +167,8 @@ TEST(Worlds, Nav8x8Complex) {
   EXPECT_LT(tst::map_distance(w.map, 2.05, 0.5), 1e-9);
   EXPECT_GT(tst::map_distance(w.map, 2.15, 0.5), 0.04);
   // The 0.1 m corner notches do not open the interior.
-  expect_closed(w.map, 4.0, {{0, 0}, {3.85f, 3.85f}, {-3.85f, -3.85f}, {3.0f, -3.8f}}, "tb3_8x8_complex");
+  expect_closed(w.map, 4.0, {{0, 0}, {3.85f, 3.85f}, {-3.85f, -3.85f}, {3.0f, -3.8f}},
+                "tb3_8x8_complex");
 }
 
 TEST(Worlds, Lili4x4) {
@@ -170,8 +177,8 @@ TEST(Worlds, Lili4x4) {
   expect_inner_faces(s.map, 1.95, "tb3_4x4_simple");
   const World c = world_of("tb3_4x4_complex");
   std::vector<Extent> want = room(2.0, 4.0, 0.1);
-  for (const Extent& e : {wall(1, 0, 1, 0.1, true), wall(-1, 0, 1, 0.1, true), wall(0, 1, 1, 0.1, false),
-                          wall(0, -1, 1, 0.1, false)})
+  for (const Extent& e : {wall(1, 0, 1, 0.1, true), wall(-1, 0, 1, 0.1, true),
+                          wall(0, 1, 1, 0.1, false), wall(0, -1, 1, 0.1, false)})
     want.push_back(e);
   expect_same_boxes(extents(c.map), want, "tb3_4x4_complex");
   EXPECT_NEAR(ray_from(c.map, 0, 0, 0), 0.95, 1e-4);
@@ -220,14 +227,16 @@ TEST(Worlds, RobotisStage4Plaza) {
   const struct {
     double x, y;
     bool vertical;
-  } inner[] = {{-1.937, -1.467, false}, {-0.22, -1.866, true}, {1.195, -1.002, true}, {1.288, 1.93, true},
-               {1.911, 0.463, false},   {0.204, 0.215, true},  {-1.064, 1.548, false}, {-1.502, 0.092, true}};
+  } inner[] = {{-1.937, -1.467, false}, {-0.22, -1.866, true}, {1.195, -1.002, true},
+               {1.288, 1.93, true},     {1.911, 0.463, false}, {0.204, 0.215, true},
+               {-1.064, 1.548, false},  {-1.502, 0.092, true}};
   for (const auto& i : inner) want.push_back(wall(i.x, i.y, 1.0, 0.15, i.vertical));
   expect_same_boxes(extents(w.map), want, "robotis_stage4");
   EXPECT_NEAR(ray_from(w.map, -0.7, 0.0, 270), 2.35, 1e-4);  // nothing between spawn and the wall
-  const std::vector<Vec2> goals = {{0.6f, 0.0f},  {1.9f, -0.5f}, {0.5f, -1.9f}, {0.2f, 1.5f}, {-0.8f, -0.9f},
-                                   {-1.0f, 1.0f}, {-1.9f, 1.1f}, {0.5f, -1.5f}, {2.0f, 1.5f}, {0.5f, 1.8f},
-                                   {0.0f, -1.0f}, {-0.1f, 1.6f}, {-2.0f, -0.8f}};
+  const std::vector<Vec2> goals = {{0.6f, 0.0f},   {1.9f, -0.5f}, {0.5f, -1.9f}, {0.2f, 1.5f},
+                                   {-0.8f, -0.9f}, {-1.0f, 1.0f}, {-1.9f, 1.1f}, {0.5f, -1.5f},
+                                   {2.0f, 1.5f},   {0.5f, 1.8f},  {0.0f, -1.0f}, {-0.1f, 1.6f},
+                                   {-2.0f, -0.8f}};
   ASSERT_EQ(w.goal_list.size(), goals.size());
   for (size_t k = 0; k < goals.size(); ++k) {
     EXPECT_FLOAT_EQ(w.goal_list[k].x, goals[k].x) << k;
@@ -302,7 +311,8 @@ TEST(Worlds, Stage3ObstaclesRotateAtHalfRadianPerSecond) {
       EXPECT_NEAR(std::hypot(p.x, p.y), 0.6 * std::sqrt(2.0), 1e-5) << "t " << t;
       EXPECT_NEAR(std::hypot(p.x, p.y), 0.849, 1e-3) << "t " << t;
       const double want = a0 + 0.5 * t;
-      EXPECT_LT(tst::angle_diff(std::atan2(p.y, p.x), want), 1e-4 * std::max(1.0, t / 10)) << "t " << t;
+      EXPECT_LT(tst::angle_diff(std::atan2(p.y, p.x), want), 1e-4 * std::max(1.0, t / 10))
+          << "t " << t;
     }
     // A quarter turn takes pi seconds: (x0, y0) -> (-y0, x0).
     const Vec2 q = moving_position(m, float(kPiD), s);
@@ -326,7 +336,8 @@ TEST(Worlds, Stage3ObstaclesRotateAtHalfRadianPerSecond) {
 
 TEST(Worlds, Stage3ObstaclesMoveInsideTheEnvironment) {
   // BatchEnv places the moving obstacles of each instance at its own episode time.
-  auto env = tst::make_env("robotis_stage3", {"run.n_envs=2", "sensor.noise=0", "env.max_steps=1000"});
+  auto env =
+      tst::make_env("robotis_stage3", {"run.n_envs=2", "sensor.noise=0", "env.max_steps=1000"});
   const World& w = env->world();
   for (int k = 1; k <= 25; ++k) {
     tst::step_all(*env, 0.0f, 0.0f);
@@ -370,7 +381,8 @@ TEST(Worlds, Stage4ObstaclesKeepClearOfWalls) {
           << "obstacle " << j << " jumps at t = " << t;
       prev = p;
     }
-    EXPECT_GE(min_clear, 0.1) << "obstacle " << j << " comes within " << min_clear << " m of a wall";
+    EXPECT_GE(min_clear, 0.1) << "obstacle " << j << " comes within " << min_clear
+                              << " m of a wall";
     // One period brings it back to the start.
     const Vec2 end = moving_position(m, float(period), s), start = moving_position(m, 0.0f, s);
     EXPECT_NEAR(end.x, start.x, 1e-3) << j;
@@ -401,14 +413,16 @@ TEST(Worlds, Stage3BoxesTurnWithTheRotation) {
   const Settings s4 = tst::settings_for("robotis_stage4", {});
   const World w4 = build_world(s4);
   EXPECT_FALSE(w4.moving_boxes);
-  for (const MovingObstacle& m : w4.moving) EXPECT_FLOAT_EQ(moving_angle(m, 5.0f, s4), wrap_angle(m.angle0));
+  for (const MovingObstacle& m : w4.moving)
+    EXPECT_FLOAT_EQ(moving_angle(m, 5.0f, s4), wrap_angle(m.angle0));
 }
 
 TEST(Worlds, EnvScansSeeMovingObstaclesWhereTheyAre) {
   // In every world with moving obstacles, the env's noise-free scan after each step equals
   // Box2D's ray casts on the static map plus the obstacles placed at the instance's time.
   for (const char* name : {"robotis_stage3", "robotis_stage3_boxes", "robotis_stage4"}) {
-    auto env = tst::make_env(name, {"run.n_envs=3", "sensor.noise=0", "sensor.n_rays=36", "sensor.fov_deg=360"});
+    auto env = tst::make_env(
+        name, {"run.n_envs=3", "sensor.noise=0", "sensor.n_rays=36", "sensor.fov_deg=360"});
     const World& w = env->world();
     const Settings& s = env->settings();
     const Lidar& lidar = env->lidar();
@@ -440,14 +454,18 @@ TEST(Worlds, EnvScansSeeMovingObstaclesWhereTheyAre) {
           const float d = b2.ray_cast_shapes(ox, oy, dx, dy, 100.0f);
           if (std::fabs(d - s.sensor.range_max) < 1e-3f) continue;
           const double e = 1e-4;
-          const float dp = b2.ray_cast_shapes(ox, oy, float(std::cos(ang + e)), float(std::sin(ang + e)), 100.0f);
-          const float dm = b2.ray_cast_shapes(ox, oy, float(std::cos(ang - e)), float(std::sin(ang - e)), 100.0f);
+          const float dp = b2.ray_cast_shapes(ox, oy, float(std::cos(ang + e)),
+                                              float(std::sin(ang + e)), 100.0f);
+          const float dm = b2.ray_cast_shapes(ox, oy, float(std::cos(ang - e)),
+                                              float(std::sin(ang - e)), 100.0f);
           if (std::fabs(dp - d) > 1e-2f || std::fabs(dm - d) > 1e-2f) continue;  // grazing
-          const double want = d > s.sensor.range_max ? s.sensor.no_return
-                                                     : std::clamp(double(d), double(s.sensor.range_min),
-                                                                  double(s.sensor.range_max));
+          const double want =
+              d > s.sensor.range_max
+                  ? s.sensor.no_return
+                  : std::clamp(double(d), double(s.sensor.range_min), double(s.sensor.range_max));
           ++compared;
-          ASSERT_NEAR(st.ranges_of(i)[r], want, 2e-4) << name << " step " << k << " env " << i << " ray " << r;
+          ASSERT_NEAR(st.ranges_of(i)[r], want, 2e-4)
+              << name << " step " << k << " env " << i << " ray " << r;
         }
       }
     }
