@@ -1,6 +1,7 @@
 // The batchnav command-line program. Every command accepts config overrides as trailing
 // key=value words (`batchnav config` lists the keys).
 #include <CLI/CLI.hpp>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -19,6 +20,12 @@ using namespace batchnav;
 
 namespace {
 
+const CLI::Validator kNonNegative(
+    [](std::string& v) {
+      return (!v.empty() && v[0] == '-') ? std::string("must be >= 0, got ") + v : std::string();
+    },
+    "NONNEGATIVE");
+
 struct Common {
   std::string world;
   std::string config_file;
@@ -29,7 +36,8 @@ struct Common {
 void add_common(CLI::App* cmd, Common& c, bool with_world = true) {
   if (with_world) cmd->add_option("--world", c.world, "world preset (see `batchnav worlds`)");
   cmd->add_option("--config", c.config_file, "YAML config file")->check(CLI::ExistingFile);
-  cmd->add_option("--threads", c.threads, "thread budget (0 = all hardware threads)");
+  cmd->add_option("--threads", c.threads, "thread budget (0 = all hardware threads)")
+      ->check(CLI::Range(0, 1024));
   cmd->add_option("overrides", c.overrides, "config overrides, key=value");
 }
 
@@ -59,7 +67,8 @@ std::vector<float> read_actions(const std::string& path, int steps, int envs) {
     for (auto& x : f)
       if (!std::getline(ss, x, ',')) x.clear();
     const std::string where = path + ":" + std::to_string(lineno) + ": ";
-    if (std::getline(ss, extra, ',') || f[3].empty())
+    if (std::getline(ss, extra, ',') || f[0].empty() || f[1].empty() || f[2].empty() ||
+        f[3].empty())
       throw std::runtime_error(where + "expected 4 fields step,env,a0,a1, got '" + line + "'");
     char* end;
     const long step = std::strtol(f[0].c_str(), &end, 10);
@@ -134,11 +143,20 @@ struct RolloutArgs {
   std::string actions = "random", out;
   int steps = 100, envs = 4;
   int64_t seed = -1;
+  bool envs_given = false;
 };
+
+bool has_key(const std::vector<std::string>& overrides, const std::string& key) {
+  for (const auto& o : overrides)
+    if (o.rfind(key + "=", 0) == 0) return true;
+  return false;
+}
 
 Settings rollout_settings(const Common& c, const RolloutArgs& r) {
   std::vector<std::string> ov = c.overrides;
-  ov.insert(ov.begin(), "run.n_envs=" + std::to_string(r.envs));
+  // --envs overrides the config file only when given; otherwise run.n_envs from the file, or 4.
+  if (r.envs_given || (c.config_file.empty() && !has_key(c.overrides, "run.n_envs")))
+    ov.insert(ov.begin(), "run.n_envs=" + std::to_string(r.envs));
   if (r.seed >= 0) ov.insert(ov.begin(), "run.seed=" + std::to_string(r.seed));
   if (c.threads >= 0) ov.push_back("run.threads=" + std::to_string(c.threads));
   return resolve_settings(c.world, c.config_file, ov);
@@ -148,6 +166,7 @@ int cmd_rollout(const Common& c, const RolloutArgs& r) {
   const Settings s = rollout_settings(c, r);
   set_thread_budget(s.threads);
   BatchEnv env(s);
+  const int envs = env.n_envs();
   AtomicFile f(r.out);
   auto& os = f.stream();
   os << "step,env,x,y,yaw";
@@ -171,11 +190,17 @@ int cmd_rollout(const Common& c, const RolloutArgs& r) {
   std::fprintf(
       stderr,
       "rollout: %s, %d envs x %d steps -> %s (%ld arrivals, %ld collisions, %ld timeouts)\n",
-      s.world.c_str(), r.envs, r.steps, r.out.c_str(), arrivals, collisions, timeouts);
+      s.world.c_str(), envs, r.steps, r.out.c_str(), arrivals, collisions, timeouts);
   return 0;
 }
 
 int cmd_render(const Common& c, const RolloutArgs& r) {
+  const auto ends_with = [&](const char* e) {
+    const std::string x = e;
+    return r.out.size() >= x.size() && r.out.compare(r.out.size() - x.size(), x.size(), x) == 0;
+  };
+  if (!ends_with(".svg") && !ends_with(".png"))
+    throw std::runtime_error(r.out + ": unknown picture format (use .svg or .png)");
   const Settings s = rollout_settings(c, r);
   set_thread_budget(s.threads);
   BatchEnv env(s);
@@ -206,7 +231,7 @@ int cmd_render(const Common& c, const RolloutArgs& r) {
     scene.moving_angle.push_back(st.moving_a[j]);
   }
   render_scene(scene, r.out);
-  std::fprintf(stderr, "render: %s, %d envs x %d steps -> %s\n", s.world.c_str(), r.envs, r.steps,
+  std::fprintf(stderr, "render: %s, %d envs x %d steps -> %s\n", s.world.c_str(), st.n, r.steps,
                r.out.c_str());
   return 0;
 }
@@ -261,10 +286,13 @@ int main(int argc, char** argv) {
   auto* rollout =
       app.add_subcommand("rollout", "step a batch and write one CSV row per env per step");
   add_common(rollout, common);
-  rollout->add_option("--seed", ra.seed, "seed (default: run.seed)");
+  rollout->add_option("--seed", ra.seed, "seed (default: run.seed)")->check(kNonNegative);
   rollout->add_option("--actions", ra.actions, "CSV of step,env,a0,a1 rows, or 'random'");
   rollout->add_option("--steps", ra.steps, "steps")->check(CLI::Range(1, 100000000));
-  rollout->add_option("--envs", ra.envs, "instances")->check(CLI::Range(1, 1 << 24));
+  auto* rollout_envs =
+      rollout
+          ->add_option("--envs", ra.envs, "instances (default: run.n_envs from --config, else 4)")
+          ->check(CLI::Range(1, 1 << 24));
   rollout->add_option("--out", ra.out, "output CSV")->required();
 
   auto* render =
@@ -272,10 +300,12 @@ int main(int argc, char** argv) {
   RolloutArgs rr;
   rr.steps = 200;
   add_common(render, common);
-  render->add_option("--seed", rr.seed, "seed (default: run.seed)");
+  render->add_option("--seed", rr.seed, "seed (default: run.seed)")->check(kNonNegative);
   render->add_option("--actions", rr.actions, "CSV of step,env,a0,a1 rows, or 'random'");
   render->add_option("--steps", rr.steps, "steps")->check(CLI::Range(1, 10000000));
-  render->add_option("--envs", rr.envs, "instances")->check(CLI::Range(1, 4096));
+  auto* render_envs =
+      render->add_option("--envs", rr.envs, "instances (default: run.n_envs from --config, else 4)")
+          ->check(CLI::Range(1, 4096));
   render->add_option("--out", rr.out, "output picture (.svg or .png)")->required();
 
   auto* bench =
@@ -288,6 +318,8 @@ int main(int argc, char** argv) {
   bench->add_option("--seconds", seconds, "measuring time per case (default 0.5, quick 0.25)");
 
   CLI11_PARSE(app, argc, argv);
+  ra.envs_given = rollout_envs->count() > 0;
+  rr.envs_given = render_envs->count() > 0;
   try {
     if (app.got_subcommand("worlds")) return cmd_worlds();
     if (app.got_subcommand("config")) return cmd_config(common, config_help);

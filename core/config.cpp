@@ -166,7 +166,10 @@ void walk_yaml(const ConfigSchema& schema, const YAML::Node& node, const std::st
   const std::string where = path + ":" + std::to_string(node.Mark().line + 1);
   if (node.IsMap()) {
     for (const auto& kv : node) {
-      const std::string key = kv.first.as<std::string>();
+      if (!kv.first.IsScalar())
+        throw ConfigError(path + ":" + std::to_string(kv.first.Mark().line + 1) +
+                          ": a key must be a plain name");
+      const std::string key = kv.first.Scalar();
       walk_yaml(schema, kv.second, prefix.empty() ? key : prefix + "." + key, path);
     }
   } else if (node.IsScalar()) {

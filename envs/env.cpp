@@ -105,6 +105,7 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
   rewards_.assign(s.n_envs, s.reward);
   noise_key_.assign(s.n_envs, 0);
   seed_ = uint64_t(s.seed);
+  check_start_pose();
   check_target_region();
   reset(uint64_t(s.seed));
 }
@@ -198,8 +199,9 @@ Vec2 BatchEnv::draw_target(int i, bool respawn) {
 Vec2 BatchEnv::target_candidate(CounterRng& rng) const {
   const Settings& s = settings_;
   if (target_mode_ == TargetMode::kGrid) {
-    const int nx = int(std::lround((s.target_x_max - s.target_x_min) / s.target_grid)) + 1;
-    const int ny = int(std::lround((s.target_y_max - s.target_y_min) / s.target_grid)) + 1;
+    // Grid points inside the region only (floor, with a little slack for decimal steps).
+    const int nx = int(std::floor((s.target_x_max - s.target_x_min) / s.target_grid + 1e-4f)) + 1;
+    const int ny = int(std::floor((s.target_y_max - s.target_y_min) / s.target_grid + 1e-4f)) + 1;
     return {s.target_x_min + s.target_grid * float(rng.below(uint32_t(nx))),
             s.target_y_min + s.target_grid * float(rng.below(uint32_t(ny)))};
   }
@@ -226,17 +228,35 @@ bool BatchEnv::target_acceptable(Vec2 p, bool respawn, Vec2 prev) const {
 // Fails early, with the keys to change, when the target rules leave (almost) nowhere to go.
 void BatchEnv::check_target_region() const {
   if (target_mode_ == TargetMode::kList) return;
+  // Draw a chain of targets as the episodes will (each after the previous, first and respawn
+  // rules alternating); fail if one cannot be found in as many tries as a real draw gets.
   CounterRng rng(stream_key(seed_, uint64_t(RngPurpose::kTarget), 0xc0ffee));
-  int accepted = 0;
-  for (int k = 0; k < 4000 && accepted == 0; ++k)
-    accepted += target_acceptable(target_candidate(rng), k % 2 == 1, {1e9f, 1e9f});
-  if (accepted == 0) {
+  Vec2 prev{1e9f, 1e9f};
+  for (int k = 0; k < 64; ++k) {
+    bool found = false;
+    for (int attempt = 0; attempt < kMaxTargetAttempts && !found; ++attempt) {
+      const Vec2 p = target_candidate(rng);
+      if (target_acceptable(p, k % 2 == 1, prev)) prev = p, found = true;
+    }
+    if (found) continue;
     const Settings& s = settings_;
     std::ostringstream os;
     os << "no target can be drawn: the region target.x_min..x_max = " << s.target_x_min << ".."
        << s.target_x_max << ", target.y_min..y_max = " << s.target_y_min << ".." << s.target_y_max
        << " with target.reject = " << s.target_reject
        << " and target.clearance = " << s.target_clearance << " rejects every point tried";
+    throw ConfigError(os.str());
+  }
+}
+
+// The start pose must leave the robot free: not inside or touching a collider.
+void BatchEnv::check_start_pose() const {
+  const Settings& s = settings_;
+  if (circle_hits_map(world_.map, s.start_x, s.start_y, s.radius)) {
+    std::ostringstream os;
+    os << "start.x, start.y = (" << s.start_x << ", " << s.start_y
+       << ") puts the robot (robot.radius = " << s.radius << ") inside a collider of world "
+       << s.world;
     throw ConfigError(os.str());
   }
 }
@@ -409,23 +429,24 @@ void BatchEnv::step(std::span<const float> actions) {
   if (actions.size() != want)
     throw std::invalid_argument("step: got " + std::to_string(actions.size()) +
                                 " action values, expected n_envs x 2 = " + std::to_string(want));
+  check_actions(actions.data());  // before the copy: a rejected step changes nothing
   std::copy(actions.begin(), actions.end(), state_.action.begin());
   step();
 }
 
-void BatchEnv::step() {
-  const float* a = state_.action.data();
+void BatchEnv::check_actions(const float* a) const {
+  if (nonfinite_zero_) return;
   const size_t count = size_t(state_.n) * kActDim;
-  size_t bad = count;
   for (size_t k = 0; k < count; ++k)
-    if (!std::isfinite(a[k])) {
-      bad = k;
-      break;
-    }
-  if (bad != count && !nonfinite_zero_)
-    throw std::invalid_argument("step: action[" + std::to_string(bad / kActDim) + "][" +
-                                std::to_string(bad % kActDim) + "] = " + std::to_string(a[bad]) +
-                                " is not finite (set env.nonfinite_action=zero to treat it as 0)");
+    if (!std::isfinite(a[k]))
+      throw std::invalid_argument(
+          "step: action[" + std::to_string(k / kActDim) + "][" + std::to_string(k % kActDim) +
+          "] = " + std::to_string(a[k]) +
+          " is not finite (set env.nonfinite_action=zero to treat it as 0)");
+}
+
+void BatchEnv::step() {
+  check_actions(state_.action.data());
   // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
   // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
   // no FMA contraction), so the chunk size changes speed only.
@@ -579,6 +600,18 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
   if (st.n_moving > 0)
     for (int i = 0; i < m; ++i)
       contact[i] |= circle_hits_moving(moving_of(b + i), x[b + i], y[b + i], r);
+  // A step longer than the radius could jump a thin wall: test points along the way as well.
+  const float step_len = settings_.v_max * settings_.dt;
+  if (step_len > r) {
+    const int k = int(std::ceil(step_len / r));
+    for (int i = 0; i < m; ++i)
+      for (int j = 1; j < k && !contact[i]; ++j) {
+        const float f = float(j) / float(k);
+        const float qx = px[i] + f * (x[b + i] - px[i]), qy = py[i] + f * (y[b + i] - py[i]);
+        contact[i] =
+            circle_hits_map(map, qx, qy, r) || circle_hits_moving(moving_of(b + i), qx, qy, r);
+      }
+  }
   if (collision_rule_ == 0) {
 #pragma omp simd
     for (int i = 0; i < m; ++i) {

@@ -78,6 +78,8 @@ class BatchEnv {
   Vec2 target_candidate(CounterRng& rng) const;
   bool target_acceptable(Vec2 p, bool respawn, Vec2 prev) const;
   void check_target_region() const;
+  void check_start_pose() const;
+  void check_actions(const float* a) const;
   float obstacle_penalty_sum(int i, float gamma) const;
   MovingSpan moving_of(int i) const;
 

@@ -1,5 +1,7 @@
 #include "envs/settings.hpp"
 
+#include <sstream>
+
 #include "envs/worlds.hpp"
 
 namespace batchnav {
@@ -97,6 +99,21 @@ void validate_settings(const Settings& s) {
     fail("sensor.range_min must be below sensor.range_max");
   if (s.target_x_min > s.target_x_max) fail("target.x_min must not exceed target.x_max");
   if (s.target_y_min > s.target_y_max) fail("target.y_min must not exceed target.y_max");
+  auto num = [](float v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  };
+  if (s.collision_rule != "contact" && s.collision_range > 0.0f) {  // c_o = 0: rule switched off
+    if (s.sensor.range_min >= s.collision_range)
+      fail("sensor.range_min = " + num(s.sensor.range_min) +
+           " is not below env.collision_range = " + num(s.collision_range) +
+           ": readings never fall below c_o, so the lidar collision rule "
+           "could never fire");
+    if (s.sensor.no_return < s.collision_range)
+      fail("sensor.no_return = " + num(s.sensor.no_return) + " is below env.collision_range = " +
+           num(s.collision_range) + ": every ray that hits nothing would count as a collision");
+  }
 }
 
 Settings resolve_settings(const std::string& world_arg, const std::string& yaml_path,
