@@ -164,6 +164,11 @@ Settings rollout_settings(const Common& c, const RolloutArgs& r) {
 
 int cmd_rollout(const Common& c, const RolloutArgs& r) {
   const Settings s = rollout_settings(c, r);
+  // One CSV row per env per step, ~100+ bytes each: refuse what no disk would hold.
+  if (double(r.steps) * s.n_envs > 2e8)
+    throw std::runtime_error(
+        "--steps x run.n_envs = " + std::to_string(double(r.steps) * s.n_envs) +
+        " rows is more than the 2e8 a rollout CSV may have");
   set_thread_budget(s.threads);
   BatchEnv env(s);
   const int envs = env.n_envs();
@@ -302,7 +307,7 @@ int main(int argc, char** argv) {
   add_common(render, common);
   render->add_option("--seed", rr.seed, "seed (default: run.seed)")->check(kNonNegative);
   render->add_option("--actions", rr.actions, "CSV of step,env,a0,a1 rows, or 'random'");
-  render->add_option("--steps", rr.steps, "steps")->check(CLI::Range(1, 10000000));
+  render->add_option("--steps", rr.steps, "steps")->check(CLI::Range(1, 100000));
   auto* render_envs =
       render->add_option("--envs", rr.envs, "instances (default: run.n_envs from --config, else 4)")
           ->check(CLI::Range(1, 4096));

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <new>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -101,7 +102,16 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
     throw ConfigError("target.mode = list needs a world with a goal list (robotis_stage4)");
   const int n_read = lidar_.n_readings();
   const int obs_dim = s.obs_layout == "ref16" ? n_read + 6 : n_read + 4;
-  state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()));
+  try {
+    state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()));
+  } catch (const std::bad_alloc&) {
+    const double floats = double(s.n_envs) * (2.0 * obs_dim + (n_read + 15) / 16 * 16 + 40 +
+                                              3.0 * world_.moving.size());
+    std::ostringstream os;
+    os << "run.n_envs = " << s.n_envs << " with " << n_read << " readings needs about "
+       << floats * 4.0 / (1 << 30) << " GiB, more than this machine can allocate";
+    throw ConfigError(os.str());
+  }
   rewards_.assign(s.n_envs, s.reward);
   noise_key_.assign(s.n_envs, 0);
   seed_ = uint64_t(s.seed);
