@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <new>
 #include <sstream>
 #include <stdexcept>
@@ -447,6 +448,16 @@ void BatchEnv::step(std::span<const float> actions) {
 void BatchEnv::check_actions(const float* a) const {
   if (nonfinite_zero_) return;
   const size_t count = size_t(state_.n) * kActDim;
+  // A float is NaN or infinite when its exponent bits are all ones: a branch-free OR over the
+  // block (vectorised), then a search only when something was found.
+  uint32_t any = 0;
+#pragma omp simd reduction(| : any)
+  for (size_t k = 0; k < count; ++k) {
+    uint32_t bits;
+    std::memcpy(&bits, a + k, sizeof bits);
+    any |= uint32_t((bits & 0x7f800000u) == 0x7f800000u);
+  }
+  if (!any) return;
   for (size_t k = 0; k < count; ++k)
     if (!std::isfinite(a[k]))
       throw std::invalid_argument(
