@@ -64,7 +64,7 @@ bool circle_hits_moving(const MovingSpan& m, float x, float y, float r) {
   return false;
 }
 
-float squared_distance_to_circles(const MovingSpan& m, float x, float y) {
+float squared_distance_to_nearest_moving(const MovingSpan& m, float x, float y) {
   float best = std::numeric_limits<float>::infinity();
   for (int j = 0; j < m.n; ++j) best = std::min(best, squared_distance_to_moving(m, j, x, y));
   return best;

@@ -11,13 +11,10 @@ namespace batchnav {
 bool circle_hits_map(const Map& map, float x, float y, float r);
 // Moving obstacles: circles and boxes (see MovingSpan).
 bool circle_hits_moving(const MovingSpan& moving, float x, float y, float r);
-inline bool circle_hits_circles(const MovingSpan& m, float x, float y, float r) {
-  return circle_hits_moving(m, x, y, r);
-}
 
 // Squared distance from (x, y) to moving obstacle j's solid (0 inside).
 float squared_distance_to_moving(const MovingSpan& moving, int j, float x, float y);
 // ... and to the nearest of them, +inf if none.
-float squared_distance_to_circles(const MovingSpan& moving, float x, float y);
+float squared_distance_to_nearest_moving(const MovingSpan& moving, float x, float y);
 
 }  // namespace batchnav

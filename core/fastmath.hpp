@@ -11,7 +11,6 @@ namespace batchnav {
 
 inline constexpr float kPi = std::numbers::pi_v<float>;
 inline constexpr float kTwoPi = 2.0f * std::numbers::pi_v<float>;
-inline constexpr float kDegToRad = kPi / 180.0f;
 
 // Wraps an angle to [-pi, pi).
 inline float wrap_angle(float a) {

@@ -49,7 +49,6 @@ struct MovingSpan {
   const float* hy = nullptr;
   bool is_box(int j) const { return hx != nullptr && hx[j] > 0.0f; }
 };
-using CircleSpan = MovingSpan;
 
 class Lidar {
  public:
@@ -66,7 +65,7 @@ class Lidar {
   // Distance along each ray to the first collider surface (+inf where none within range_max).
   // (ox, oy) is the sensor origin, (c, s) the cosine and sine of the heading. `dist` must hold
   // padded() floats.
-  void cast(const Map& map, const CircleSpan& moving, float ox, float oy, float c, float s,
+  void cast(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
             float* dist) const;
 
   // Packed casting for several robots at once (see lidar.cpp): group() robots per call, on
@@ -104,7 +103,7 @@ class Lidar {
 
 // Brute-force scalar reference in double precision (a test oracle): distance from (ox, oy)
 // along the unit direction (dx, dy) to the first collider surface, +inf if none within max_range.
-double cast_ray_reference(const Map& map, const CircleSpan& moving, double ox, double oy, double dx,
+double cast_ray_reference(const Map& map, const MovingSpan& moving, double ox, double oy, double dx,
                           double dy, double max_range);
 
 }  // namespace batchnav

@@ -96,7 +96,7 @@ TEST(Collision, MovingCircles) {
     cy.push_back(float(g.u(-2, 2)));
     cr.push_back(float(g.u(0.1, 0.4)));
   }
-  const CircleSpan span{cx.data(), cy.data(), cr.data(), 5};
+  const MovingSpan span{cx.data(), cy.data(), cr.data(), 5};
   int compared = 0;
   for (int i = 0; i < 5000; ++i) {
     const float x = float(g.u(-3, 3)), y = float(g.u(-3, 3)), r = float(g.u(0.05, 0.3));
@@ -108,16 +108,16 @@ TEST(Collision, MovingCircles) {
     }
     if (std::fabs(d - r) < 1e-4) continue;
     ++compared;
-    ASSERT_EQ(circle_hits_circles(span, x, y, r), b2) << "at (" << x << ", " << y << ") r " << r;
+    ASSERT_EQ(circle_hits_moving(span, x, y, r), b2) << "at (" << x << ", " << y << ") r " << r;
     ASSERT_EQ(b2, d < r);
     const double want2 = std::pow(std::max(d, 0.0), 2);
-    ASSERT_NEAR(squared_distance_to_circles(span, x, y), want2, 1e-5 * (1 + want2));
+    ASSERT_NEAR(squared_distance_to_nearest_moving(span, x, y), want2, 1e-5 * (1 + want2));
   }
   EXPECT_GT(compared, 4900);
-  EXPECT_FALSE(circle_hits_circles({}, 0.0f, 0.0f, 1.0f));
-  EXPECT_TRUE(std::isinf(squared_distance_to_circles({}, 0.0f, 0.0f)));
+  EXPECT_FALSE(circle_hits_moving({}, 0.0f, 0.0f, 1.0f));
+  EXPECT_TRUE(std::isinf(squared_distance_to_nearest_moving({}, 0.0f, 0.0f)));
   // Inside a moving circle the squared distance is 0.
-  EXPECT_EQ(squared_distance_to_circles(span, cx[0], cy[0]), 0.0f);
+  EXPECT_EQ(squared_distance_to_nearest_moving(span, cx[0], cy[0]), 0.0f);
 }
 
 TEST(CollisionVsBox2D, BroadphaseTreeAgrees) {
@@ -180,7 +180,7 @@ TEST(CollisionVsBox2D, MovingBoxes) {
       overlaps += d < r;
       ASSERT_EQ(circle_hits_moving(span, x, y, r), b2.circle_overlaps(x, y, r))
           << "at (" << x << ", " << y << ") r " << r << " distance " << d;
-      ASSERT_NEAR(std::sqrt(squared_distance_to_circles(span, x, y)), d, 1e-5);
+      ASSERT_NEAR(std::sqrt(squared_distance_to_nearest_moving(span, x, y)), d, 1e-5);
     }
   }
   EXPECT_GT(compared, 8900);

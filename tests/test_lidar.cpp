@@ -202,7 +202,7 @@ TEST(LidarVsReference, RandomScenesAndMovingCircles) {
       my.push_back(float(g.u(-4, 4)));
       mr.push_back(float(g.u(0.1, 0.5)));
     }
-    const CircleSpan moving{mx.data(), my.data(), mr.data(), 3};
+    const MovingSpan moving{mx.data(), my.data(), mr.data(), 3};
     for (int o = 0; o < 15; ++o) {
       double oxd, oyd;
       if (!tst::sample_free_point(g, map, 4.5, 1e-3, oxd, oyd)) continue;
@@ -278,7 +278,7 @@ TEST(LidarVsReference, SimdMatchesScalarFor10_30_360Rays) {
       const Map map = tst::random_scene(g, 6 + g.below(10));
       std::vector<float> mx{float(g.u(-3, 3)), float(g.u(-3, 3))},
           my{float(g.u(-3, 3)), float(g.u(-3, 3))}, mr{0.15f, 0.3f};
-      const CircleSpan moving{mx.data(), my.data(), mr.data(), 2};
+      const MovingSpan moving{mx.data(), my.data(), mr.data(), 2};
       for (int o = 0; o < 10; ++o) {
         double oxd, oyd;
         if (!tst::sample_free_point(g, map, 4.0, 1e-3, oxd, oyd)) continue;
