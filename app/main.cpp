@@ -135,6 +135,10 @@ int cmd_worlds() {
 
 int cmd_config(const Common& c, bool help) {
   Settings s = settings_of(c);
+  const int readings = s.sensor.n_rays / s.sensor.pool;
+  std::cout << "# derived: " << readings << " LiDAR readings per instance, observation width "
+            << (s.obs_layout == "ref16" ? readings + 6 : readings + 4) << " (" << s.obs_layout
+            << "), 2 actions\n";
   std::cout << bind_settings(s).to_yaml(help);
   return 0;
 }
@@ -263,7 +267,10 @@ int cmd_bench(bool quick, const std::string& json, double seconds) {
   }
   std::fprintf(stderr, "\n");
   set_thread_budget(1);
-  std::cout << "machine: " << machine_description() << "\n" << bench_table(rows);
+  std::cout << "machine: " << machine_description() << "\n"
+            << bench_table(rows)
+            << "(robot steps per second of wall time; on a shared machine a busy neighbour can cut "
+               "a row several-fold: rerun, and compare rows within one run)\n";
   if (!json.empty()) {
     write_file_atomic(json, bench_json(rows, machine_description()));
     std::fprintf(stderr, "bench: wrote %s\n", json.c_str());

@@ -80,8 +80,10 @@ std::string ConfigSchema::describe_range(const ConfigKey& k) const {
     case ConfigKey::Type::kFloat:
       return "a number in [" + format_number(k.min) + ", " + format_number(k.max) + "]";
     case ConfigKey::Type::kInt:
-    case ConfigKey::Type::kInt64:
-      return "an integer in [" + format_number(k.min) + ", " + format_number(k.max) + "]";
+    case ConfigKey::Type::kInt64: {
+      const auto hi = k.max >= 9.2e18 ? std::string("2^63 - 1") : std::to_string(int64_t(k.max));
+      return "an integer in [" + std::to_string(int64_t(k.min)) + ", " + hi + "]";
+    }
     case ConfigKey::Type::kBool:
       return "true or false";
     case ConfigKey::Type::kString: {
@@ -98,6 +100,10 @@ void ConfigSchema::set(const std::string& name, const std::string& value,
                        const std::string& where) const {
   const ConfigKey* k = find(name);
   if (!k) {
+    for (const auto& c : keys_)
+      if (c.name.rfind(name + ".", 0) == 0)
+        throw ConfigError(where + ": '" + name + "' is a group of keys, not a value; set " + name +
+                          ".<key> (for example " + c.name + ")");
     std::string best;
     size_t best_d = 1000;
     for (const auto& c : keys_) {

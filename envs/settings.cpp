@@ -118,30 +118,36 @@ void validate_settings(const Settings& s) {
 
 Settings resolve_settings(const std::string& world_arg, const std::string& yaml_path,
                           const std::vector<std::string>& overrides) {
-  std::string world = world_arg;
+  // Which world: a world=NAME override, else --world, else the file's `world`, else the default.
+  std::string world, source = "the default";
   if (!yaml_path.empty()) {
     std::string v;
-    if (yaml_file_lookup(yaml_path, "world", v)) world = v;
+    if (yaml_file_lookup(yaml_path, "world", v)) world = v, source = yaml_path;
   }
+  if (!world_arg.empty()) world = world_arg, source = "--world";
   for (const auto& o : overrides)
-    if (o.rfind("world=", 0) == 0) world = o.substr(6);
+    if (o.rfind("world=", 0) == 0) {
+      const std::string v = o.substr(6);
+      if (!world_arg.empty() && v != world_arg)
+        throw ConfigError("command line: --world " + world_arg + " and world=" + v +
+                          " name different worlds");
+      world = v, source = "command line";
+    }
 
   Settings s;
-  if (!world.empty()) {
-    const WorldPreset* p = find_world(world);
-    if (!p) {
-      std::string names;
-      for (const auto& n : world_names()) names += " " + n;
-      throw ConfigError("unknown world '" + world + "'; known worlds:" + names);
-    }
-    s.world = world;
-    p->apply(s);
-  } else {
-    find_world(s.world)->apply(s);
+  if (world.empty()) world = s.world;
+  const WorldPreset* p = find_world(world);
+  if (!p) {
+    std::string names;
+    for (const auto& n : world_names()) names += " " + n;
+    throw ConfigError(source + ": unknown world '" + world + "'; known worlds:" + names);
   }
+  s.world = world;
+  p->apply(s);
   const ConfigSchema schema = bind_settings(s);
   if (!yaml_path.empty()) schema.load_yaml_file(yaml_path);
   for (const auto& o : overrides) schema.set_override(o);
+  s.world = world;  // the file's `world` may differ when --world overrides it
   validate_settings(s);
   return s;
 }

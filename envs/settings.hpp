@@ -95,7 +95,8 @@ struct Settings {
 ConfigSchema bind_settings(Settings& s);
 
 // defaults -> world preset -> YAML file -> overrides. The world is taken from the overrides
-// ("world=NAME"), else the file, else `world_arg`, else the default. Throws ConfigError.
+// ("world=NAME"), else `world_arg` (the command line's --world), else the file, else the
+// default; world= and a different world_arg together are an error. Throws ConfigError.
 Settings resolve_settings(const std::string& world_arg, const std::string& yaml_path,
                           const std::vector<std::string>& overrides);
 

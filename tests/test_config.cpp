@@ -211,8 +211,13 @@ TEST(ResolveSettings, PresetThenFileThenOverrides) {
                                   "env:\n"
                                   "  max_steps: 500\n"
                                   "reward.arrive: 200\n");
-  // The file's world beats the argument; the file beats the preset.
-  const Settings f = resolve_settings("tb3_4x4_simple", y, {});
+  // --world (the argument) beats the file's world, but the file's other keys still apply.
+  const Settings a = resolve_settings("tb3_4x4_simple", y, {});
+  EXPECT_EQ(a.world, "tb3_4x4_simple");
+  EXPECT_FLOAT_EQ(a.collision_range, 0.2f);  // tb3 preset
+  EXPECT_FLOAT_EQ(a.sensor.noise_sigma, 0.02f);
+  // Without the argument the file names the world; the file beats the preset.
+  const Settings f = resolve_settings("", y, {});
   EXPECT_EQ(f.world, "robotis_stage2");
   EXPECT_FLOAT_EQ(f.collision_range, 0.13f);  // robotis preset
   EXPECT_FLOAT_EQ(f.sensor.noise_sigma, 0.02f);
@@ -220,13 +225,16 @@ TEST(ResolveSettings, PresetThenFileThenOverrides) {
   EXPECT_EQ(f.sensor.pool, 3);
   EXPECT_EQ(f.max_steps, 500);
   EXPECT_FLOAT_EQ(f.reward.arrive, 200.0f);
-  // Overrides beat the file, and world= in the overrides beats both.
-  const Settings o =
-      resolve_settings("tb3_4x4_simple", y, {"env.max_steps=7", "world=tb3_8x8_complex"});
+  // Overrides beat the file, and world= in the overrides beats the file's world...
+  const Settings o = resolve_settings("", y, {"env.max_steps=7", "world=tb3_8x8_complex"});
   EXPECT_EQ(o.world, "tb3_8x8_complex");
   EXPECT_EQ(o.max_steps, 7);
   EXPECT_FLOAT_EQ(o.sensor.noise_sigma, 0.02f);  // still from the file
   EXPECT_FLOAT_EQ(o.collision_range, 0.2f);      // the nav8 preset, not robotis
+  // ... and must agree with the argument when both are given.
+  EXPECT_THROW(resolve_settings("tb3_4x4_simple", y, {"world=tb3_8x8_complex"}), ConfigError);
+  EXPECT_EQ(resolve_settings("tb3_4x4_simple", "", {"world=tb3_4x4_simple"}).world,
+            "tb3_4x4_simple");
   // A file value beats the preset value of the world it names.
   const std::string y2 = dir.write("b.yaml", "world: tb3_4x4_simple\nsensor:\n  no_return: 2.5\n");
   EXPECT_FLOAT_EQ(resolve_settings("", y2, {}).sensor.no_return, 2.5f);
