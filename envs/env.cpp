@@ -415,11 +415,14 @@ void BatchEnv::observe_range(int b, int e) {
   BatchState& st = state_;
   const int n = st.n_readings, od = st.obs_dim, nf = od - n;
   const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
+  // When the padded readings row fits in the observation row (ref16 with 10 or 30 rays), copy it
+  // whole: the features written next overwrite the padding.
+  const int width = st.ranges_stride <= od ? st.ranges_stride : n;
   for (int i = b; i < e; ++i) {
     const float* r = st.ranges_of(i);
     float* o = st.obs.data() + size_t(i) * od;
 #pragma omp simd
-    for (int k = 0; k < n; ++k) o[k] = r[k] * scale;
+    for (int k = 0; k < width; ++k) o[k] = r[k] * scale;
   }
   static_assert(kChunk == 64);
   float f[6][kChunk];
@@ -662,18 +665,21 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
   BatchState& st = state_;
   const Settings& s = settings_;
   const RewardColumns& rc = rewards_;
-  const int n = st.n_readings;
-  float min_range[kChunk], obstacle_sum[kChunk], contact_f[kChunk];
+  const int stride = st.ranges_stride;
+  const float c_o = s.collision_range, c_d = s.arrival_radius;
+  float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk];
   for (int i = b; i < e; ++i) {
     contact_f[i - b] = contact[i - b] ? 1.0f : 0.0f;
+    // The lidar rule: any reading below c_o. The row's padding reads no_return, which
+    // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
     const float* r = st.ranges_of(i);
-    float v = r[0];
-    for (int k = 1; k < n; ++k) v = std::min(v, r[k]);
-    min_range[i - b] = v;
+    int hit = 0;
+#pragma omp simd reduction(| : hit)
+    for (int k = 0; k < stride; ++k) hit |= r[k] < c_o;
+    lidar_hit_f[i - b] = hit ? 1.0f : 0.0f;
     obstacle_sum[i - b] =
         rc.obstacle[i] != 0.0f ? obstacle_penalty_sum(i, rc.obstacle_gamma[i]) : 0.0f;
   }
-  const float c_o = s.collision_range, c_d = s.arrival_radius;
   const int rule = collision_rule_, max_steps = s.max_steps;
   const bool exclusive = s.reward_exclusive;
   const float* __restrict tx = st.target_x.data();
@@ -702,7 +708,7 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
     const float w_distance = wd[i], w_step = ws[i], w_obstacle = wo[i];
     const float d = distance(tx[i] - x[i], ty[i] - y[i]);
     const float dd = prev[i] - d;
-    const bool lidar_hit = min_range[i - b] < c_o;
+    const bool lidar_hit = lidar_hit_f[i - b] != 0.0f;
     const bool touch = contact_f[i - b] != 0.0f;
     const bool arrived = d <= c_d;
     const bool collided = (rule != 1 && lidar_hit) | (rule != 0 && touch);
