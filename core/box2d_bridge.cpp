@@ -111,13 +111,26 @@ bool Box2DScene::circle_overlaps_circle(float ax, float ay, float ar, float bx, 
   return b2TestOverlap(&a, 0, &b, 0, ta, tb);
 }
 
-void Box2DScene::query(const Aabb& box, std::vector<int>& out) const {
+namespace {
+
+b2AABB to_b2(const Aabb& box) {
+  b2AABB b;
+  b.lowerBound.Set(box.min_x, box.min_y);
+  b.upperBound.Set(box.max_x, box.max_y);
+  return b;
+}
+
+// The proxies' tags (user data) overlapping `box`, into out (cleared first).
+void query_tree(const b2DynamicTree& tree, const Aabb& box, std::vector<int>& out) {
   out.clear();
-  b2AABB q;
-  q.lowerBound.Set(box.min_x, box.min_y);
-  q.upperBound.Set(box.max_x, box.max_y);
-  TreeCollector c{&impl_->tree, &out};
-  impl_->tree.Query(&c, q);
+  TreeCollector c{&tree, &out};
+  tree.Query(&c, to_b2(box));
+}
+
+}  // namespace
+
+void Box2DScene::query(const Aabb& box, std::vector<int>& out) const {
+  query_tree(impl_->tree, box, out);
 }
 
 struct Box2DTree::Impl {
@@ -126,24 +139,15 @@ struct Box2DTree::Impl {
 
 Box2DTree::Box2DTree(const std::vector<Aabb>& boxes, const std::vector<int>& tags)
     : impl_(std::make_unique<Impl>()) {
-  for (size_t i = 0; i < boxes.size(); ++i) {
-    b2AABB b;
-    b.lowerBound.Set(boxes[i].min_x, boxes[i].min_y);
-    b.upperBound.Set(boxes[i].max_x, boxes[i].max_y);
-    impl_->tree.CreateProxy(b, reinterpret_cast<void*>(intptr_t(tags[i])));
-  }
+  for (size_t i = 0; i < boxes.size(); ++i)
+    impl_->tree.CreateProxy(to_b2(boxes[i]), reinterpret_cast<void*>(intptr_t(tags[i])));
   impl_->tree.RebuildBottomUp();  // a static tree: build it once, balanced
 }
 
 Box2DTree::~Box2DTree() = default;
 
 void Box2DTree::query(const Aabb& box, std::vector<int>& out) const {
-  out.clear();
-  b2AABB q;
-  q.lowerBound.Set(box.min_x, box.min_y);
-  q.upperBound.Set(box.max_x, box.max_y);
-  TreeCollector c{&impl_->tree, &out};
-  impl_->tree.Query(&c, q);
+  query_tree(impl_->tree, box, out);
 }
 
 }  // namespace batchnav
