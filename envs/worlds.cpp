@@ -90,6 +90,25 @@ void build_stage_square(World& w) {
   square_room(w.map, 1.925f, 4.0f, 0.15f);
 }
 
+// Stage 3: four obstacles at (+-0.6, +-0.6) turning about the origin; r 0.15 cylinders, or
+// 0.3 x 0.3 boxes that turn with the rotation.
+void build_stage3(World& w, bool boxes) {
+  build_stage_square(w);
+  for (float x : {-0.6f, 0.6f})
+    for (float y : {-0.6f, 0.6f}) {
+      MovingObstacle m;
+      if (boxes)
+        m.hx = m.hy = 0.15f;
+      else
+        m.r = 0.15f;
+      m.rotating = true;
+      m.x0 = x;
+      m.y0 = y;
+      w.moving.push_back(m);
+    }
+  robotis_goals(w, true);
+}
+
 const std::vector<WorldPreset> kPresets = {
     {"tb3_8x8_simple", "8 x 8 m room, walls only (seed 001 simple; NAV train_world1)", nav8,
      [](World& w) { square_room(w.map, 4.0f, 8.1f, 0.1f); }},
@@ -119,37 +138,11 @@ const std::vector<WorldPreset> kPresets = {
        robotis_goals(w, true);
      }},
     {"robotis_stage3", "ROBOTIS stage 3: the four cylinders rotate about the origin at 0.5 rad/s",
-     robotis,
-     [](World& w) {
-       build_stage_square(w);
-       for (float x : {-0.6f, 0.6f})
-         for (float y : {-0.6f, 0.6f}) {
-           MovingObstacle m;
-           m.r = 0.15f;
-           m.rotating = true;
-           m.x0 = x;
-           m.y0 = y;
-           w.moving.push_back(m);
-         }
-       robotis_goals(w, true);
-     }},
+     robotis, [](World& w) { build_stage3(w, false); }},
     {"robotis_stage3_boxes",
      "stage 3 with 0.3 x 0.3 m boxes instead of cylinders, turning with the rotation (seed 002's "
      "moving blocks)",
-     robotis,
-     [](World& w) {
-       build_stage_square(w);
-       for (float x : {-0.6f, 0.6f})
-         for (float y : {-0.6f, 0.6f}) {
-           MovingObstacle m;
-           m.hx = m.hy = 0.15f;
-           m.rotating = true;
-           m.x0 = x;
-           m.y0 = y;
-           w.moving.push_back(m);
-         }
-       robotis_goals(w, true);
-     }},
+     robotis, [](World& w) { build_stage3(w, true); }},
     {"robotis_stage4",
      "ROBOTIS stage 4 plaza: 4.7 m square, eight inner walls, two cylinders on loops", robotis4,
      [](World& w) {
