@@ -101,6 +101,9 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
                                            : Reject::kNone;
   if (s.target_mode == "list" && world_.goal_list.empty())
     throw ConfigError("target.mode = list needs a world with a goal list (robotis_stage4)");
+  seed_ = uint64_t(s.seed);
+  check_start_pose();  // cheap checks before the large allocation
+  check_target_region();
   const int n_read = lidar_.n_readings();
   const int obs_dim = s.obs_layout == "ref16" ? n_read + 6 : n_read + 4;
   try {
@@ -115,9 +118,6 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
   }
   rewards_.assign(s.n_envs, s.reward);
   noise_key_.assign(s.n_envs, 0);
-  seed_ = uint64_t(s.seed);
-  check_start_pose();
-  check_target_region();
   reset(uint64_t(s.seed));
 }
 
