@@ -293,12 +293,22 @@ TEST(EnvReward, ProgressRewardFromSampledTarget) {
   }
 }
 
+namespace {
+
+// One robot whose targets lie in a 4 x 4 cm square around (0.22, 0): one full-speed step from the
+// start arrives (at most 0.191 m away).
+std::unique_ptr<BatchEnv> arrival_env() {
+  return tst::make_env("tb3_8x8_simple",
+                       {"run.n_envs=1", "sensor.noise=0", "target.reject=none", "target.x_min=0.2",
+                        "target.x_max=0.24", "target.y_min=-0.02", "target.y_max=0.02"});
+}
+
+}  // namespace
+
 TEST(EnvReward, ArrivalKeepsPoseAndDrawsNewTarget) {
   // Targets drawn from a 4 x 4 cm square around (0.22, 0): after one 0.05 m step forward the
   // robot is at most 0.191 m from it.
-  auto env = tst::make_env(
-      "tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "target.reject=none", "target.x_min=0.2",
-                         "target.x_max=0.24", "target.y_min=-0.02", "target.y_max=0.02"});
+  auto env = arrival_env();
   const BatchState& st = env->state();
   const double tx = st.target_x[0], ty = st.target_y[0];
   tst::step_all(*env, 1.0f, 0.0f);
@@ -714,9 +724,7 @@ TEST(EnvObs, FinalObsOnTimeoutHoldsEndState) {
 }
 
 TEST(EnvObs, FinalObsOnArrivalHoldsOldTarget) {
-  auto env = tst::make_env(
-      "tb3_8x8_simple", {"run.n_envs=1", "sensor.noise=0", "target.reject=none", "target.x_min=0.2",
-                         "target.x_max=0.24", "target.y_min=-0.02", "target.y_max=0.02"});
+  auto env = arrival_env();
   const BatchState& st = env->state();
   const double tx = st.target_x[0], ty = st.target_y[0];
   tst::step_all(*env, 1.0f, 0.0f);

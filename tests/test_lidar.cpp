@@ -37,6 +37,12 @@ void ray_dir(const Lidar& l, int k, float c, float s, float& dx, float& dy) {
   dy = s * rc + c * rs;
 }
 
+// Box2D's distance along the ray (dx, dy) turned by e radians (grazing-ray detection).
+float cast_turned(const Box2DScene& b2, float ox, float oy, float dx, float dy, double e) {
+  return b2.ray_cast_shapes(ox, oy, float(dx * std::cos(e) - dy * std::sin(e)),
+                            float(dx * std::sin(e) + dy * std::cos(e)), 100.0f);
+}
+
 // Two distances agree to 1 cm (both infinite counts as agreeing).
 bool close(double a, double b) {
   return (std::isinf(a) && std::isinf(b)) || std::fabs(a - b) < 1e-2;
@@ -76,10 +82,8 @@ TEST(LidarVsBox2D, RandomScenesAgreeWithin1e4) {
         // grazing a silhouette (the distance jumps) is ill-conditioned for any implementation.
         const float truth = b2.ray_cast_shapes(ox, oy, dx, dy, 100.0f);
         const double e = 2e-5;
-        const float tp = b2.ray_cast_shapes(ox, oy, float(dx * std::cos(e) - dy * std::sin(e)),
-                                            float(dx * std::sin(e) + dy * std::cos(e)), 100.0f);
-        const float tm = b2.ray_cast_shapes(ox, oy, float(dx * std::cos(e) + dy * std::sin(e)),
-                                            float(-dx * std::sin(e) + dy * std::cos(e)), 100.0f);
+        const float tp = cast_turned(b2, ox, oy, dx, dy, e);
+        const float tm = cast_turned(b2, ox, oy, dx, dy, -e);
         const bool grazing = !(close(tp, truth) && close(tm, truth));
         if (grazing || std::fabs(truth - rmax) < 1e-3f) {
           ++st.skipped;
@@ -654,8 +658,7 @@ TEST(LidarVsBox2D, MovingBoxesAndCircles) {
         ray_dir(lidar, k, c, s, dx, dy);
         const float truth = b2.ray_cast_shapes(ox, oy, dx, dy, 100.0f);
         const double e = 2e-5;
-        const float tp = b2.ray_cast_shapes(ox, oy, float(dx * std::cos(e) - dy * std::sin(e)),
-                                            float(dx * std::sin(e) + dy * std::cos(e)), 100.0f);
+        const float tp = cast_turned(b2, ox, oy, dx, dy, e);
         if (!close(tp, truth) || std::fabs(truth - rmax) < 1e-3f) continue;
         ++compared;
         if (truth > rmax) {
