@@ -40,6 +40,7 @@ endif()
 
 add_subdirectory(core)
 add_subdirectory(envs)
+add_subdirectory(learners)
 add_subdirectory(bench)
 add_subdirectory(app)
 if(BATCHNAV_TESTS)

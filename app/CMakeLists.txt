@@ -1,3 +1,3 @@
 find_package(ZLIB REQUIRED)
-add_executable(batchnav main.cpp render.cpp)
-target_link_libraries(batchnav PRIVATE batchnav_envs batchnav_bench_lib CLI11::CLI11 ZLIB::ZLIB)
+add_executable(batchnav main.cpp learn_commands.cpp render.cpp)
+target_link_libraries(batchnav PRIVATE batchnav_learners batchnav_bench_lib CLI11::CLI11 ZLIB::ZLIB)

@@ -9,6 +9,7 @@
 #include <map>
 #include <sstream>
 
+#include "app/learn_commands.hpp"
 #include "app/render.hpp"
 #include "bench/bench_lib.hpp"
 #include "core/atomic_file.hpp"
@@ -329,6 +330,13 @@ int main(int argc, char** argv) {
   bench->add_option("--json", json, "also write the rows as JSON");
   bench->add_option("--seconds", seconds, "measuring time per case (default 0.5, quick 0.25)");
 
+  auto* train = app.add_subcommand("train", "train a policy (batchnav train --list: presets)");
+  TrainArgs ta;
+  add_train_options(train, ta);
+  auto* eval = app.add_subcommand("eval", "evaluate a trained policy deterministically");
+  EvalArgs ea;
+  add_eval_options(eval, ea);
+
   CLI11_PARSE(app, argc, argv);
   ra.envs_given = rollout_envs->count() > 0;
   rr.envs_given = render_envs->count() > 0;
@@ -338,6 +346,8 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("rollout")) return cmd_rollout(common, ra);
     if (app.got_subcommand("render")) return cmd_render(common, rr);
     if (app.got_subcommand("bench")) return cmd_bench(quick, json, seconds);
+    if (app.got_subcommand("train")) return cmd_train(ta);
+    if (app.got_subcommand("eval")) return cmd_eval(ea);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "batchnav: error: %s\n", e.what());
     return 1;

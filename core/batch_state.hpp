@@ -53,6 +53,21 @@ struct BatchState {
 
   // FNV-1a over every column's bytes (determinism tests).
   uint64_t hash() const;
+
+  // Calls f(name, column) for every column (checkpoints save and restore them all).
+  template <class F>
+  void for_each_column(F&& f) {
+    f("x", x), f("y", y), f("yaw", yaw), f("cos_yaw", cos_yaw), f("sin_yaw", sin_yaw);
+    f("v", v), f("w", w), f("wheel_l", wheel_l), f("wheel_r", wheel_r);
+    f("prev_a0", prev_a0), f("prev_a1", prev_a1), f("target_x", target_x);
+    f("target_y", target_y), f("prev_dist", prev_dist), f("segment_return", segment_return);
+    f("time", time), f("step_count", step_count), f("target_index", target_index);
+    f("episode", episode), f("segment", segment), f("rng_counter", rng_counter);
+    f("moving_x", moving_x), f("moving_y", moving_y), f("moving_a", moving_a);
+    f("ranges", ranges), f("obs", obs), f("final_obs", final_obs), f("action", action);
+    f("reward", reward), f("terminated", terminated), f("truncated", truncated);
+    f("outcome", outcome);
+  }
 };
 
 }  // namespace batchnav

@@ -151,6 +151,32 @@ void BatchEnv::reset(uint64_t seed) {
   std::fill(st.final_obs.begin(), st.final_obs.end(), 0.0f);
 }
 
+std::vector<std::pair<std::string, std::string>> BatchEnv::save_state() {
+  std::vector<std::pair<std::string, std::string>> out;
+  state_.for_each_column([&](const char* name, const auto& c) {
+    out.emplace_back(name, std::string(reinterpret_cast<const char*>(c.data()),
+                                       c.size() * sizeof(c.data()[0])));
+  });
+  return out;
+}
+
+void BatchEnv::restore_state(uint64_t seed,
+                             const std::vector<std::pair<std::string, std::string>>& cols) {
+  reset(seed);  // the derived per-instance keys
+  state_.for_each_column([&](const char* name, auto& c) {
+    for (const auto& [n, bytes] : cols)
+      if (n == name) {
+        if (bytes.size() != c.size() * sizeof(c.data()[0]))
+          throw std::invalid_argument(std::string("env state column '") + name + "' has " +
+                                      std::to_string(bytes.size()) + " bytes, expected " +
+                                      std::to_string(c.size() * sizeof(c.data()[0])));
+        if (!bytes.empty()) std::memcpy(c.data(), bytes.data(), bytes.size());
+        return;
+      }
+    throw std::invalid_argument(std::string("env state column '") + name + "' is missing");
+  });
+}
+
 // Full reset: start pose, t = 0, fresh scan; always a new target. Arrival passes full = false.
 void BatchEnv::reset_instance(int i, bool full) {
   BatchState& st = state_;

@@ -13,6 +13,9 @@
 
 #include <cstdint>
 #include <span>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "core/batch_state.hpp"
 #include "core/lidar.hpp"
@@ -59,6 +62,12 @@ class BatchEnv {
   const Lidar& lidar() const { return lidar_; }
   const Settings& settings() const { return settings_; }
   uint64_t seed() const { return seed_; }
+
+  // Checkpoints: every state column as raw bytes, by name, and back. restore() needs an env
+  // built from the same settings; it throws std::invalid_argument on a missing or resized
+  // column.
+  std::vector<std::pair<std::string, std::string>> save_state();
+  void restore_state(uint64_t seed, const std::vector<std::pair<std::string, std::string>>& cols);
 
   // Observation of instance i computed from its current state into out (obs_dim floats).
   void observe(int i, float* out) const;

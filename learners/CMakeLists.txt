@@ -1,0 +1,10 @@
+add_library(batchnav_learners adam.cpp buffers.cpp ddpg.cpp learner_settings.cpp network.cpp
+  ppo.cpp safetensors.cpp state_io.cpp trainer.cpp)
+target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen PRIVATE yaml-cpp)
+# Eigen's products stay on one thread: the learners' results must not depend on the thread
+# count, and the thread budget goes to the simulator's instance loop.
+target_compile_definitions(batchnav_learners PUBLIC EIGEN_DONT_PARALLELIZE)
+# GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsics when it inlines
+# Eigen's matrix-product kernels (a known false positive of that compiler version).
+target_compile_options(batchnav_learners PUBLIC
+  $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-maybe-uninitialized>)

@@ -1,0 +1,227 @@
+#include "learners/ddpg.hpp"
+
+#include <algorithm>
+#include <cstring>
+
+#include "learners/state_io.hpp"
+
+namespace batchnav {
+
+namespace {
+constexpr uint64_t kNoise = 0x444E4F49ull;   // "DNOI"
+constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
+}  // namespace
+
+Ddpg::Ddpg(const DdpgSettings& s, int n_envs, int obs_dim, uint64_t seed)
+    : settings_(s), seed_(seed), n_envs_(n_envs), obs_dim_(obs_dim), sigma_(s.noise_sigma) {
+  MlpSpec a, c;
+  a.hidden = parse_widths("ddpg.actor_hidden", s.actor_hidden);
+  c.hidden = parse_widths("ddpg.critic_hidden", s.critic_hidden);
+  actor_ = make_mlp_actor(obs_dim, a, s.coupled_head);
+  critic_ = make_mlp_q(obs_dim, BatchState::kActDim, c, s.critic_join);
+  actor_.init(stream_key(seed, 0x444450ull, 1));  // "DDP"
+  critic_.init(stream_key(seed, 0x444450ull, 2));
+  actor_target_ = actor_;
+  critic_target_ = critic_;
+  AdamSettings aa, ca;
+  aa.lr = s.lr_actor, aa.max_grad_norm = s.max_grad_norm;
+  ca.lr = s.lr_critic, ca.max_grad_norm = s.max_grad_norm, ca.weight_decay = s.critic_weight_decay;
+  actor_opt_.reset(actor_.n_params(), aa);
+  critic_opt_.reset(critic_.n_params(), ca);
+  replay_.reset(s.buffer, obs_dim, BatchState::kActDim);
+  ou_.assign(size_t(n_envs) * 2, 0.0f);
+  pending_obs_.resize(obs_dim, n_envs);
+  pending_act_.assign(size_t(n_envs) * 2, 0.0f);
+}
+
+void Ddpg::act(const BatchState& st, float* actions, int64_t step) {
+  const int n = st.n;
+  ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
+  pending_obs_ = obs;
+  const bool random = env_steps_ < settings_.random_steps;
+  const Matrix* mean = random ? nullptr : &actor_.forward(act_ws_, &obs);
+  const bool ou = settings_.noise == "ou";
+  for (int i = 0; i < n; ++i) {
+    CounterRng rng(stream_key(seed_, kNoise, uint64_t(i)), uint64_t(step) * 4u);
+    float a0, a1;
+    if (random) {
+      a0 = rng.uniform(0.0f, 1.0f);
+      a1 = rng.uniform(-1.0f, 1.0f);
+    } else {
+      float n0 = normal01(rng), n1 = normal01(rng);
+      if (ou) {  // x += theta (0 - x) + sigma N(0, 1)
+        float& x0 = ou_[size_t(2 * i)];
+        float& x1 = ou_[size_t(2 * i + 1)];
+        x0 += -settings_.ou_theta * x0 + sigma_ * n0;
+        x1 += -settings_.ou_theta * x1 + sigma_ * n1;
+        n0 = x0, n1 = x1;
+      } else {
+        n0 *= sigma_, n1 *= sigma_;
+      }
+      a0 = clamp_a0((*mean)(0, i) + n0);
+      a1 = clamp_a1((*mean)(1, i) + n1);
+    }
+    actions[2 * i] = a0;
+    actions[2 * i + 1] = a1;
+  }
+  std::memcpy(pending_act_.data(), actions, sizeof(float) * size_t(2 * n));
+}
+
+void Ddpg::act_deterministic(const float* obs, int n, float* actions) {
+  ConstMatrixMap o(obs, obs_dim_, n);
+  const Matrix& mean = actor_.forward(act_ws_, &o);
+  for (int i = 0; i < n; ++i) {
+    actions[2 * i] = clamp_a0(mean(0, i));
+    actions[2 * i + 1] = clamp_a1(mean(1, i));
+  }
+}
+
+void Ddpg::observe(const BatchState& st, int64_t env_steps) {
+  const int n = st.n;
+  for (int i = 0; i < n; ++i) {
+    const bool ended = st.terminated[i] || st.truncated[i];
+    const float* s2 = (ended ? st.final_obs.data() : st.obs.data()) + size_t(i) * obs_dim_;
+    replay_.push(pending_obs_.col(i).data(), pending_act_.data() + 2 * i, st.reward[i], s2,
+                 st.terminated[i] != 0);
+    if (ended) ou_[size_t(2 * i)] = ou_[size_t(2 * i + 1)] = 0.0f;
+    // An episode (the robot goes back to the start) ends at a collision or a timeout.
+    if (settings_.update_every == 0 && (st.outcome[i] == 2 || st.outcome[i] == 3)) ++rounds_due_;
+  }
+  env_steps_ = env_steps;
+  if (settings_.update_every > 0) {
+    steps_since_round_ += n;
+    while (steps_since_round_ >= settings_.update_every) {
+      steps_since_round_ -= settings_.update_every;
+      ++rounds_due_;
+    }
+  }
+  if (replay_.size() < std::max<int64_t>(settings_.learning_starts, 1)) rounds_due_ = 0;
+}
+
+bool Ddpg::update_due() const { return rounds_due_ > 0 && settings_.updates_per_round > 0; }
+
+UpdateStats Ddpg::gradient_step() {
+  const int b = settings_.batch;
+  idx_.resize(size_t(b));
+  CounterRng rng(stream_key(seed_, kSample), uint64_t(gradient_steps_) * uint64_t(b));
+  const int64_t size = replay_.size();
+  for (int j = 0; j < b; ++j)  // uniform, with replacement (the buffer may hold fewer than b)
+    idx_[size_t(j)] = int64_t((rng.next_u64() >> 11) % uint64_t(size));
+  replay_.gather(idx_, s_, a_, r_, s2_, d_);
+  const float inv_b = 1.0f / float(b);
+  const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b),
+      a(a_.data(), 2, b);
+
+  // Critic: y = r + gamma (1 - done) Q'(s', mu'(s')),  L = mean((Q(s, a) - y)^2).
+  const Matrix& a2 = actor_target_.forward(ws_actor_t_, &s2);
+  const ConstMatrixMap a2m(a2.data(), 2, b);
+  const ConstMatrixMap in_t[2] = {s2, a2m};
+  const Matrix& q2 = critic_target_.forward(ws_critic_t_, in_t);
+  y_ = r_.array() + settings_.gamma * (1.0f - d_.array()) * q2.array();
+  const ConstMatrixMap in_c[2] = {s, a};
+  const Matrix& q = critic_.forward(ws_critic_, in_c);
+  dq_ = (2.0f * inv_b) * (q - y_);
+  const double critic_loss = double((q - y_).squaredNorm()) * inv_b;
+  critic_.zero_grad();
+  critic_.backward(ws_critic_, dq_);
+  critic_opt_.step(critic_.params, critic_.grads);
+
+  // Actor: L = -mean Q(s, mu(s)), through the updated critic; the critic's own parameter
+  // gradients are not needed here, only d(Q)/d(a).
+  const Matrix& mu = actor_.forward(ws_actor_, &s);
+  const ConstMatrixMap mum(mu.data(), 2, b);
+  const ConstMatrixMap in_pi[2] = {s, mum};
+  const Matrix& qpi = critic_.forward(ws_critic_pi_, in_pi);
+  const double actor_loss = -double(qpi.sum()) * inv_b;
+  dqa_.setConstant(1, b, -inv_b);
+  critic_.backward(ws_critic_pi_, dqa_, false, true, false);
+  actor_.zero_grad();
+  actor_.backward(ws_actor_, ws_critic_pi_.grad(1));
+  actor_opt_.step(actor_.params, actor_.grads);
+
+  soft_update(critic_target_.params, critic_.params, settings_.tau);
+  soft_update(actor_target_.params, actor_.params, settings_.tau);
+  ++gradient_steps_;
+  UpdateStats u;
+  u.policy_loss = actor_loss;
+  u.value_loss = critic_loss;
+  u.noise_scale = sigma_;
+  return u;
+}
+
+UpdateStats Ddpg::update() {
+  UpdateStats sum{0.0, 0.0, NAN, sigma_};
+  for (int k = 0; k < settings_.updates_per_round; ++k) {
+    const UpdateStats u = gradient_step();
+    sum.policy_loss += u.policy_loss;
+    sum.value_loss += u.value_loss;
+  }
+  sum.policy_loss /= std::max(1, settings_.updates_per_round);
+  sum.value_loss /= std::max(1, settings_.updates_per_round);
+  --rounds_due_;
+  ++rounds_;
+  sigma_ = std::max(settings_.noise_min, sigma_ * settings_.noise_decay);
+  return sum;
+}
+
+void Ddpg::save(TensorFile& f) const {
+  put_network(f, "actor", actor_);
+  put_network(f, "critic", critic_);
+  put_network(f, "actor_target", actor_target_);
+  put_network(f, "critic_target", critic_target_);
+  put_adam(f, "actor", actor_opt_);
+  put_adam(f, "critic", critic_opt_);
+  put_vector(f, "ou_state", ou_);
+  put_float(f, "ddpg.sigma", sigma_);
+  put_int(f, "ddpg.gradient_steps", gradient_steps_);
+  put_int(f, "ddpg.rounds", rounds_);
+  put_int(f, "ddpg.rounds_due", rounds_due_);
+  put_int(f, "ddpg.steps_since_round", steps_since_round_);
+  put_int(f, "ddpg.env_steps", env_steps_);
+  // The replay memory, only the filled part.
+  const int64_t m = replay_.size();
+  auto part = [&](const std::vector<float>& v, int64_t width) {
+    return std::vector<float>(v.begin(), v.begin() + m * width);
+  };
+  f.tensors.push_back({"replay.obs", {m, obs_dim_}, part(replay_.obs, obs_dim_)});
+  f.tensors.push_back({"replay.act", {m, 2}, part(replay_.act, 2)});
+  f.tensors.push_back({"replay.rew", {m}, part(replay_.rew, 1)});
+  f.tensors.push_back({"replay.next_obs", {m, obs_dim_}, part(replay_.next_obs, obs_dim_)});
+  f.tensors.push_back({"replay.done", {m}, part(replay_.done, 1)});
+  put_int(f, "replay.size", m);
+  put_int(f, "replay.next", replay_.next());
+}
+
+void Ddpg::load(const TensorFile& f) {
+  get_network(f, "actor", actor_);
+  get_network(f, "critic", critic_);
+  get_network(f, "actor_target", actor_target_);
+  get_network(f, "critic_target", critic_target_);
+  get_adam(f, "actor", actor_opt_);
+  get_adam(f, "critic", critic_opt_);
+  get_vector(f, "ou_state", ou_);
+  sigma_ = float(get_float(f, "ddpg.sigma"));
+  gradient_steps_ = get_int(f, "ddpg.gradient_steps");
+  rounds_ = get_int(f, "ddpg.rounds");
+  rounds_due_ = get_int(f, "ddpg.rounds_due");
+  steps_since_round_ = get_int(f, "ddpg.steps_since_round");
+  env_steps_ = get_int(f, "ddpg.env_steps");
+  const int64_t m = get_int(f, "replay.size"), next = get_int(f, "replay.next");
+  if (m < 0 || m > replay_.capacity() || next < 0 || next >= replay_.capacity())
+    throw CheckpointError(f.path + ": replay size " + std::to_string(m) +
+                          " does not fit ddpg.buffer = " + std::to_string(replay_.capacity()));
+  auto take = [&](const std::string& name, std::vector<float>& dst, int64_t width) {
+    const NamedTensor& t = f.at(name);
+    if (int64_t(t.data.size()) != m * width)
+      throw CheckpointError(f.path + ": tensor '" + name + "' has the wrong size");
+    std::copy(t.data.begin(), t.data.end(), dst.begin());
+  };
+  take("replay.obs", replay_.obs, obs_dim_);
+  take("replay.act", replay_.act, 2);
+  take("replay.rew", replay_.rew, 1);
+  take("replay.next_obs", replay_.next_obs, obs_dim_);
+  take("replay.done", replay_.done, 1);
+  replay_.restore(m, next);
+}
+
+}  // namespace batchnav

@@ -1,0 +1,259 @@
+#include "learners/learner_settings.hpp"
+
+#include <sstream>
+
+#include "envs/worlds.hpp"
+
+namespace batchnav {
+
+ConfigSchema bind_run_config(RunConfig& c) {
+  ConfigSchema k = bind_settings(c.env);
+  TrainSettings& t = c.train;
+  k.add("learner.algo", &t.algo, {"ppo", "ddpg"}, "learning algorithm");
+  k.add("train.steps", &t.steps, 1, int64_t(1) << 50, "env steps to train (all instances)");
+  k.add("train.progress_s", &t.progress_s, 0.0, 1e6, "seconds between progress lines (0: none)");
+  k.add("train.checkpoint_every", &t.checkpoint_every, 0, 1 << 30,
+        "updates between checkpoints (0: at the end only)");
+  k.add("train.log_every", &t.log_every, 1, 1 << 30, "updates per updates.csv row");
+  k.add("train.eval_episodes", &t.eval_episodes, 0, 1 << 24,
+        "deterministic-policy evaluation episodes after training (0: none)");
+
+  PpoSettings& p = t.ppo;
+  k.add("ppo.network", &p.network, {"residual", "mlp"}, "actor and critic networks (spec 5.1, 5.2)");
+  k.add("ppo.hidden", &p.hidden, {}, "residual: block width; mlp: widths, e.g. 400,300");
+  k.add("ppo.activation", &p.activation, {"relu", "leaky_relu", "tanh"}, "mlp hidden activation");
+  k.add("ppo.steps_per_env", &p.steps_per_env, 1, 1 << 24,
+        "rollout length per instance (batch = steps_per_env * run.n_envs)");
+  k.add("ppo.epochs", &p.epochs, 1, 1 << 20, "passes over each batch");
+  k.add("ppo.minibatches", &p.minibatches, 1, 1 << 20, "gradient steps per epoch");
+  k.add("ppo.lr_actor", &p.lr_actor, 0.0, 10.0, "actor Adam learning rate");
+  k.add("ppo.lr_critic", &p.lr_critic, 0.0, 10.0, "critic Adam learning rate");
+  k.add("ppo.gamma", &p.gamma, 0.0, 1.0, "discount");
+  k.add("ppo.lambda", &p.lambda, 0.0, 1.0, "GAE lambda (1: Monte-Carlo returns, the reference)");
+  k.add("ppo.clip", &p.clip, 0.0, 10.0, "clipped-surrogate epsilon");
+  k.add("ppo.ent_coef", &p.ent_coef, 0.0, 100.0, "entropy bonus weight (learned std only)");
+  k.add("ppo.vf_coef", &p.vf_coef, 0.0, 100.0, "value-loss weight");
+  k.add("ppo.max_grad_norm", &p.max_grad_norm, 0.0, 1e6, "gradient-norm clip (0: off)");
+  k.add("ppo.adv_norm", &p.adv_norm, "normalise advantages per batch");
+  k.add("ppo.learned_std", &p.learned_std, "learn a state-independent log std");
+  k.add("ppo.var_init", &p.var_init, 1e-8, 100.0, "fixed std: initial variance per dimension");
+  k.add("ppo.var_decay", &p.var_decay, 0.0, 1.0, "fixed std: variance factor per segment end");
+  k.add("ppo.var_min", &p.var_min, 0.0, 100.0, "fixed std: decay only while var >= this");
+  k.add("ppo.var_decay_after", &p.var_decay_after, 0, int64_t(1) << 50,
+        "fixed std: env steps before the decay starts");
+  k.add("ppo.log_std_init", &p.log_std_init, -20.0, 5.0, "learned std: initial log sigma");
+  k.add("ppo.bootstrap", &p.bootstrap, "bootstrap timeouts and the rollout end from V");
+  k.add("ppo.reset_each_rollout", &p.reset_each_rollout,
+        "reset every instance at each rollout start (the reference)");
+
+  DdpgSettings& d = t.ddpg;
+  k.add("ddpg.actor_hidden", &d.actor_hidden, {}, "actor widths, e.g. 400,300");
+  k.add("ddpg.critic_hidden", &d.critic_hidden, {}, "critic widths, e.g. 400,300");
+  k.add("ddpg.critic_join", &d.critic_join, 0, 1,
+        "0: Q(concat(s, a)); 1: the action joins after the first layer (seed 002)");
+  k.add("ddpg.coupled_head", &d.coupled_head,
+        "the reference actor's one-unit head: a0 = sigmoid(z), a1 = tanh(z)");
+  k.add("ddpg.lr_actor", &d.lr_actor, 0.0, 10.0, "actor Adam learning rate");
+  k.add("ddpg.lr_critic", &d.lr_critic, 0.0, 10.0, "critic Adam learning rate");
+  k.add("ddpg.gamma", &d.gamma, 0.0, 1.0, "discount");
+  k.add("ddpg.tau", &d.tau, 0.0, 1.0, "soft target update rate");
+  k.add("ddpg.buffer", &d.buffer, 1, int64_t(1) << 32, "replay capacity, transitions");
+  k.add("ddpg.batch", &d.batch, 1, 1 << 20, "minibatch size");
+  k.add("ddpg.noise", &d.noise, {"gaussian", "ou"}, "exploration noise process");
+  k.add("ddpg.noise_sigma", &d.noise_sigma, 0.0, 100.0, "noise sigma per action dimension");
+  k.add("ddpg.noise_decay", &d.noise_decay, 0.0, 1.0, "sigma factor per update round");
+  k.add("ddpg.noise_min", &d.noise_min, 0.0, 100.0, "sigma floor of the decay");
+  k.add("ddpg.ou_theta", &d.ou_theta, 0.0, 10.0, "Ornstein-Uhlenbeck mean reversion");
+  k.add("ddpg.update_every", &d.update_every, 0, 1 << 30,
+        "env steps between update rounds (0: a round at each episode end)");
+  k.add("ddpg.updates_per_round", &d.updates_per_round, 0, 1 << 24, "gradient steps per round");
+  k.add("ddpg.learning_starts", &d.learning_starts, 0, int64_t(1) << 40,
+        "transitions stored before the first update");
+  k.add("ddpg.random_steps", &d.random_steps, 0, int64_t(1) << 40,
+        "env steps with uniform random actions at the start");
+  k.add("ddpg.critic_weight_decay", &d.critic_weight_decay, 0.0, 10.0, "critic L2 weight decay");
+  k.add("ddpg.max_grad_norm", &d.max_grad_norm, 0.0, 1e6, "gradient-norm clip (0: off)");
+  return k;
+}
+
+std::vector<int> parse_widths(const std::string& key, const std::string& text) {
+  std::vector<int> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    size_t used = 0;
+    int w = 0;
+    try {
+      w = std::stoi(item, &used);
+    } catch (...) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size() || w < 1 || w > 65536)
+      throw ConfigError(key + " = '" + text +
+                        "': expected comma-separated layer widths in [1, 65536], e.g. 400,300");
+    out.push_back(w);
+  }
+  if (out.empty()) throw ConfigError(key + " is empty: expected layer widths, e.g. 400,300");
+  return out;
+}
+
+void validate_run_config(const RunConfig& c) {
+  validate_settings(c.env);
+  const TrainSettings& t = c.train;
+  parse_widths("ppo.hidden", t.ppo.hidden);
+  parse_widths("ddpg.actor_hidden", t.ddpg.actor_hidden);
+  parse_widths("ddpg.critic_hidden", t.ddpg.critic_hidden);
+  if (c.env.obs_layout != "ref16" && c.env.obs_layout != "dra14")
+    throw ConfigError("obs.layout: unknown layout");
+  if (t.algo == "ppo") {
+    const int64_t batch = int64_t(t.ppo.steps_per_env) * c.env.n_envs;
+    if (t.ppo.minibatches > batch)
+      throw ConfigError("ppo.minibatches = " + std::to_string(t.ppo.minibatches) +
+                        " exceeds the batch of " + std::to_string(batch) +
+                        " samples (ppo.steps_per_env x run.n_envs)");
+    if (batch > (int64_t(1) << 31))
+      throw ConfigError("ppo.steps_per_env x run.n_envs = " + std::to_string(batch) +
+                        " samples is too large a batch");
+  }
+  if (t.algo == "ddpg" && t.ddpg.critic_join == 1 &&
+      parse_widths("ddpg.critic_hidden", t.ddpg.critic_hidden).size() < 2)
+    throw ConfigError("ddpg.critic_join = 1 needs at least two ddpg.critic_hidden layers");
+}
+
+// ---- presets ------------------------------------------------------------------------------
+//
+// The reference experiments (spec 5.1-5.3, 9). "_fast" variants keep the world, observation,
+// reward and networks and change only how experience is gathered and replayed: many instances in
+// parallel, shorter rollouts, more updates per wall second.
+
+namespace {
+
+std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+// Seed 001's code: proposed PPO (NAV ppo.py) on the 8x8 worlds.
+const std::vector<std::string> kPpoNav = {
+    "learner.algo=ppo", "run.n_envs=1", "ppo.steps_per_env=8000", "ppo.epochs=50",
+    "ppo.minibatches=1", "ppo.lr_actor=3e-4", "ppo.lr_critic=3e-4", "ppo.gamma=0.99",
+    "ppo.lambda=1", "ppo.clip=0.2", "ppo.adv_norm=true", "ppo.learned_std=false",
+    "ppo.var_init=0.8", "ppo.var_decay=0.995", "ppo.var_min=0.1", "ppo.var_decay_after=50000",
+    "ppo.bootstrap=false", "ppo.reset_each_rollout=true", "train.steps=1000000"};
+// LILI (the class team) on 4x4: lr 1e-3, 100 epochs.
+const std::vector<std::string> kPpoLili = join(kPpoNav, {"ppo.lr_actor=1e-3", "ppo.lr_critic=1e-3",
+                                                          "ppo.epochs=100", "train.steps=120000"});
+const std::vector<std::string> kRes = {"ppo.network=residual", "ppo.hidden=512"};
+const std::vector<std::string> kMlp = {"ppo.network=mlp", "ppo.hidden=400,300",
+                                       "ppo.activation=relu"};
+// D1: NAV DDPG/ddpg.py. The reference has no step cap; batchnav keeps env.max_steps (800).
+const std::vector<std::string> kDdpgNav = {
+    "learner.algo=ddpg", "run.n_envs=1", "ddpg.actor_hidden=400,300",
+    "ddpg.critic_hidden=400,300", "ddpg.critic_join=0", "ddpg.lr_actor=1e-4",
+    "ddpg.lr_critic=1e-3", "ddpg.gamma=0.99", "ddpg.tau=0.005", "ddpg.buffer=1000000",
+    "ddpg.batch=100", "ddpg.noise=gaussian", "ddpg.noise_sigma=0.1", "ddpg.update_every=0",
+    "ddpg.updates_per_round=200", "ddpg.learning_starts=100", "train.steps=1000000"};
+// D2: LILI ddpg_stage_1.py: minibatch 8000, 100 iterations once 8000 steps are stored and then
+// after every episode (the reference's cumulative-counter behaviour), sigma 1.0.
+const std::vector<std::string> kDdpgLili =
+    join(kDdpgNav, {"ddpg.batch=8000", "ddpg.updates_per_round=100", "ddpg.learning_starts=8000",
+                    "ddpg.noise_sigma=1.0", "train.steps=300000"});
+
+// Fast variants: 64 instances, 128-step rollouts (8192 samples), GAE, minibatches.
+const std::vector<std::string> kPpoFast = {
+    "run.n_envs=64", "ppo.steps_per_env=128", "ppo.epochs=10", "ppo.minibatches=4",
+    "ppo.lambda=0.95", "ppo.bootstrap=true", "ppo.reset_each_rollout=false",
+    "ppo.lr_actor=3e-4", "ppo.lr_critic=1e-3", "ppo.learned_std=true", "ppo.log_std_init=-0.5",
+    "ppo.ent_coef=0", "ppo.max_grad_norm=0.5"};
+const std::vector<std::string> kDdpgFast = {
+    "run.n_envs=16",        "ddpg.batch=256",          "ddpg.update_every=16",
+    "ddpg.updates_per_round=4", "ddpg.learning_starts=5000", "ddpg.random_steps=5000",
+    "ddpg.noise_sigma=0.2", "ddpg.lr_actor=3e-4",      "ddpg.lr_critic=1e-3"};
+
+std::vector<TrainPreset> build_presets() {
+  std::vector<TrainPreset> out;
+  for (const std::string world : {"tb3_8x8_simple", "tb3_8x8_complex"}) {
+    out.push_back({world + "_ppo_res", world, "reference proposed PPO (residual), spec 5.1",
+                   join(kPpoNav, kRes)});
+    out.push_back({world + "_ppo_mlp", world, "reference vanilla PPO, 400-300 MLP, spec 5.2",
+                   join(kPpoNav, kMlp)});
+    out.push_back({world + "_ddpg", world, "reference DDPG (D1), spec 5.3", kDdpgNav});
+  }
+  for (const std::string world : {"tb3_4x4_simple", "tb3_4x4_complex"}) {
+    out.push_back({world + "_ppo_res", world, "class team's proposed PPO (lr 1e-3, 100 epochs)",
+                   join(kPpoLili, kRes)});
+    out.push_back({world + "_ppo_mlp", world, "class team's PPO with the 400-300 MLP",
+                   join(kPpoLili, kMlp)});
+    out.push_back({world + "_ddpg", world, "class team's modified DDPG (D2), spec 5.3", kDdpgLili});
+  }
+  const size_t n_ref = out.size();
+  for (size_t i = 0; i < n_ref; ++i) {
+    TrainPreset f = out[i];
+    const bool ppo = f.name.find("_ppo_") != std::string::npos;
+    const bool small = f.world.find("4x4") != std::string::npos;
+    f.name += "_fast";
+    f.description = "fast variant of " + out[i].name + ": many instances, same networks";
+    f.assignments = join(f.assignments, ppo ? kPpoFast : kDdpgFast);
+    f.assignments.push_back(small ? "train.steps=1000000" : "train.steps=3000000");
+    out.push_back(f);
+  }
+  return out;
+}
+
+}  // namespace
+
+const std::vector<TrainPreset>& train_presets() {
+  static const std::vector<TrainPreset> presets = build_presets();
+  return presets;
+}
+
+const TrainPreset* find_train_preset(const std::string& name) {
+  for (const auto& p : train_presets())
+    if (p.name == name) return &p;
+  return nullptr;
+}
+
+RunConfig resolve_run_config(const std::string& preset, const std::string& yaml_path,
+                             const std::vector<std::string>& overrides) {
+  const TrainPreset* p = nullptr;
+  if (!preset.empty()) {
+    p = find_train_preset(preset);
+    if (!p) {
+      std::string names;
+      for (const auto& q : train_presets()) names += " " + q.name;
+      throw ConfigError("--preset: unknown training preset '" + preset + "'; known:" + names);
+    }
+  }
+  // World: world= override, else the preset's, else the file's, else the default.
+  std::string world;
+  if (!yaml_path.empty()) {
+    std::string v;
+    if (yaml_file_lookup(yaml_path, "world", v)) world = v;
+  }
+  if (p) world = p->world;
+  for (const auto& o : overrides)
+    if (o.rfind("world=", 0) == 0) world = o.substr(6);
+
+  RunConfig c;
+  if (world.empty()) world = c.env.world;
+  const WorldPreset* w = find_world(world);
+  if (!w) {
+    std::string names;
+    for (const auto& n : world_names()) names += " " + n;
+    throw ConfigError("unknown world '" + world + "'; known worlds:" + names);
+  }
+  c.env.world = world;
+  w->apply(c.env);
+  const ConfigSchema schema = bind_run_config(c);
+  if (p) {
+    for (const auto& a : p->assignments) schema.set_override(a);
+    c.preset = p->name;
+  }
+  if (!yaml_path.empty()) schema.load_yaml_file(yaml_path);
+  for (const auto& o : overrides) schema.set_override(o);
+  c.env.world = world;
+  validate_run_config(c);
+  return c;
+}
+
+}  // namespace batchnav

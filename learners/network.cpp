@@ -1,0 +1,356 @@
+#include "learners/network.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "core/rng.hpp"
+
+namespace batchnav {
+
+int Network::add_buffer(int dim) {
+  if (dim <= 0) throw std::invalid_argument("network: buffer width must be positive");
+  dims_.push_back(dim);
+  return int(dims_.size()) - 1;
+}
+
+int Network::input(int dim) {
+  if (!ops_.empty() || n_inputs_ >= 2)
+    throw std::logic_error("network: inputs (at most 2) come before every op");
+  ++n_inputs_;
+  return add_buffer(dim);
+}
+
+int Network::linear(int x, int out_dim, float init_bound) {
+  Op op;
+  op.kind = Op::Kind::kLinear;
+  op.in0 = x;
+  op.rows = out_dim;
+  op.cols = dims_.at(x);
+  op.w = int64_t(params.size());
+  op.b = op.w + int64_t(op.rows) * op.cols;
+  params.resize(size_t(op.b + op.rows), 0.0f);
+  grads.resize(params.size(), 0.0f);
+  op.out = add_buffer(out_dim);
+  ops_.push_back(op);
+  init_bound_.push_back(init_bound);
+  return op.out;
+}
+
+int Network::activation(int x, Activation a, float slope) {
+  Op op;
+  op.kind = Op::Kind::kActivation;
+  op.in0 = x;
+  op.act = a;
+  op.slope = slope;
+  op.out = add_buffer(dims_.at(x));
+  ops_.push_back(op);
+  init_bound_.push_back(0.0f);
+  return op.out;
+}
+
+int Network::add(int a, int b) {
+  if (dims_.at(a) != dims_.at(b)) throw std::invalid_argument("network: add of unequal widths");
+  Op op;
+  op.kind = Op::Kind::kAdd;
+  op.in0 = a;
+  op.in1 = b;
+  op.out = add_buffer(dims_[a]);
+  ops_.push_back(op);
+  init_bound_.push_back(0.0f);
+  return op.out;
+}
+
+int Network::concat(int a, int b) {
+  Op op;
+  op.kind = Op::Kind::kConcat;
+  op.in0 = a;
+  op.in1 = b;
+  op.out = add_buffer(dims_.at(a) + dims_.at(b));
+  ops_.push_back(op);
+  init_bound_.push_back(0.0f);
+  return op.out;
+}
+
+int Network::heads(int x, std::vector<int> src_rows, std::vector<Activation> acts) {
+  if (src_rows.size() != acts.size() || src_rows.empty())
+    throw std::invalid_argument("network: heads need one activation per output row");
+  for (int r : src_rows)
+    if (r < 0 || r >= dims_.at(x)) throw std::invalid_argument("network: head row out of range");
+  Op op;
+  op.kind = Op::Kind::kHeads;
+  op.in0 = x;
+  op.head_src = std::move(src_rows);
+  op.head_act = std::move(acts);
+  op.out = add_buffer(int(op.head_src.size()));
+  ops_.push_back(op);
+  init_bound_.push_back(0.0f);
+  return op.out;
+}
+
+void Network::init(uint64_t seed) {
+  for (size_t k = 0; k < ops_.size(); ++k) {
+    const Op& op = ops_[k];
+    if (op.kind != Op::Kind::kLinear) continue;
+    CounterRng rng(stream_key(seed, 0x4E4554ull /* "NET" */, k));
+    const float fan = 1.0f / std::sqrt(float(op.cols));
+    const float wb = init_bound_[k] >= 0.0f ? init_bound_[k] : fan;
+    for (int64_t i = 0; i < int64_t(op.rows) * op.cols; ++i)
+      params[size_t(op.w + i)] = rng.uniform(-wb, wb);
+    for (int i = 0; i < op.rows; ++i) params[size_t(op.b + i)] = rng.uniform(-fan, fan);
+  }
+  zero_grad();
+}
+
+void Network::zero_grad() { std::fill(grads.begin(), grads.end(), 0.0f); }
+
+std::vector<Network::TensorView> Network::tensors() const {
+  std::vector<TensorView> out;
+  int layer = 0;
+  for (const Op& op : ops_) {
+    if (op.kind != Op::Kind::kLinear) continue;
+    const std::string p = "layer" + std::to_string(layer++);
+    out.push_back({p + ".weight", op.rows, op.cols, op.w});
+    out.push_back({p + ".bias", op.rows, 1, op.b});
+  }
+  return out;
+}
+
+void Workspace::prepare(const Network& net, int batch) {
+  if (net_ == &net && batch_ == batch) return;
+  net_ = &net;
+  batch_ = batch;
+  values_.resize(size_t(net.n_buffers()));
+  grads_.resize(size_t(net.n_buffers()));
+  for (int i = 0; i < net.n_buffers(); ++i) {
+    values_[size_t(i)].resize(net.buffer_dim(i), batch);
+    grads_[size_t(i)].resize(net.buffer_dim(i), batch);
+  }
+}
+
+namespace {
+
+inline float activate(Activation a, float x, float slope) {
+  switch (a) {
+    case Activation::kIdentity: return x;
+    case Activation::kRelu: return x > 0.0f ? x : 0.0f;
+    case Activation::kLeakyRelu: return x > 0.0f ? x : slope * x;
+    case Activation::kTanh: return std::tanh(x);
+    case Activation::kSigmoid: return 1.0f / (1.0f + std::exp(-x));
+  }
+  return x;
+}
+
+// d(activation)/dx from the input x and the output y.
+inline float activate_grad(Activation a, float x, float y, float slope) {
+  switch (a) {
+    case Activation::kIdentity: return 1.0f;
+    case Activation::kRelu: return x > 0.0f ? 1.0f : 0.0f;
+    case Activation::kLeakyRelu: return x > 0.0f ? 1.0f : slope;
+    case Activation::kTanh: return 1.0f - y * y;
+    case Activation::kSigmoid: return y * (1.0f - y);
+  }
+  return 1.0f;
+}
+
+void forward_activation(Activation a, float slope, const Matrix& x, Matrix& y) {
+  switch (a) {  // the two hot cases as Eigen expressions (vectorised)
+    case Activation::kRelu: y = x.cwiseMax(0.0f); return;
+    case Activation::kLeakyRelu: y = x.cwiseMax(slope * x); return;  // slope in [0, 1]
+    default: break;
+  }
+  const float* px = x.data();
+  float* py = y.data();
+  for (Eigen::Index i = 0; i < x.size(); ++i) py[i] = activate(a, px[i], slope);
+}
+
+void backward_activation(Activation a, float slope, const Matrix& x, const Matrix& y,
+                         const Matrix& dy, Matrix& dx) {
+  const float* px = x.data();
+  const float* py = y.data();
+  const float* pd = dy.data();
+  float* po = dx.data();
+  const Eigen::Index n = x.size();
+  if (a == Activation::kRelu) {
+    for (Eigen::Index i = 0; i < n; ++i) po[i] += px[i] > 0.0f ? pd[i] : 0.0f;
+  } else if (a == Activation::kLeakyRelu) {
+    for (Eigen::Index i = 0; i < n; ++i) po[i] += px[i] > 0.0f ? pd[i] : slope * pd[i];
+  } else {
+    for (Eigen::Index i = 0; i < n; ++i) po[i] += activate_grad(a, px[i], py[i], slope) * pd[i];
+  }
+}
+
+}  // namespace
+
+const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) const {
+  const int batch = int(inputs[0].cols());
+  ws.prepare(*this, batch);
+  for (int k = 0; k < n_inputs_; ++k) {
+    if (inputs[k].rows() != dims_[k] || inputs[k].cols() != batch)
+      throw std::invalid_argument("network: input " + std::to_string(k) + " is " +
+                                  std::to_string(inputs[k].rows()) + " x " +
+                                  std::to_string(inputs[k].cols()) + ", expected " +
+                                  std::to_string(dims_[k]) + " x " + std::to_string(batch));
+    ws.values_[size_t(k)] = inputs[k];
+  }
+  for (const Op& op : ops_) {
+    Matrix& y = ws.values_[size_t(op.out)];
+    const Matrix& x = ws.values_[size_t(op.in0)];
+    switch (op.kind) {
+      case Op::Kind::kLinear: {
+        ConstMatrixMap W(params.data() + op.w, op.rows, op.cols);  // column-major (out x in)
+        Eigen::Map<const Eigen::VectorXf> b(params.data() + op.b, op.rows);
+        y.noalias() = W * x;
+        y.colwise() += b;
+        break;
+      }
+      case Op::Kind::kActivation: forward_activation(op.act, op.slope, x, y); break;
+      case Op::Kind::kAdd: y = x + ws.values_[size_t(op.in1)]; break;
+      case Op::Kind::kConcat:
+        y.topRows(x.rows()) = x;
+        y.bottomRows(ws.values_[size_t(op.in1)].rows()) = ws.values_[size_t(op.in1)];
+        break;
+      case Op::Kind::kHeads:
+        for (size_t r = 0; r < op.head_src.size(); ++r)
+          for (int j = 0; j < batch; ++j)
+            y(Eigen::Index(r), j) = activate(op.head_act[r], x(op.head_src[r], j), 0.0f);
+        break;
+    }
+  }
+  return ws.values_.back();
+}
+
+void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0,
+                       bool want_input_grad1, bool param_grads) {
+  if (ws.net_ != this || d_out.rows() != dims_.back() || d_out.cols() != ws.batch_)
+    throw std::invalid_argument("network: backward needs the forward of the same batch");
+  for (auto& g : ws.grads_) g.setZero();
+  ws.grads_.back() = d_out;
+  const bool want[2] = {want_input_grad0, want_input_grad1};
+  auto needed = [&](int buf) { return buf >= n_inputs_ || want[buf]; };
+  for (auto it = ops_.rbegin(); it != ops_.rend(); ++it) {
+    const Op& op = *it;
+    const Matrix& dy = ws.grads_[size_t(op.out)];
+    const Matrix& x = ws.values_[size_t(op.in0)];
+    Matrix& dx = ws.grads_[size_t(op.in0)];
+    switch (op.kind) {
+      case Op::Kind::kLinear: {
+        // y = W x + b:  dW += dy x^T,  db += sum_j dy,  dx += W^T dy.
+        if (param_grads) {
+          MatrixMap dW(grads.data() + op.w, op.rows, op.cols);
+          Eigen::Map<Eigen::VectorXf> db(grads.data() + op.b, op.rows);
+          dW.noalias() += dy * x.transpose();
+          db += dy.rowwise().sum();
+        }
+        if (needed(op.in0)) {
+          ConstMatrixMap W(params.data() + op.w, op.rows, op.cols);
+          dx.noalias() += W.transpose() * dy;
+        }
+        break;
+      }
+      case Op::Kind::kActivation:
+        if (needed(op.in0))
+          backward_activation(op.act, op.slope, x, ws.values_[size_t(op.out)], dy, dx);
+        break;
+      case Op::Kind::kAdd:
+        if (needed(op.in0)) dx += dy;
+        if (needed(op.in1)) ws.grads_[size_t(op.in1)] += dy;
+        break;
+      case Op::Kind::kConcat:
+        if (needed(op.in0)) dx += dy.topRows(x.rows());
+        if (needed(op.in1)) {
+          Matrix& d1 = ws.grads_[size_t(op.in1)];
+          d1 += dy.bottomRows(d1.rows());
+        }
+        break;
+      case Op::Kind::kHeads: {
+        if (!needed(op.in0)) break;
+        const Matrix& y = ws.values_[size_t(op.out)];
+        for (size_t r = 0; r < op.head_src.size(); ++r)
+          for (int j = 0; j < ws.batch_; ++j) {
+            const int s = op.head_src[r];
+            dx(s, j) += activate_grad(op.head_act[r], x(s, j), y(Eigen::Index(r), j), 0.0f) *
+                        dy(Eigen::Index(r), j);
+          }
+        break;
+      }
+    }
+  }
+}
+
+void soft_update(std::vector<float>& target, const std::vector<float>& online, float tau) {
+  const float keep = 1.0f - tau;
+  float* t = target.data();
+  const float* o = online.data();
+  for (size_t i = 0, n = target.size(); i < n; ++i) t[i] = keep * t[i] + tau * o[i];
+}
+
+// ---- the seed networks ------------------------------------------------------------------
+
+namespace {
+int mlp_trunk(Network& net, int x, const MlpSpec& spec, size_t from = 0) {
+  for (size_t k = from; k < spec.hidden.size(); ++k)
+    x = net.activation(net.linear(x, spec.hidden[k]), spec.act, spec.slope);
+  return x;
+}
+}  // namespace
+
+Network make_mlp_actor(int obs_dim, const MlpSpec& spec, bool coupled) {
+  Network net;
+  int x = mlp_trunk(net, net.input(obs_dim), spec);
+  x = net.linear(x, coupled ? 1 : 2);
+  net.heads(x, coupled ? std::vector<int>{0, 0} : std::vector<int>{0, 1},
+            {Activation::kSigmoid, Activation::kTanh});
+  return net;
+}
+
+Network make_mlp_q(int obs_dim, int act_dim, const MlpSpec& spec, int join_layer) {
+  Network net;
+  const int s = net.input(obs_dim);
+  const int a = net.input(act_dim);
+  int x;
+  if (join_layer <= 0 || spec.hidden.empty()) {
+    x = mlp_trunk(net, net.concat(s, a), spec);
+  } else {
+    x = net.activation(net.linear(s, spec.hidden[0]), spec.act, spec.slope);
+    x = mlp_trunk(net, net.concat(x, a), spec, 1);
+  }
+  net.linear(x, 1);
+  return net;
+}
+
+Network make_mlp_v(int obs_dim, const MlpSpec& spec) {
+  Network net;
+  net.linear(mlp_trunk(net, net.input(obs_dim), spec), 1);
+  return net;
+}
+
+namespace {
+// out = LeakyReLU(FC2(LeakyReLU(FC1(x))) + x)   (spec 5.1)
+int residual_block(Network& net, int x, int hidden, float slope) {
+  const int h = net.activation(net.linear(x, hidden), Activation::kLeakyRelu, slope);
+  const int y = net.linear(h, net.buffer_dim(x));
+  return net.activation(net.add(y, x), Activation::kLeakyRelu, slope);
+}
+int residual_trunk(Network& net, int obs_dim, int hidden, float slope) {
+  const int x0 = net.input(obs_dim);
+  const int rb1 = residual_block(net, x0, hidden, slope);
+  return residual_block(net, net.concat(x0, rb1), hidden, slope);
+}
+}  // namespace
+
+Network make_residual_actor(int obs_dim, int hidden, float slope) {
+  Network net;
+  const int t = residual_trunk(net, obs_dim, hidden, slope);
+  const int m0 = net.linear(t, 1, 1.0f / std::sqrt(16.0f));  // spec 5.1: head 1 init +-1/sqrt(16)
+  const int m1 = net.linear(t, 1, 1.0f / std::sqrt(32.0f));  // head 2 init +-1/sqrt(32)
+  net.heads(net.concat(m0, m1), {0, 1}, {Activation::kSigmoid, Activation::kTanh});
+  return net;
+}
+
+Network make_residual_v(int obs_dim, int hidden, float slope) {
+  Network net;
+  net.linear(residual_trunk(net, obs_dim, hidden, slope), 1);
+  return net;
+}
+
+}  // namespace batchnav

@@ -1,0 +1,280 @@
+#include "learners/ppo.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "learners/state_io.hpp"
+
+namespace batchnav {
+
+namespace {
+
+constexpr float kHalfLog2Pi = 0.91893853320467274178f;  // 0.5 * log(2 pi)
+
+Activation parse_activation(const std::string& s) {
+  if (s == "tanh") return Activation::kTanh;
+  if (s == "leaky_relu") return Activation::kLeakyRelu;
+  return Activation::kRelu;
+}
+
+AdamSettings adam(float lr, float max_grad_norm) {
+  AdamSettings a;
+  a.lr = lr;
+  a.max_grad_norm = max_grad_norm;
+  return a;
+}
+
+}  // namespace
+
+Ppo::Ppo(const PpoSettings& s, int n_envs, int obs_dim, uint64_t seed)
+    : settings_(s), seed_(seed), n_envs_(n_envs), obs_dim_(obs_dim), var_(s.var_init) {
+  const std::vector<int> widths = parse_widths("ppo.hidden", s.hidden);
+  if (s.network == "residual") {
+    actor_ = make_residual_actor(obs_dim, widths[0]);
+    critic_ = make_residual_v(obs_dim, widths[0]);
+  } else {
+    MlpSpec m;
+    m.hidden = widths;
+    m.act = parse_activation(s.activation);
+    actor_ = make_mlp_actor(obs_dim, m);
+    critic_ = make_mlp_v(obs_dim, m);
+  }
+  actor_.init(stream_key(seed, 0x505041ull, 1));  // "PPA"
+  critic_.init(stream_key(seed, 0x505041ull, 2));
+  actor_opt_.reset(actor_.n_params(), adam(s.lr_actor, s.max_grad_norm));
+  critic_opt_.reset(critic_.n_params(), adam(s.lr_critic, s.max_grad_norm));
+  log_std_.assign(BatchState::kActDim, s.log_std_init);
+  log_std_grad_.assign(BatchState::kActDim, 0.0f);
+  log_std_opt_.reset(BatchState::kActDim, adam(s.lr_actor, 0.0f));
+  rollout_.reset(n_envs, s.steps_per_env, obs_dim, BatchState::kActDim);
+}
+
+std::vector<float> Ppo::sigma() const {
+  std::vector<float> s(BatchState::kActDim);
+  for (int k = 0; k < BatchState::kActDim; ++k)
+    s[size_t(k)] = settings_.learned_std ? std::exp(log_std_[size_t(k)]) : std::sqrt(var_);
+  return s;
+}
+
+void Ppo::act(const BatchState& st, float* actions, int64_t step) {
+  const int n = st.n;
+  ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
+  const Matrix& mean = actor_.forward(act_ws_, &obs);
+  const Matrix& value = critic_.forward(value_ws_, &obs);
+  const std::vector<float> sig = sigma();
+  const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
+  const size_t base = size_t(t_) * size_t(n);
+  rollout_.obs.middleCols(Eigen::Index(base), n) = obs;
+  for (int i = 0; i < n; ++i) {
+    CounterRng rng(stream_key(seed_, uint64_t(RngPurpose::kPolicy), uint64_t(i)),
+                   uint64_t(step) * 4u);
+    const float m0 = mean(0, i), m1 = mean(1, i);
+    const float a0 = clamp_a0(m0 + sig[0] * normal01(rng));
+    const float a1 = clamp_a1(m1 + sig[1] * normal01(rng));
+    actions[2 * i] = a0;
+    actions[2 * i + 1] = a1;
+    const float z0 = (a0 - m0) / sig[0], z1 = (a1 - m1) / sig[1];
+    const size_t k = base + size_t(i);
+    rollout_.act(0, Eigen::Index(k)) = a0;
+    rollout_.act(1, Eigen::Index(k)) = a1;
+    rollout_.logp[k] = -0.5f * (z0 * z0 + z1 * z1) - log_sig_sum - 2.0f * kHalfLog2Pi;
+    rollout_.value[k] = value(0, i);
+  }
+}
+
+void Ppo::act_deterministic(const float* obs, int n, float* actions) {
+  ConstMatrixMap o(obs, obs_dim_, n);
+  const Matrix& mean = actor_.forward(act_ws_, &o);
+  for (int i = 0; i < n; ++i) {
+    actions[2 * i] = clamp_a0(mean(0, i));
+    actions[2 * i + 1] = clamp_a1(mean(1, i));
+  }
+}
+
+void Ppo::observe(const BatchState& st, int64_t env_steps) {
+  const int n = st.n;
+  const size_t base = size_t(t_) * size_t(n);
+  trunc_idx_.clear();
+  for (int i = 0; i < n; ++i) {
+    const size_t k = base + size_t(i);
+    rollout_.reward[k] = st.reward[i];
+    rollout_.terminated[k] = st.terminated[i];
+    rollout_.truncated[k] = st.truncated[i] && !st.terminated[i];
+    if (rollout_.truncated[k]) trunc_idx_.push_back(i);
+    // Spec 5.1: the variance decays by var_decay at each new segment once past
+    // var_decay_after env steps, while it is still >= var_min.
+    if ((st.terminated[i] || st.truncated[i]) && !settings_.learned_std &&
+        env_steps > settings_.var_decay_after && var_ >= settings_.var_min)
+      var_ *= settings_.var_decay;
+  }
+  if (settings_.bootstrap && !trunc_idx_.empty()) {  // V(final_obs) of the timeouts
+    final_obs_.resize(obs_dim_, Eigen::Index(trunc_idx_.size()));
+    for (size_t j = 0; j < trunc_idx_.size(); ++j)
+      final_obs_.col(Eigen::Index(j)) =
+          ConstMatrixMap(st.final_obs.data() + size_t(trunc_idx_[j]) * obs_dim_, obs_dim_, 1);
+    ConstMatrixMap fo(final_obs_.data(), obs_dim_, final_obs_.cols());
+    const Matrix& v = critic_.forward(final_ws_, &fo);
+    for (size_t j = 0; j < trunc_idx_.size(); ++j)
+      rollout_.final_value[base + size_t(trunc_idx_[j])] = v(0, Eigen::Index(j));
+  }
+  ++t_;
+  if (t_ == rollout_.steps) {
+    if (settings_.bootstrap) {
+      ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
+      const Matrix& v = critic_.forward(value_ws_, &obs);
+      for (int i = 0; i < n; ++i) rollout_.last_value[size_t(i)] = v(0, i);
+    } else {
+      std::fill(rollout_.last_value.begin(), rollout_.last_value.end(), 0.0f);
+    }
+  }
+}
+
+UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
+  const Matrix* obs = &rollout_.obs;
+  const Matrix* act = &rollout_.act;
+  const float *logp_old = rollout_.logp.data(), *adv = rollout_.advantage.data(),
+              *ret = rollout_.ret.data();
+  if (!idx.empty()) {  // gather the minibatch
+    const Eigen::Index b = Eigen::Index(idx.size());
+    mb_obs_.resize(obs_dim_, b), mb_act_.resize(BatchState::kActDim, b);
+    mb_logp_.resize(idx.size()), mb_adv_.resize(idx.size()), mb_ret_.resize(idx.size());
+    for (Eigen::Index j = 0; j < b; ++j) {
+      const int64_t k = idx[size_t(j)];
+      mb_obs_.col(j) = rollout_.obs.col(Eigen::Index(k));
+      mb_act_.col(j) = rollout_.act.col(Eigen::Index(k));
+      mb_logp_[size_t(j)] = rollout_.logp[size_t(k)];
+      mb_adv_[size_t(j)] = rollout_.advantage[size_t(k)];
+      mb_ret_[size_t(j)] = rollout_.ret[size_t(k)];
+    }
+    obs = &mb_obs_, act = &mb_act_;
+    logp_old = mb_logp_.data(), adv = mb_adv_.data(), ret = mb_ret_.data();
+  }
+  const Eigen::Index b = obs->cols();
+  const float inv_b = 1.0f / float(b);
+  ConstMatrixMap o(obs->data(), obs_dim_, b);
+
+  // Actor: L = -mean(min(r A, clip(r, 1-eps, 1+eps) A)) - ent_coef * H.
+  const Matrix& mean = actor_.forward(train_actor_ws_, &o);
+  const std::vector<float> sig = sigma();
+  const float inv_var[2] = {1.0f / (sig[0] * sig[0]), 1.0f / (sig[1] * sig[1])};
+  const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
+  d_mean_.resize(2, b);
+  double policy_loss = 0.0;
+  float dlogstd[2] = {0.0f, 0.0f};
+  const float lo = 1.0f - settings_.clip, hi = 1.0f + settings_.clip;
+  for (Eigen::Index j = 0; j < b; ++j) {
+    const float e0 = (*act)(0, j) - mean(0, j), e1 = (*act)(1, j) - mean(1, j);
+    const float logp = -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) - log_sig_sum -
+                       2.0f * kHalfLog2Pi;
+    const float r = std::exp(logp - logp_old[j]);
+    const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
+    policy_loss -= double(std::min(s1, s2));
+    const float dlogp = s1 <= s2 ? -inv_b * s1 : 0.0f;  // the clipped branch has no gradient
+    d_mean_(0, j) = dlogp * e0 * inv_var[0];
+    d_mean_(1, j) = dlogp * e1 * inv_var[1];
+    dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
+    dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
+  }
+  actor_.zero_grad();
+  actor_.backward(train_actor_ws_, d_mean_);
+  actor_opt_.step(actor_.params, actor_.grads);
+  const float entropy = 2.0f * (0.5f + kHalfLog2Pi) + log_sig_sum;
+  if (settings_.learned_std) {
+    for (int k = 0; k < 2; ++k) log_std_grad_[size_t(k)] = dlogstd[k] - settings_.ent_coef;
+    log_std_opt_.step(log_std_, log_std_grad_);
+  }
+
+  // Critic: L_v = vf_coef * mean((V - R)^2).
+  const Matrix& v = critic_.forward(train_critic_ws_, &o);
+  d_value_.resize(1, b);
+  double value_loss = 0.0;
+  for (Eigen::Index j = 0; j < b; ++j) {
+    const float e = v(0, j) - ret[j];
+    value_loss += double(e) * double(e);
+    d_value_(0, j) = 2.0f * settings_.vf_coef * inv_b * e;
+  }
+  critic_.zero_grad();
+  critic_.backward(train_critic_ws_, d_value_);
+  critic_opt_.step(critic_.params, critic_.grads);
+
+  UpdateStats u;
+  u.policy_loss = policy_loss * inv_b;
+  u.value_loss = value_loss * inv_b;
+  u.entropy = entropy;
+  u.noise_scale = 0.5 * (sig[0] + sig[1]);
+  return u;
+}
+
+UpdateStats Ppo::update() {
+  compute_advantages(rollout_, settings_.gamma, settings_.lambda, settings_.bootstrap);
+  const int64_t m = rollout_.size();
+  if (settings_.adv_norm && m > 1) {  // (A - mean) / (std + 1e-10), std unbiased as torch.std
+    double mean = 0.0;
+    for (float a : rollout_.advantage) mean += a;
+    mean /= double(m);
+    double var = 0.0;
+    for (float a : rollout_.advantage) var += (a - mean) * (a - mean);
+    const double sd = std::sqrt(var / double(m - 1));
+    for (float& a : rollout_.advantage) a = float((a - mean) / (sd + 1e-10));
+  }
+  UpdateStats sum{0.0, 0.0, 0.0, 0.0};
+  int steps = 0;
+  std::vector<int64_t> perm, idx;
+  if (settings_.minibatches > 1) {
+    perm.resize(size_t(m));
+    std::iota(perm.begin(), perm.end(), int64_t(0));
+  }
+  for (int e = 0; e < settings_.epochs; ++e) {
+    if (settings_.minibatches <= 1) {
+      idx.clear();
+      const UpdateStats u = gradient_step(idx);
+      sum.policy_loss += u.policy_loss, sum.value_loss += u.value_loss, ++steps;
+      sum.entropy = u.entropy, sum.noise_scale = u.noise_scale;
+      continue;
+    }
+    CounterRng rng(stream_key(seed_, 0x5045524Dull /* "PERM" */, uint64_t(updates_)),
+                   uint64_t(e) << 32);
+    for (int64_t i = m - 1; i > 0; --i)  // Fisher-Yates
+      std::swap(perm[size_t(i)], perm[size_t(rng.below(uint32_t(i + 1)))]);
+    for (int mb = 0; mb < settings_.minibatches; ++mb) {
+      const int64_t b = m * mb / settings_.minibatches, en = m * (mb + 1) / settings_.minibatches;
+      idx.assign(perm.begin() + b, perm.begin() + en);
+      const UpdateStats u = gradient_step(idx);
+      sum.policy_loss += u.policy_loss, sum.value_loss += u.value_loss, ++steps;
+      sum.entropy = u.entropy, sum.noise_scale = u.noise_scale;
+    }
+  }
+  sum.policy_loss /= steps;
+  sum.value_loss /= steps;
+  t_ = 0;
+  ++updates_;
+  return sum;
+}
+
+void Ppo::save(TensorFile& f) const {
+  put_network(f, "actor", actor_);
+  put_network(f, "critic", critic_);
+  put_adam(f, "actor", actor_opt_);
+  put_adam(f, "critic", critic_opt_);
+  put_vector(f, "log_std", log_std_);
+  put_adam(f, "log_std", log_std_opt_);
+  put_float(f, "ppo.var", var_);
+  put_int(f, "ppo.updates", updates_);
+  put_int(f, "ppo.rollout_t", t_);
+}
+
+void Ppo::load(const TensorFile& f) {
+  get_network(f, "actor", actor_);
+  get_network(f, "critic", critic_);
+  get_adam(f, "actor", actor_opt_);
+  get_adam(f, "critic", critic_opt_);
+  get_vector(f, "log_std", log_std_);
+  get_adam(f, "log_std", log_std_opt_);
+  var_ = float(get_float(f, "ppo.var"));
+  updates_ = get_int(f, "ppo.updates");
+  t_ = int(get_int(f, "ppo.rollout_t"));
+  if (t_ != 0) throw CheckpointError(f.path + ": PPO checkpoint taken inside a rollout");
+}
+
+}  // namespace batchnav

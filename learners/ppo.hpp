@@ -1,0 +1,62 @@
+// PPO (Schulman et al. 2017) over the batch: one rollout of T steps of every instance, then
+// `epochs` passes of clipped-surrogate updates. With its reference settings (spec 5.1) it is the
+// seed code's "proposed PPO": residual networks, a fixed diagonal Gaussian whose variance decays
+// by 0.995 per segment, Monte-Carlo returns, one full-batch gradient step per epoch, separate
+// Adam optimisers for actor and critic, advantages normalised by (A - mean) / (std + 1e-10), and
+// the log-probability taken at the clipped action the env received.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "learners/adam.hpp"
+#include "learners/agent.hpp"
+#include "learners/buffers.hpp"
+#include "learners/learner_settings.hpp"
+#include "learners/network.hpp"
+
+namespace batchnav {
+
+class Ppo : public Agent {
+ public:
+  Ppo(const PpoSettings& s, int n_envs, int obs_dim, uint64_t seed);
+
+  void act(const BatchState& st, float* actions, int64_t step) override;
+  void act_deterministic(const float* obs, int n, float* actions) override;
+  void observe(const BatchState& st, int64_t env_steps) override;
+  bool update_due() const override { return t_ == rollout_.steps; }
+  UpdateStats update() override;
+  bool wants_env_reset() const override { return settings_.reset_each_rollout && t_ == 0; }
+  int64_t updates() const override { return updates_; }
+  bool at_boundary() const override { return t_ == 0; }
+  void save(TensorFile& f) const override;
+  void load(const TensorFile& f) override;
+
+  // Exposed for tests and benchmarks.
+  Network& actor() { return actor_; }
+  Network& critic() { return critic_; }
+  RolloutBuffer& rollout() { return rollout_; }
+  // One clipped-surrogate + value step on samples [idx] of the rollout (all when idx is empty);
+  // advantages must already be computed. Returns (policy loss, value loss, entropy).
+  UpdateStats gradient_step(const std::vector<int64_t>& idx);
+  std::vector<float> sigma() const;  // current action standard deviations
+
+ private:
+  PpoSettings settings_;
+  uint64_t seed_;
+  int n_envs_, obs_dim_;
+  Network actor_, critic_;
+  Adam actor_opt_, critic_opt_, log_std_opt_;
+  std::vector<float> log_std_, log_std_grad_;  // learned std (2)
+  float var_;                                  // fixed std: current variance
+  Workspace act_ws_, value_ws_, final_ws_, train_actor_ws_, train_critic_ws_;
+  RolloutBuffer rollout_;
+  int t_ = 0;  // steps stored in the current rollout
+  int64_t updates_ = 0;
+  Matrix mb_obs_, mb_act_, d_mean_, d_value_;
+  std::vector<float> mb_logp_, mb_adv_, mb_ret_;
+  Matrix final_obs_;
+  std::vector<int> trunc_idx_;
+};
+
+}  // namespace batchnav
