@@ -5,6 +5,7 @@ project(batchnav VERSION 0.1.0 LANGUAGES CXX)
 option(BATCHNAV_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(BATCHNAV_TESTS "Build the GoogleTest suite" ON)
 option(BATCHNAV_BENCH "Build the Google Benchmark binaries" ON)
+option(BATCHNAV_BLAS "Hand Eigen's matrix products to OpenBLAS (EIGEN_USE_BLAS)" ON)
 option(BATCHNAV_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)

@@ -4,18 +4,22 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <map>
 #include <sstream>
+#include <unistd.h>
 
 #include "app/learn_commands.hpp"
 #include "app/render.hpp"
+#include "bench/bench_learners.hpp"
 #include "bench/bench_lib.hpp"
 #include "core/atomic_file.hpp"
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
 #include "envs/env.hpp"
+#include "learners/learner_settings.hpp"
 
 using namespace batchnav;
 
@@ -246,8 +250,71 @@ int cmd_render(const Common& c, const RolloutArgs& r) {
   return 0;
 }
 
-int cmd_bench(bool quick, const std::string& json, double seconds) {
-  const auto grid = bench_grid(quick);
+// PyTorch's figures for the same learner updates, measured now by bench/torch_learners.py
+// (OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset for that command: they halve OpenBLAS here).
+std::vector<LearnerRow> run_torch(const std::string& script, int threads, double seconds) {
+  if (script == "none") return {};
+  std::ifstream probe(script);
+  if (!probe) {
+    std::fprintf(stderr, "bench: pytorch comparison skipped: %s not found (run from the "
+                 "repository root, or pass --torch-script)\n", script.c_str());
+    return {};
+  }
+  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0) {
+    std::fprintf(stderr, "bench: pytorch comparison skipped: /usr/bin/python3 cannot import torch "
+                 "(apt-get install python3-torch libopenblas0)\n");
+    return {};
+  }
+  char tmpl[] = "/tmp/batchnav-torch-XXXXXX";
+  const int fd = mkstemp(tmpl);
+  if (fd < 0) return {};
+  close(fd);
+  char secs[32];
+  std::snprintf(secs, sizeof secs, "%.3f", seconds);
+  const std::string cmd = "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 " +
+                          script + " --threads " + std::to_string(threads) + " --seconds " + secs +
+                          " --json " + tmpl + " >&2";
+  std::fprintf(stderr, "bench: %s\n", cmd.c_str());
+  std::vector<LearnerRow> rows;
+  if (std::system(cmd.c_str()) == 0) rows = read_torch_rows(tmpl);
+  else std::fprintf(stderr, "bench: the pytorch script failed; its rows are left out\n");
+  std::remove(tmpl);
+  return rows;
+}
+
+// The learner rows. A build that hands its products to OpenBLAS measures them as the PyTorch
+// script is measured: in a child process with OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset
+// (OpenBLAS reads them when it loads, and this machine's values halve its speed).
+std::vector<LearnerRow> measure_learners(bool quick, double seconds, bool only_learners) {
+#ifdef BATCHNAV_USE_OPENBLAS
+  if (std::getenv("OPENBLAS_CORETYPE") || std::getenv("OPENBLAS_L2_SIZE")) {
+    char self[4096];
+    const ssize_t len = readlink("/proc/self/exe", self, sizeof self - 1);
+    char tmpl[] = "/tmp/batchnav-learners-XXXXXX";
+    const int fd = mkstemp(tmpl);
+    if (len > 0 && fd >= 0) {
+      close(fd);
+      self[len] = '\0';
+      const std::string cmd = std::string("env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE ") +
+                              self + " bench --learners-only --torch-script none" +
+                              (quick ? " --quick" : "") + " --json " + tmpl + " >/dev/null";
+      std::fprintf(stderr, "bench: %s\n", cmd.c_str());
+      std::vector<LearnerRow> rows;
+      if (std::system(cmd.c_str()) == 0) rows = read_torch_rows(tmpl);
+      std::remove(tmpl);
+      if (!rows.empty()) return rows;
+    }
+    std::fprintf(stderr, "bench: measuring the learner rows in this process instead\n");
+  }
+#else
+  (void)only_learners;
+#endif
+  return learner_rows(quick, seconds);
+}
+
+int cmd_bench(bool quick, const std::string& json, double seconds, bool learners,
+              const std::string& torch_script, bool only_learners) {
+  const auto grid = only_learners ? std::vector<BenchCase>{} : bench_grid(quick);
   if (seconds <= 0) seconds = quick ? 0.25 : 0.5;
   std::map<std::pair<std::string, int>, double> baseline;
   std::vector<BenchRow> rows;
@@ -267,13 +334,50 @@ int cmd_bench(bool quick, const std::string& json, double seconds) {
     std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
   }
   std::fprintf(stderr, "\n");
+  std::vector<LearnerRow> lrows, trows;
+  if (learners) {
+    // The same world in the three modes: env only, env + inference, env + training.
+    const double ls = quick ? 0.5 : 1.0;
+    for (int threads : {1, 2}) {
+      if (only_learners) break;
+      BenchCase c{"tb3_8x8_simple", 10, 4096, threads};
+      BenchRow r;
+      r.c = c, r.seconds = ls;
+      r.steps_per_s = measure_env(c, ls, &r.colliders, &r.tree);
+      rows.push_back(r);
+      r.mode = "env+inference";
+      r.steps_per_s = measure_env_inference(4096, threads, ls);
+      rows.push_back(r);
+      for (const char* preset : {"tb3_8x8_simple_ppo_mlp_fast", "tb3_8x8_simple_ppo_res_fast",
+                                 "tb3_8x8_simple_ddpg_fast"}) {
+        r.mode = "env+training";
+        r.c.n_envs = resolve_run_config(preset, "", {}).env.n_envs;
+        r.preset = preset;
+        r.steps_per_s = measure_env_training(preset, threads, quick ? 2.0 : 4.0);
+        rows.push_back(r);
+      }
+      std::fprintf(stderr, "\r  end-to-end rows, %d thread(s) done", threads);
+    }
+    std::fprintf(stderr, "\n  learner updates...\n");
+    lrows = measure_learners(quick, ls, only_learners);
+    trows = run_torch(torch_script, 1, ls);
+  }
   set_thread_budget(1);
   std::cout << "machine: " << machine_description() << "\n"
             << bench_table(rows)
             << "(robot steps per second of wall time; on a shared machine a busy neighbour can cut "
                "a row several-fold: rerun, and compare rows within one run)\n";
+  if (learners)
+    std::cout << "(env+inference: the residual actor's mean action for every instance each "
+                 "step; env+training: the named preset's whole loop of act, step, observe and "
+                 "update, with its n_envs)\n\n"
+              << "learner updates, one thread (ppo: seconds per full-batch epoch of 8000 samples, "
+                 "lower is better; x pytorch > 1 means batchnav is faster)\n"
+              << learner_table(lrows, trows);
   if (!json.empty()) {
-    write_file_atomic(json, bench_json(rows, machine_description()));
+    std::vector<LearnerRow> all = lrows;
+    all.insert(all.end(), trows.begin(), trows.end());
+    write_file_atomic(json, bench_json(rows, machine_description(), learner_json(all)));
     std::fprintf(stderr, "bench: wrote %s\n", json.c_str());
   }
   return 0;
@@ -329,6 +433,13 @@ int main(int argc, char** argv) {
   bench->add_flag("--quick", quick, "a subset that finishes within a minute");
   bench->add_option("--json", json, "also write the rows as JSON");
   bench->add_option("--seconds", seconds, "measuring time per case (default 0.5, quick 0.25)");
+  bool no_learners = false, only_learners = false;
+  bench->add_flag("--learners-only", only_learners, "only the learner-update rows (and PyTorch's)");
+  std::string torch_script = "bench/torch_learners.py";
+  bench->add_flag("--no-learners", no_learners,
+                  "skip the env+inference, env+training and learner-update rows");
+  bench->add_option("--torch-script", torch_script,
+                    "the PyTorch comparison script ('none' to skip)");
 
   auto* train = app.add_subcommand("train", "train a policy (batchnav train --list: presets)");
   TrainArgs ta;
@@ -345,7 +456,8 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("config")) return cmd_config(common, config_help);
     if (app.got_subcommand("rollout")) return cmd_rollout(common, ra);
     if (app.got_subcommand("render")) return cmd_render(common, rr);
-    if (app.got_subcommand("bench")) return cmd_bench(quick, json, seconds);
+    if (app.got_subcommand("bench")) return cmd_bench(quick, json, seconds, !no_learners || only_learners, torch_script,
+                       only_learners);
     if (app.got_subcommand("train")) return cmd_train(ta);
     if (app.got_subcommand("eval")) return cmd_eval(ea);
   } catch (const std::exception& e) {

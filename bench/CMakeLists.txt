@@ -1,7 +1,7 @@
 # Measurement code shared by `batchnav bench` and the Google Benchmark binary.
-add_library(batchnav_bench_lib bench_lib.cpp)
+add_library(batchnav_bench_lib bench_lib.cpp bench_learners.cpp)
 target_include_directories(batchnav_bench_lib PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(batchnav_bench_lib PUBLIC batchnav_envs)
+target_link_libraries(batchnav_bench_lib PUBLIC batchnav_learners PRIVATE yaml-cpp)
 
 if(BATCHNAV_BENCH)
   find_package(benchmark REQUIRED)

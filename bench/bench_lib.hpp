@@ -24,7 +24,8 @@ struct BenchCase {
 
 struct BenchRow {
   BenchCase c;
-  std::string mode = "env";
+  std::string mode = "env";  // env | env+inference | env+training
+  std::string preset;        // env+training: the training preset run
   int colliders = 0;
   bool tree = false;               // the broad-phase tree was used
   double steps_per_s = 0.0;        // robot steps per second
@@ -44,7 +45,9 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
 std::vector<BenchCase> bench_grid(bool quick);
 
 std::string bench_table(const std::vector<BenchRow>& rows);
-std::string bench_json(const std::vector<BenchRow>& rows, const std::string& machine);
+// `learner_rows` is inserted as the "learner_rows" array (already formatted; may be empty).
+std::string bench_json(const std::vector<BenchRow>& rows, const std::string& machine,
+                       const std::string& learner_rows = "");
 std::string machine_description();
 
 }  // namespace batchnav

@@ -61,6 +61,8 @@ ConfigSchema bind_settings(Settings& s) {
 
   c.add("env.max_steps", &s.max_steps, 1, 1 << 30, "steps before a segment is truncated");
   c.add("env.arrival_radius", &s.arrival_radius, 0.0, 100.0, "arrival when d_t <= this, m");
+  c.add("env.test_arrival_radius", &s.test_arrival_radius, 0.0, 100.0,
+        "arrival radius of `batchnav eval`, the reference's test mode, m (0: env.arrival_radius)");
   c.add("env.collision_range", &s.collision_range, 0.0, 100.0,
         "lidar rule: collision when the minimum reading < this, m");
   c.add("env.collision_rule", &s.collision_rule, {"lidar", "contact", "either"},

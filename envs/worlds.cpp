@@ -39,6 +39,7 @@ void nav8(Settings& s) {
   s.range_norm = 3.5f;
   s.distance_norm = 10.748f;  // sqrt(2) * 7.6, "map diagonal" in the reference
   s.arrival_radius = 0.2f;
+  s.test_arrival_radius = 0.4f;  // spec 4: 0.2 in training, 0.4 in test mode
   s.collision_range = 0.2f;
   s.target_mode = "uniform";
   s.target_x_min = s.target_y_min = -3.6f;
@@ -52,6 +53,7 @@ void lili4(Settings& s) {
   s.range_norm = 1.8f;
   s.distance_norm = 2.828f;
   s.arrival_radius = 0.15f;
+  s.test_arrival_radius = 0.3f;  // LILI: 0.15 train / 0.3 test
   s.target_x_min = s.target_y_min = -1.8f;
   s.target_x_max = s.target_y_max = 1.8f;
   s.target_reject = "none";
@@ -62,6 +64,7 @@ void robotis(Settings& s) {
   s.distance_norm = 5.233f;   // diagonal of the 3.7 m free square
   s.collision_range = 0.13f;  // RML
   s.arrival_radius = 0.2f;
+  s.test_arrival_radius = 0.2f;
   s.target_mode = "grid";
   s.target_grid = 0.1f;
   s.target_x_min = s.target_y_min = -1.2f;

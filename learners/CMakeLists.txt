@@ -4,6 +4,11 @@ target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen PRIVA
 # Eigen's products stay on one thread: the learners' results must not depend on the thread
 # count, and the thread budget goes to the simulator's instance loop.
 target_compile_definitions(batchnav_learners PUBLIC EIGEN_DONT_PARALLELIZE)
+if(BATCHNAV_BLAS)
+  find_library(BATCHNAV_OPENBLAS NAMES openblas REQUIRED)
+  target_compile_definitions(batchnav_learners PUBLIC EIGEN_USE_BLAS BATCHNAV_USE_OPENBLAS)
+  target_link_libraries(batchnav_learners PUBLIC ${BATCHNAV_OPENBLAS})
+endif()
 # GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsics when it inlines
 # Eigen's matrix-product kernels (a known false positive of that compiler version).
 target_compile_options(batchnav_learners PUBLIC

@@ -165,10 +165,12 @@ const std::vector<std::string> kPpoFast = {
     "ppo.lambda=0.95", "ppo.bootstrap=true", "ppo.reset_each_rollout=false",
     "ppo.lr_actor=3e-4", "ppo.lr_critic=1e-3", "ppo.learned_std=true", "ppo.log_std_init=-0.5",
     "ppo.ent_coef=0", "ppo.max_grad_norm=0.5"};
+// DDPG: 32 instances, 4 gradient steps of 128 per 32 env steps.
 const std::vector<std::string> kDdpgFast = {
-    "run.n_envs=16",        "ddpg.batch=256",          "ddpg.update_every=16",
+    "run.n_envs=32",        "ddpg.batch=128",          "ddpg.update_every=32",
     "ddpg.updates_per_round=4", "ddpg.learning_starts=5000", "ddpg.random_steps=5000",
-    "ddpg.noise_sigma=0.2", "ddpg.lr_actor=3e-4",      "ddpg.lr_critic=1e-3"};
+    "ddpg.noise_sigma=0.2", "ddpg.lr_actor=3e-4",      "ddpg.lr_critic=1e-3",
+    "train.log_every=50"};
 
 std::vector<TrainPreset> build_presets() {
   std::vector<TrainPreset> out;
@@ -194,7 +196,8 @@ std::vector<TrainPreset> build_presets() {
     f.name += "_fast";
     f.description = "fast variant of " + out[i].name + ": many instances, same networks";
     f.assignments = join(f.assignments, ppo ? kPpoFast : kDdpgFast);
-    f.assignments.push_back(small ? "train.steps=1000000" : "train.steps=3000000");
+    f.assignments.push_back(ppo ? (small ? "train.steps=300000" : "train.steps=1000000")
+                                : (small ? "train.steps=300000" : "train.steps=600000"));
     out.push_back(f);
   }
   return out;

@@ -1,5 +1,6 @@
 #include "learners/network.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -87,7 +88,16 @@ int Network::heads(int x, std::vector<int> src_rows, std::vector<Activation> act
   return op.out;
 }
 
+#ifdef BATCHNAV_USE_OPENBLAS
+extern "C" void openblas_set_num_threads(int);
+#endif
+
 void Network::init(uint64_t seed) {
+#ifdef BATCHNAV_USE_OPENBLAS
+  // The learners' products run on one thread (results must not depend on the thread count).
+  static const bool once = (openblas_set_num_threads(1), true);
+  (void)once;
+#endif
   for (size_t k = 0; k < ops_.size(); ++k) {
     const Op& op = ops_[k];
     if (op.kind != Op::Kind::kLinear) continue;
@@ -116,9 +126,16 @@ std::vector<Network::TensorView> Network::tensors() const {
 }
 
 void Workspace::prepare(const Network& net, int batch) {
-  if (net_ == &net && batch_ == batch) return;
+  // Keyed on the shapes, not only the address: another network may live at the same address.
+  bool same = net_ == &net && batch_ == batch && int(values_.size()) == net.n_buffers();
+  for (int i = 0; same && i < net.n_buffers(); ++i)
+    same = values_[size_t(i)].rows() == net.buffer_dim(i);
+  if (same) return;
   net_ = &net;
   batch_ = batch;
+  int widest = 1;
+  for (int i = 0; i < net.n_buffers(); ++i) widest = std::max(widest, net.buffer_dim(i));
+  bias_scratch_.resize(widest);
   values_.resize(size_t(net.n_buffers()));
   grads_.resize(size_t(net.n_buffers()));
   for (int i = 0; i < net.n_buffers(); ++i) {
@@ -163,18 +180,24 @@ void forward_activation(Activation a, float slope, const Matrix& x, Matrix& y) {
   for (Eigen::Index i = 0; i < x.size(); ++i) py[i] = activate(a, px[i], slope);
 }
 
+// dx = (or +=, unless `assign`) f'(x) * dy.
 void backward_activation(Activation a, float slope, const Matrix& x, const Matrix& y,
-                         const Matrix& dy, Matrix& dx) {
+                         const Matrix& dy, Matrix& dx, bool assign) {
   const float* px = x.data();
   const float* py = y.data();
   const float* pd = dy.data();
   float* po = dx.data();
   const Eigen::Index n = x.size();
-  if (a == Activation::kRelu) {
+  if (assign && a == Activation::kRelu) {
+    for (Eigen::Index i = 0; i < n; ++i) po[i] = px[i] > 0.0f ? pd[i] : 0.0f;
+  } else if (assign && a == Activation::kLeakyRelu) {
+    for (Eigen::Index i = 0; i < n; ++i) po[i] = px[i] > 0.0f ? pd[i] : slope * pd[i];
+  } else if (a == Activation::kRelu) {
     for (Eigen::Index i = 0; i < n; ++i) po[i] += px[i] > 0.0f ? pd[i] : 0.0f;
   } else if (a == Activation::kLeakyRelu) {
     for (Eigen::Index i = 0; i < n; ++i) po[i] += px[i] > 0.0f ? pd[i] : slope * pd[i];
   } else {
+    if (assign) dx.setZero();
     for (Eigen::Index i = 0; i < n; ++i) po[i] += activate_grad(a, px[i], py[i], slope) * pd[i];
   }
 }
@@ -223,12 +246,23 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
                        bool want_input_grad1, bool param_grads) {
   if (ws.net_ != this || d_out.rows() != dims_.back() || d_out.cols() != ws.batch_)
     throw std::invalid_argument("network: backward needs the forward of the same batch");
-  for (auto& g : ws.grads_) g.setZero();
+  // A buffer's gradient is assigned by its first contribution and added to by later ones, so
+  // no buffer is zeroed first and most updates are plain writes (the hidden layers of a batch
+  // of 8000 are tens of megabytes: memory traffic, not arithmetic, would set the pace).
+  std::vector<uint8_t>& has = ws.has_grad_;
+  has.assign(ws.grads_.size(), 0);
   ws.grads_.back() = d_out;
+  has.back() = 1;
   const bool want[2] = {want_input_grad0, want_input_grad1};
   auto needed = [&](int buf) { return buf >= n_inputs_ || want[buf]; };
+  auto first = [&](int buf) {
+    const bool f = !has[size_t(buf)];
+    has[size_t(buf)] = 1;
+    return f;
+  };
   for (auto it = ops_.rbegin(); it != ops_.rend(); ++it) {
     const Op& op = *it;
+    if (!has[size_t(op.out)]) continue;  // nothing flows back through this op
     const Matrix& dy = ws.grads_[size_t(op.out)];
     const Matrix& x = ws.values_[size_t(op.in0)];
     Matrix& dx = ws.grads_[size_t(op.in0)];
@@ -239,31 +273,51 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
           MatrixMap dW(grads.data() + op.w, op.rows, op.cols);
           Eigen::Map<Eigen::VectorXf> db(grads.data() + op.b, op.rows);
           dW.noalias() += dy * x.transpose();
-          db += dy.rowwise().sum();
+          // Bias: sum the columns in a fixed order into an aligned scratch vector. (Eigen's
+          // rowwise().sum() into a Map at an arbitrary offset picks its reduction order by the
+          // destination's alignment, which would make runs differ in the last bits.)
+          auto acc = ws.bias_scratch_.head(op.rows);
+          acc = dy.col(0);
+          for (Eigen::Index j = 1; j < dy.cols(); ++j) acc += dy.col(j);
+          db += acc;
         }
         if (needed(op.in0)) {
           ConstMatrixMap W(params.data() + op.w, op.rows, op.cols);
-          dx.noalias() += W.transpose() * dy;
+          if (first(op.in0)) dx.noalias() = W.transpose() * dy;
+          else dx.noalias() += W.transpose() * dy;
         }
         break;
       }
       case Op::Kind::kActivation:
         if (needed(op.in0))
-          backward_activation(op.act, op.slope, x, ws.values_[size_t(op.out)], dy, dx);
+          backward_activation(op.act, op.slope, x, ws.values_[size_t(op.out)], dy, dx,
+                              first(op.in0));
         break;
       case Op::Kind::kAdd:
-        if (needed(op.in0)) dx += dy;
-        if (needed(op.in1)) ws.grads_[size_t(op.in1)] += dy;
-        break;
-      case Op::Kind::kConcat:
-        if (needed(op.in0)) dx += dy.topRows(x.rows());
+        if (needed(op.in0)) {
+          if (first(op.in0)) dx = dy;
+          else dx += dy;
+        }
         if (needed(op.in1)) {
           Matrix& d1 = ws.grads_[size_t(op.in1)];
-          d1 += dy.bottomRows(d1.rows());
+          if (first(op.in1)) d1 = dy;
+          else d1 += dy;
+        }
+        break;
+      case Op::Kind::kConcat:
+        if (needed(op.in0)) {
+          if (first(op.in0)) dx = dy.topRows(x.rows());
+          else dx += dy.topRows(x.rows());
+        }
+        if (needed(op.in1)) {
+          Matrix& d1 = ws.grads_[size_t(op.in1)];
+          if (first(op.in1)) d1 = dy.bottomRows(d1.rows());
+          else d1 += dy.bottomRows(d1.rows());
         }
         break;
       case Op::Kind::kHeads: {
         if (!needed(op.in0)) break;
+        if (first(op.in0)) dx.setZero();  // heads may read only some rows
         const Matrix& y = ws.values_[size_t(op.out)];
         for (size_t r = 0; r < op.head_src.size(); ++r)
           for (int j = 0; j < ws.batch_; ++j) {
@@ -275,6 +329,8 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
       }
     }
   }
+  for (int k = 0; k < n_inputs_; ++k)  // an input no gradient reached
+    if (want[k] && !has[size_t(k)]) ws.grads_[size_t(k)].setZero();
 }
 
 void soft_update(std::vector<float>& target, const std::vector<float>& online, float tau) {

@@ -111,6 +111,8 @@ class Workspace {
   int batch_ = -1;
   const Network* net_ = nullptr;
   std::vector<Matrix> values_, grads_;
+  std::vector<uint8_t> has_grad_;  // backward: which gradient buffers hold a value yet
+  Eigen::VectorXf bias_scratch_;
 };
 
 // Soft target update (Polyak): target = (1 - tau) * target + tau * online. One loop.

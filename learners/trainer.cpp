@@ -94,6 +94,8 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
   EvalResult r;
   if (episodes <= 0) return r;
   s.n_envs = episodes;
+  if (s.test_arrival_radius > 0.0f) s.arrival_radius = s.test_arrival_radius;
+  r.arrival_radius_m = s.arrival_radius;
   BatchEnv env(s);
   env.reset(stream_key(seed, 0x4556414Cull));  // "EVAL": streams apart from training
   const BatchState& st = env.state();
@@ -154,6 +156,7 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
 std::string eval_json(const EvalResult& r, const std::string& world, const std::string& source) {
   std::ostringstream o;
   o << "{\n  \"world\": \"" << world << "\",\n  \"checkpoint\": \"" << source << "\",\n"
+    << "  \"arrival_radius_m\": " << num(r.arrival_radius_m) << ",\n"
     << "  \"episodes\": " << r.episodes << ",\n  \"success_rate\": " << num(r.success_rate)
     << ",\n  \"collision_rate\": " << num(r.collision_rate)
     << ",\n  \"timeout_rate\": " << num(r.timeout_rate)

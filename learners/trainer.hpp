@@ -34,6 +34,7 @@ struct EvalResult {
   double mean_time_to_target_s = 0;
   double mean_steps_all = 0;      // every episode
   double wall_s = 0;
+  double arrival_radius_m = 0;  // env.test_arrival_radius when set, else env.arrival_radius
 };
 
 // Runs `episodes` evaluation episodes of the deterministic policy, one per instance, all in

@@ -1,0 +1,269 @@
+#include "bench/bench_learners.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "core/parallel.hpp"
+#include "core/rng.hpp"
+#include "envs/env.hpp"
+#include "learners/ddpg.hpp"
+#include "learners/ppo.hpp"
+#include "learners/trainer.hpp"
+
+namespace batchnav {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Best of three windows of seconds / 3 (the machine is shared), in work units per second.
+template <class Work>
+double best_rate(double seconds, Work work) {
+  double best = 0.0;
+  for (int w = 0; w < 3; ++w) {
+    double done = 0.0;
+    const auto t0 = Clock::now();
+    double el = 0.0;
+    do {
+      done += work();
+      el = since(t0);
+    } while (el < seconds / 3.0);
+    best = std::max(best, done / el);
+  }
+  return best;
+}
+
+constexpr int kObs = 16;
+
+void random_obs(CounterRng& rng, float* o) {
+  for (int k = 0; k < kObs; ++k) o[k] = rng.uniform(-1.0f, 1.0f);
+}
+
+}  // namespace
+
+double measure_ddpg_updates(int minibatch, double seconds) {
+  DdpgSettings s;  // D1: 400-300, lr 1e-4 / 1e-3, tau 0.005
+  s.batch = minibatch;
+  s.buffer = 100000;
+  Ddpg agent(s, 1, kObs, 1);
+  CounterRng rng(stream_key(5, 1));
+  float o[kObs], o2[kObs], a[2];
+  for (int64_t i = 0; i < s.buffer; ++i) {
+    random_obs(rng, o), random_obs(rng, o2);
+    a[0] = rng.uniform(), a[1] = rng.uniform(-1.0f, 1.0f);
+    agent.replay().push(o, a, rng.uniform(-1.0f, 1.0f), o2, rng.uniform() < 0.01f);
+  }
+  for (int i = 0; i < 5; ++i) agent.gradient_step();
+  return best_rate(seconds, [&] {
+    for (int i = 0; i < 10; ++i) agent.gradient_step();
+    return 10.0;
+  });
+}
+
+namespace {
+PpoSettings bench_ppo(const std::string& network, int samples) {
+  PpoSettings s;
+  s.network = network == "residual" ? "residual" : "mlp";
+  s.hidden = network == "residual" ? "512" : "400,300";
+  s.steps_per_env = samples;
+  return s;
+}
+
+void fill_rollout(Ppo& agent) {
+  RolloutBuffer& rb = agent.rollout();
+  CounterRng rng(stream_key(6, 1));
+  for (Eigen::Index k = 0; k < rb.obs.cols(); ++k) {
+    random_obs(rng, rb.obs.col(k).data());
+    rb.act(0, k) = rng.uniform(), rb.act(1, k) = rng.uniform(-1.0f, 1.0f);
+    rb.logp[size_t(k)] = rng.uniform(-3.0f, -1.0f);
+    rb.advantage[size_t(k)] = rng.uniform(-1.0f, 1.0f);
+    rb.ret[size_t(k)] = rng.uniform(-10.0f, 10.0f);
+  }
+}
+}  // namespace
+
+double measure_ppo_epoch_s(const std::string& network, int samples, double seconds) {
+  Ppo agent(bench_ppo(network, samples), 1, kObs, 1);
+  fill_rollout(agent);
+  const std::vector<int64_t> all;  // empty: the whole batch, as the reference's epochs
+  agent.gradient_step(all);
+  const double rate = best_rate(seconds, [&] {
+    agent.gradient_step(all);
+    return 1.0;
+  });
+  return 1.0 / rate;
+}
+
+double measure_inference(const std::string& network, int batch, double seconds) {
+  Ppo agent(bench_ppo(network, 1), batch, kObs, 1);
+  std::vector<float> obs(size_t(batch) * kObs), act(size_t(batch) * 2);
+  CounterRng rng(stream_key(7, 1));
+  for (int i = 0; i < batch; ++i) random_obs(rng, obs.data() + size_t(i) * kObs);
+  agent.act_deterministic(obs.data(), batch, act.data());
+  const int reps = std::max(1, 4096 / batch);
+  return best_rate(seconds, [&] {
+    for (int r = 0; r < reps; ++r) agent.act_deterministic(obs.data(), batch, act.data());
+    return double(reps) * batch;
+  });
+}
+
+double measure_env_inference(int n_envs, int threads, double seconds) {
+  set_thread_budget(threads);
+  Settings s = resolve_settings("tb3_8x8_simple", "", {});
+  s.n_envs = n_envs;
+  BatchEnv env(s);
+  Ppo agent(bench_ppo("residual", 1), n_envs, env.obs_dim(), 1);
+  const BatchState& st = env.state();
+  const double rate = best_rate(seconds, [&] {
+    for (int t = 0; t < 4; ++t) {
+      agent.act_deterministic(st.obs.data(), n_envs, env.action_block());
+      env.step();
+    }
+    return 4.0 * n_envs;
+  });
+  set_thread_budget(1);
+  return rate;
+}
+
+double measure_env_training(const std::string& preset, int threads, double seconds) {
+  RunConfig c = resolve_run_config(preset, "", {"run.threads=" + std::to_string(threads)});
+  set_thread_budget(threads);
+  BatchEnv env(c.env);
+  std::unique_ptr<Agent> agent = make_agent(c, env.obs_dim());
+  env.reset(1);
+  const BatchState& st = env.state();
+  int64_t step = 0, env_steps = 0;
+  // Whole rollout-and-update cycles, so the learner's share is counted in full.
+  auto cycle = [&] {
+    const int64_t start = env_steps;
+    do {
+      agent->act(st, env.action_block(), step++);
+      env.step();
+      env_steps += st.n;
+      agent->observe(st, env_steps);
+      while (agent->update_due()) agent->update();
+    } while (!agent->at_boundary() || env_steps - start < 4096);
+    return double(env_steps - start);
+  };
+  cycle();  // warm-up (and DDPG's learning_starts / random steps are passed once here)
+  const auto t0 = Clock::now();
+  double done = 0.0;
+  do done += cycle();
+  while (since(t0) < seconds);
+  set_thread_budget(1);
+  return done / since(t0);
+}
+
+std::vector<LearnerRow> learner_rows(bool quick, double seconds) {
+  std::vector<LearnerRow> rows;
+  set_thread_budget(1);
+  for (int mb : {64, 100, 256}) {
+    LearnerRow r;
+    r.algo = "ddpg", r.network = "mlp400-300", r.minibatch = mb;
+    r.updates_per_s = measure_ddpg_updates(mb, seconds);
+    rows.push_back(r);
+  }
+  for (const char* net : {"residual", "mlp400-300"}) {
+    LearnerRow r;
+    r.algo = "ppo", r.network = net, r.minibatch = 8000;
+    r.epoch_s = measure_ppo_epoch_s(net, 8000, quick ? seconds : 2.0 * seconds);
+    rows.push_back(r);
+  }
+  for (const char* net : {"residual", "mlp400-300"})
+    for (int b : {1, 4096}) {
+      LearnerRow r;
+      r.algo = "inference", r.network = net, r.minibatch = b;
+      r.samples_per_s = measure_inference(net, b, seconds);
+      rows.push_back(r);
+    }
+  return rows;
+}
+
+namespace {
+const LearnerRow* match(const std::vector<LearnerRow>& rows, const LearnerRow& r) {
+  for (const auto& t : rows)
+    if (t.algo == r.algo && t.network == r.network && t.minibatch == r.minibatch &&
+        t.threads == r.threads)
+      return &t;
+  return nullptr;
+}
+}  // namespace
+
+std::string learner_table(const std::vector<LearnerRow>& rows,
+                          const std::vector<LearnerRow>& torch_rows) {
+  std::ostringstream os;
+  char b[256];
+  std::snprintf(b, sizeof b, "%-10s %-11s %9s %7s %16s %16s %9s\n", "algo", "network", "minibatch",
+                "threads", "batchnav", "pytorch", "x pytorch");
+  os << b;
+  for (const auto& r : rows) {
+    const LearnerRow* t = match(torch_rows, r);
+    double ours = 0, theirs = 0, ratio = 0;
+    const char* unit = "";
+    if (r.algo == "ddpg") ours = r.updates_per_s, theirs = t ? t->updates_per_s : 0, unit = "upd/s";
+    if (r.algo == "ppo") ours = r.epoch_s, theirs = t ? t->epoch_s : 0, unit = "s/epoch";
+    if (r.algo == "inference")
+      ours = r.samples_per_s, theirs = t ? t->samples_per_s : 0, unit = "samples/s";
+    if (theirs > 0) ratio = r.algo == "ppo" ? theirs / ours : ours / theirs;
+    char o[32], p[32], x[16];
+    std::snprintf(o, sizeof o, "%.4g %s", ours, unit);
+    if (theirs > 0) std::snprintf(p, sizeof p, "%.4g", theirs); else std::snprintf(p, sizeof p, "-");
+    if (ratio > 0) std::snprintf(x, sizeof x, "%.2f", ratio); else std::snprintf(x, sizeof x, "-");
+    std::snprintf(b, sizeof b, "%-10s %-11s %9d %7d %16s %16s %9s\n", r.algo.c_str(),
+                  r.network.c_str(), r.minibatch, r.threads, o, p, x);
+    os << b;
+  }
+  return os.str();
+}
+
+std::string learner_json(const std::vector<LearnerRow>& rows) {
+  std::ostringstream os;
+  os.precision(6);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const auto& r = rows[i];
+    os << "    {\"impl\": \"" << r.impl << "\", \"algo\": \"" << r.algo << "\", \"network\": \""
+       << r.network << "\", \"minibatch\": " << r.minibatch << ", \"threads\": " << r.threads;
+    if (r.algo == "ddpg") os << ", \"updates_per_s\": " << r.updates_per_s;
+    if (r.algo == "ppo") os << ", \"epoch_s\": " << r.epoch_s;
+    if (r.algo == "inference") os << ", \"samples_per_s\": " << r.samples_per_s;
+    os << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
+  }
+  return os.str();
+}
+
+std::vector<LearnerRow> read_torch_rows(const std::string& path) {
+  std::vector<LearnerRow> out;
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (...) {
+    return out;
+  }
+  if (root.IsMap() && root["learner_rows"]) root = root["learner_rows"];  // batchnav bench --json
+  if (!root.IsSequence()) return out;
+  for (const auto& n : root) {
+    try {
+      LearnerRow r;
+      r.impl = n["impl"] ? n["impl"].as<std::string>() : "pytorch";
+      r.algo = n["algo"].as<std::string>();
+      if (r.algo != "ddpg" && r.algo != "ppo" && r.algo != "inference") continue;
+      r.network = n["network"].as<std::string>();
+      r.minibatch = n["minibatch"].as<int>();
+      r.threads = n["threads"].as<int>();
+      if (n["updates_per_s"]) r.updates_per_s = n["updates_per_s"].as<double>();
+      if (n["epoch_s"]) r.epoch_s = n["epoch_s"].as<double>();
+      if (n["samples_per_s"]) r.samples_per_s = n["samples_per_s"].as<double>();
+      out.push_back(r);
+    } catch (...) {
+    }
+  }
+  return out;
+}
+
+}  // namespace batchnav

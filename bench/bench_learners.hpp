@@ -1,0 +1,50 @@
+// Learner throughput, shared by `batchnav bench` and the Google Benchmark binary.
+//
+// What is counted:
+//   ddpg       gradient steps per second: one step = sample a minibatch from a 100 000-transition
+//              replay, critic target and TD update, actor update through the critic, Adam on
+//              both, soft update of both targets (the reference D1 networks, 400-300).
+//   ppo        seconds per full-batch epoch on 8000 samples: actor forward, clipped-surrogate
+//              gradient, actor backward and Adam; critic forward, MSE gradient, backward and Adam.
+//   inference  samples per second of the deterministic actor on one batch.
+//   env+inference / env+training   robot steps per second of the whole loop (BenchRow).
+// bench/torch_learners.py measures the same updates in PyTorch.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "bench/bench_lib.hpp"
+
+namespace batchnav {
+
+struct LearnerRow {
+  std::string impl = "batchnav";  // batchnav | pytorch
+  std::string algo;               // ddpg | ppo | inference
+  std::string network;            // mlp400-300 | residual
+  int minibatch = 0;
+  int threads = 1;
+  double updates_per_s = 0.0;  // ddpg
+  double epoch_s = 0.0;        // ppo
+  double samples_per_s = 0.0;  // inference
+};
+
+double measure_ddpg_updates(int minibatch, double seconds);
+double measure_ppo_epoch_s(const std::string& network, int samples, double seconds);
+double measure_inference(const std::string& network, int batch, double seconds);
+
+// The whole loop on tb3_8x8_simple with 10 rays: the deterministic residual actor for every
+// instance each step ("env+inference"), or a training preset's full loop of act, step,
+// observe and update ("env+training").
+double measure_env_inference(int n_envs, int threads, double seconds);
+double measure_env_training(const std::string& preset, int threads, double seconds);
+
+std::vector<LearnerRow> learner_rows(bool quick, double seconds);
+std::string learner_table(const std::vector<LearnerRow>& rows,
+                          const std::vector<LearnerRow>& torch_rows);
+std::string learner_json(const std::vector<LearnerRow>& rows);
+// Reads the JSON array bench/torch_learners.py writes, or the learner_rows of a
+// `batchnav bench --json` file; rows it cannot parse are skipped.
+std::vector<LearnerRow> read_torch_rows(const std::string& path);
+
+}  // namespace batchnav
