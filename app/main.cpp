@@ -285,7 +285,7 @@ std::vector<LearnerRow> run_torch(const std::string& script, int threads, double
 // The learner rows. A build that hands its products to OpenBLAS measures them as the PyTorch
 // script is measured: in a child process with OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset
 // (OpenBLAS reads them when it loads, and this machine's values halve its speed).
-std::vector<LearnerRow> measure_learners(bool quick, double seconds, bool only_learners) {
+std::vector<LearnerRow> measure_learners(bool quick, double seconds) {
 #ifdef BATCHNAV_USE_OPENBLAS
   if (std::getenv("OPENBLAS_CORETYPE") || std::getenv("OPENBLAS_L2_SIZE")) {
     char self[4096];
@@ -306,8 +306,6 @@ std::vector<LearnerRow> measure_learners(bool quick, double seconds, bool only_l
     }
     std::fprintf(stderr, "bench: measuring the learner rows in this process instead\n");
   }
-#else
-  (void)only_learners;
 #endif
   return learner_rows(quick, seconds);
 }
@@ -359,7 +357,7 @@ int cmd_bench(bool quick, const std::string& json, double seconds, bool learners
       std::fprintf(stderr, "\r  end-to-end rows, %d thread(s) done", threads);
     }
     std::fprintf(stderr, "\n  learner updates...\n");
-    lrows = measure_learners(quick, ls, only_learners);
+    lrows = measure_learners(quick, ls);
     trows = run_torch(torch_script, 1, ls);
   }
   set_thread_budget(1);

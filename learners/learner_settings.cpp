@@ -15,6 +15,10 @@ ConfigSchema bind_run_config(RunConfig& c) {
   k.add("train.checkpoint_every", &t.checkpoint_every, 0, 1 << 30,
         "updates between checkpoints (0: at the end only)");
   k.add("train.log_every", &t.log_every, 1, 1 << 30, "updates per updates.csv row");
+  k.add("train.select_every", &t.select_every, 0, int64_t(1) << 50,
+        "env steps between evaluations that keep the best policy in DIR/best (0: off)");
+  k.add("train.select_episodes", &t.select_episodes, 1, 1 << 20,
+        "deterministic episodes per selection evaluation (targets apart from eval's)");
   k.add("train.eval_episodes", &t.eval_episodes, 0, 1 << 24,
         "deterministic-policy evaluation episodes after training (0: none)");
 
@@ -165,12 +169,15 @@ const std::vector<std::string> kPpoFast = {
     "ppo.lambda=0.95", "ppo.bootstrap=true", "ppo.reset_each_rollout=false",
     "ppo.lr_actor=3e-4", "ppo.lr_critic=1e-3", "ppo.learned_std=true", "ppo.log_std_init=-0.5",
     "ppo.ent_coef=0", "ppo.max_grad_norm=0.5"};
-// DDPG: 32 instances, 4 gradient steps of 128 per 32 env steps.
+// DDPG: 32 instances, 4 gradient steps of 128 per 32 env steps, noise decaying from 0.2 to
+// 0.05, gradient-norm clipping, and the best deterministic policy kept (DDPG's policy can
+// collapse late in a run; the selection evaluations use targets apart from the final eval's).
 const std::vector<std::string> kDdpgFast = {
-    "run.n_envs=32",        "ddpg.batch=128",          "ddpg.update_every=32",
+    "run.n_envs=32",          "ddpg.batch=128",           "ddpg.update_every=32",
     "ddpg.updates_per_round=4", "ddpg.learning_starts=5000", "ddpg.random_steps=5000",
-    "ddpg.noise_sigma=0.2", "ddpg.lr_actor=3e-4",      "ddpg.lr_critic=1e-3",
-    "train.log_every=50"};
+    "ddpg.noise_sigma=0.2",   "ddpg.noise_decay=0.9998",  "ddpg.noise_min=0.05",
+    "ddpg.lr_actor=1e-4",     "ddpg.lr_critic=1e-3",      "ddpg.max_grad_norm=10",
+    "train.select_every=20000", "train.select_episodes=100", "train.log_every=50"};
 
 std::vector<TrainPreset> build_presets() {
   std::vector<TrainPreset> out;

@@ -68,6 +68,8 @@ struct TrainSettings {
   int checkpoint_every = 0;  // updates between checkpoints (0: only at the end)
   int log_every = 1;         // updates per updates.csv row
   int eval_episodes = 200;   // evaluation after training (0: none)
+  int64_t select_every = 0;  // env steps between selection evaluations (0: keep the last policy)
+  int select_episodes = 100; // episodes per selection evaluation
   PpoSettings ppo;
   DdpgSettings ddpg;
 };

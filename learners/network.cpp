@@ -90,7 +90,33 @@ int Network::heads(int x, std::vector<int> src_rows, std::vector<Activation> act
 
 #ifdef BATCHNAV_USE_OPENBLAS
 extern "C" void openblas_set_num_threads(int);
+extern "C" void sgemm_(const char* ta, const char* tb, const int* m, const int* n, const int* k,
+                       const float* alpha, const float* a, const int* lda, const float* b,
+                       const int* ldb, const float* beta, float* c, const int* ldc);
 #endif
+
+namespace {
+// C (m x n) = op(A) op(B) (beta 0) or C += op(A) op(B) (beta 1), column-major. With OpenBLAS
+// this calls sgemm directly: Eigen's own BLAS binding would first zero C and then accumulate.
+void gemm(bool ta, bool tb, int m, int n, int k, const float* a, int lda, const float* b, int ldb,
+          bool accumulate, float* c, int ldc) {
+#ifdef BATCHNAV_USE_OPENBLAS
+  const float one = 1.0f, beta = accumulate ? 1.0f : 0.0f;
+  const char tra = ta ? 'T' : 'N', trb = tb ? 'T' : 'N';
+  sgemm_(&tra, &trb, &m, &n, &k, &one, a, &lda, b, &ldb, &beta, c, &ldc);
+#else
+  using Stride = Eigen::OuterStride<>;
+  Eigen::Map<const Matrix, 0, Stride> A(a, ta ? k : m, ta ? m : k, Stride(lda));
+  Eigen::Map<const Matrix, 0, Stride> B(b, tb ? n : k, tb ? k : n, Stride(ldb));
+  Eigen::Map<Matrix, 0, Stride> C(c, m, n, Stride(ldc));
+  if (!ta && !tb) accumulate ? C.noalias() += A * B : C.noalias() = A * B;
+  else if (ta && !tb) accumulate ? C.noalias() += A.transpose() * B : C.noalias() = A.transpose() * B;
+  else if (!ta && tb) accumulate ? C.noalias() += A * B.transpose() : C.noalias() = A * B.transpose();
+  else accumulate ? C.noalias() += A.transpose() * B.transpose()
+                  : C.noalias() = A.transpose() * B.transpose();
+#endif
+}
+}  // namespace
 
 void Network::init(uint64_t seed) {
 #ifdef BATCHNAV_USE_OPENBLAS
@@ -220,9 +246,10 @@ const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) cons
     const Matrix& x = ws.values_[size_t(op.in0)];
     switch (op.kind) {
       case Op::Kind::kLinear: {
-        ConstMatrixMap W(params.data() + op.w, op.rows, op.cols);  // column-major (out x in)
+        // y = W x + b, W column-major (out x in).
         Eigen::Map<const Eigen::VectorXf> b(params.data() + op.b, op.rows);
-        y.noalias() = W * x;
+        gemm(false, false, op.rows, batch, op.cols, params.data() + op.w, op.rows, x.data(),
+             op.cols, false, y.data(), op.rows);
         y.colwise() += b;
         break;
       }
@@ -270,9 +297,9 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
       case Op::Kind::kLinear: {
         // y = W x + b:  dW += dy x^T,  db += sum_j dy,  dx += W^T dy.
         if (param_grads) {
-          MatrixMap dW(grads.data() + op.w, op.rows, op.cols);
           Eigen::Map<Eigen::VectorXf> db(grads.data() + op.b, op.rows);
-          dW.noalias() += dy * x.transpose();
+          gemm(false, true, op.rows, op.cols, ws.batch_, dy.data(), op.rows, x.data(), op.cols,
+               true, grads.data() + op.w, op.rows);
           // Bias: sum the columns in a fixed order into an aligned scratch vector. (Eigen's
           // rowwise().sum() into a Map at an arbitrary offset picks its reduction order by the
           // destination's alignment, which would make runs differ in the last bits.)
@@ -282,9 +309,8 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
           db += acc;
         }
         if (needed(op.in0)) {
-          ConstMatrixMap W(params.data() + op.w, op.rows, op.cols);
-          if (first(op.in0)) dx.noalias() = W.transpose() * dy;
-          else dx.noalias() += W.transpose() * dy;
+          gemm(true, false, op.cols, ws.batch_, op.rows, params.data() + op.w, op.rows, dy.data(),
+               op.rows, !first(op.in0), dx.data(), op.cols);
         }
         break;
       }

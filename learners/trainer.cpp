@@ -176,6 +176,10 @@ namespace {
 struct TrainerCounters {
   int64_t env_steps = 0, step = 0, episodes = 0, rollouts = 0;
   double elapsed_s = 0;
+  // The updates.csv row in progress, so that a resumed run writes the same rows.
+  int64_t steps_at_row = 0, row_episodes = 0, row_arrivals = 0, row_collisions = 0, acc_n = 0;
+  double row_time = 0, row_avg_sum = 0, acc_policy = 0, acc_value = 0, acc_entropy = 0,
+         acc_noise = 0;
 };
 
 void save_checkpoint(const std::string& dir, const RunConfig& c, const Agent& agent,
@@ -197,6 +201,17 @@ void save_checkpoint(const std::string& dir, const RunConfig& c, const Agent& ag
   put_int(f, "trainer.step", k.step);
   put_int(f, "trainer.episodes", k.episodes);
   put_int(f, "trainer.rollouts", k.rollouts);
+  put_int(f, "trainer.steps_at_row", k.steps_at_row);
+  put_int(f, "trainer.row_episodes", k.row_episodes);
+  put_int(f, "trainer.row_arrivals", k.row_arrivals);
+  put_int(f, "trainer.row_collisions", k.row_collisions);
+  put_int(f, "trainer.acc_n", k.acc_n);
+  put_float(f, "trainer.row_time", k.row_time);
+  put_float(f, "trainer.row_avg_sum", k.row_avg_sum);
+  put_float(f, "trainer.acc_policy", k.acc_policy);
+  put_float(f, "trainer.acc_value", k.acc_value);
+  put_float(f, "trainer.acc_entropy", k.acc_entropy);
+  put_float(f, "trainer.acc_noise", k.acc_noise);
   put_float(f, "trainer.elapsed_s", k.elapsed_s);
   put_int(f, "env.seed", int64_t(env.seed()));
   f.metadata["format"] = "batchnav-checkpoint";
@@ -337,6 +352,17 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
     k.step = get_int(f, "trainer.step");
     k.episodes = get_int(f, "trainer.episodes");
     k.rollouts = get_int(f, "trainer.rollouts");
+    k.steps_at_row = get_int(f, "trainer.steps_at_row");
+    k.row_episodes = get_int(f, "trainer.row_episodes");
+    k.row_arrivals = get_int(f, "trainer.row_arrivals");
+    k.row_collisions = get_int(f, "trainer.row_collisions");
+    k.acc_n = get_int(f, "trainer.acc_n");
+    k.row_time = get_float(f, "trainer.row_time");
+    k.row_avg_sum = get_float(f, "trainer.row_avg_sum");
+    k.acc_policy = get_float(f, "trainer.acc_policy");
+    k.acc_value = get_float(f, "trainer.acc_value");
+    k.acc_entropy = get_float(f, "trainer.acc_entropy");
+    k.acc_noise = get_float(f, "trainer.acc_noise");
     k.elapsed_s = get_float(f, "trainer.elapsed_s");
     episodes_csv = cut_log(ep_path, k.env_steps);
     updates_csv = cut_log(up_path, k.env_steps);
@@ -344,9 +370,30 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
     env.reset(seed);
     write_file_atomic((dir / "config.yaml").string(), bind_run_config(c).to_yaml());
   }
+  // Policy selection: every train.select_every env steps the deterministic policy is
+  // evaluated on targets drawn apart from the final evaluation's; the best so far (success
+  // rate, then fewer steps) is kept as a full checkpoint in DIR/best.
+  const std::string sel_path = (dir / "selection.csv").string();
+  std::string selection_csv;
+  double best_success = -1.0, best_steps = 0.0;
+  if (opts.resume && fs::exists(sel_path)) {
+    selection_csv = cut_log(sel_path, k.env_steps);
+    std::istringstream in(selection_csv);
+    std::string line;
+    while (std::getline(in, line)) {  // index,env_steps,success,collision,timeout,mean_steps,best
+      std::vector<std::string> f;
+      std::stringstream ls(line);
+      for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+      if (f.size() >= 7 && f[6] == "1") best_success = std::stod(f[2]), best_steps = std::stod(f[5]);
+    }
+  }
   auto flush_logs = [&] {
     write_file_atomic(ep_path, std::string(kEpisodesHeader) + "\n" + episodes_csv);
     write_file_atomic(up_path, std::string(kUpdatesHeader) + "\n" + updates_csv);
+    if (c.train.select_every > 0)
+      write_file_atomic(sel_path,
+                        "selection,env_steps,success_rate,collision_rate,timeout_rate,mean_steps,"
+                        "best\n" + selection_csv);
   };
   flush_logs();
 
@@ -355,15 +402,26 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
   const auto t0 = Clock::now();
   const double elapsed0 = k.elapsed_s;
   auto last_print = t0, last_flush = t0;
-  int64_t steps_at_row = k.env_steps;
-  double row_time = 0.0;
-  // Statistics since the last updates.csv row, and since the last progress line.
+  // Statistics since the last updates.csv row (kept in checkpoints), and since the last
+  // progress line.
   struct Window {
     int64_t episodes = 0, arrivals = 0, collisions = 0;
     double avg_sum = 0.0;
   } row, line;
-  UpdateStats acc{0, 0, 0, 0};
-  int acc_n = 0;
+  int64_t steps_at_row = opts.resume ? k.steps_at_row : k.env_steps;
+  double row_time = k.row_time;
+  row.episodes = k.row_episodes, row.arrivals = k.row_arrivals, row.collisions = k.row_collisions;
+  row.avg_sum = k.row_avg_sum;
+  UpdateStats acc{k.acc_policy, k.acc_value, k.acc_entropy, k.acc_noise};
+  int acc_n = int(k.acc_n);
+  auto sync = [&] {  // before each checkpoint
+    k.elapsed_s = elapsed0 + seconds_since(t0);
+    k.steps_at_row = steps_at_row, k.row_time = row_time;
+    k.row_episodes = row.episodes, k.row_arrivals = row.arrivals;
+    k.row_collisions = row.collisions, k.row_avg_sum = row.avg_sum;
+    k.acc_policy = acc.policy_loss, k.acc_value = acc.value_loss;
+    k.acc_entropy = acc.entropy, k.acc_noise = acc.noise_scale, k.acc_n = acc_n;
+  };
   if (!opts.quiet)
     std::printf("train: %s%s on %s, %d instances, %s, %lld env steps -> %s\n",
                 c.preset.empty() ? "" : (c.preset + ": ").c_str(), ts.algo.c_str(),
@@ -431,9 +489,32 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
       row_time = now;
       steps_at_row = k.env_steps;
     }
+    if (ts.select_every > 0 && agent->at_boundary() &&
+        k.env_steps / ts.select_every > (k.env_steps - n) / ts.select_every) {
+      const int64_t index = k.env_steps / ts.select_every;
+      const EvalResult r = evaluate(*agent, c.env, ts.select_episodes,
+                                    stream_key(seed, 0x53454C45ull /* "SELE" */, uint64_t(index)));
+      const bool best = r.success_rate > best_success ||
+                        (r.success_rate == best_success && r.mean_steps < best_steps);
+      char b[256];
+      std::snprintf(b, sizeof b, "%lld,%lld,%s,%s,%s,%s,%d\n", (long long)index,
+                    (long long)k.env_steps, num(r.success_rate).c_str(),
+                    num(r.collision_rate).c_str(), num(r.timeout_rate).c_str(),
+                    num(r.mean_steps).c_str(), best ? 1 : 0);
+      selection_csv += b;
+      if (best) {
+        best_success = r.success_rate, best_steps = r.mean_steps;
+        sync();
+        save_checkpoint((dir / "best").string(), c, *agent, env, k, seg_len, seg_ret);
+      }
+      if (!opts.quiet)
+        std::printf("select: %s env steps: success %.3f collision %.3f%s\n",
+                    human(double(k.env_steps)).c_str(), r.success_rate, r.collision_rate,
+                    best ? "  (best so far: kept in best/)" : "");
+    }
     if (updated && ts.checkpoint_every > 0 && agent->updates() % ts.checkpoint_every == 0 &&
         !agent->update_due()) {
-      k.elapsed_s = elapsed0 + seconds_since(t0);
+      sync();
       flush_logs();
       save_checkpoint(opts.out_dir, c, *agent, env, k, seg_len, seg_ret);
       last_flush = Clock::now();
@@ -461,7 +542,7 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
     }
   }
   TrainSummary sum;
-  k.elapsed_s = elapsed0 + seconds_since(t0);
+  sync();
   flush_logs();
   save_checkpoint(opts.out_dir, c, *agent, env, k, seg_len, seg_ret);
   sum.env_steps = k.env_steps;
@@ -475,10 +556,15 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
                 (long long)sum.updates, clock_text(sum.wall_s).c_str(),
                 human(sum.env_steps_per_s).c_str());
   if (ts.eval_episodes > 0) {
-    sum.eval = evaluate(*agent, c.env, ts.eval_episodes, seed);
+    // With selection on, the final evaluation is of the kept policy (DIR/best).
+    const bool use_best = ts.select_every > 0 && fs::exists(dir / "best" / "checkpoint");
+    std::unique_ptr<Agent> best;
+    if (use_best) best = load_checkpoint((dir / "best").string()).agent;
+    sum.eval = evaluate(use_best ? *best : *agent, c.env, ts.eval_episodes, seed);
     sum.evaluated = true;
     write_file_atomic((dir / "eval.json").string(),
-                      eval_json(sum.eval, c.env.world, (dir / "checkpoint").string()));
+                      eval_json(sum.eval, c.env.world,
+                                (dir / (use_best ? "best/checkpoint" : "checkpoint")).string()));
     if (!opts.quiet)
       std::printf("eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  "
                   "path %.2f m  steps %.1f -> %s\n",
