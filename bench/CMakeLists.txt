@@ -5,6 +5,6 @@ target_link_libraries(batchnav_bench_lib PUBLIC batchnav_learners PRIVATE yaml-c
 
 if(BATCHNAV_BENCH)
   find_package(benchmark REQUIRED)
-  add_executable(batchnav_bench bench_env.cpp)
+  add_executable(batchnav_bench bench_env.cpp bench_learners_gb.cpp)
   target_link_libraries(batchnav_bench PRIVATE batchnav_bench_lib benchmark::benchmark)
 endif()

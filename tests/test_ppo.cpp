@@ -23,7 +23,7 @@ constexpr double kLog2Pi = 1.83787706640934548356;
 PpoSettings small_settings() {
   PpoSettings s;
   s.network = "mlp";
-  s.hidden = "8";
+  s.hidden = std::string(1, '8');  // (a literal here trips a GCC 12 -Wrestrict false positive)
   s.activation = "tanh";  // smooth: no kinks in the finite differences
   s.steps_per_env = 4;
   s.epochs = 1;
