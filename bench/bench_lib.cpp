@@ -168,21 +168,17 @@ std::string machine_description() {
 std::string bench_table(const std::vector<BenchRow>& rows) {
   std::ostringstream os;
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %13s %5s %5s %14s %14s %8s\n", "world", "rays",
-                "n_envs", "threads", "mode", "coll", "tree", "steps/s", "box2d steps/s", "x box2d");
-  os.seekp(-1, std::ios_base::end);
-  os << " preset\n";
+  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %13s %5s %5s %14s %14s %8s  %s\n", "world",
+                "rays", "n_envs", "threads", "mode", "coll", "tree", "steps/s", "box2d steps/s",
+                "x box2d", "preset");
   os << buf;
   for (const auto& r : rows) {
-    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14.4g %8.1f\n",
+    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14.4g %8.1f  %s\n",
                   r.c.world.c_str(), r.c.n_rays, r.c.n_envs, r.c.threads, r.mode.c_str(),
                   r.colliders, r.tree ? "yes" : "no", r.steps_per_s, r.box2d_steps_per_s,
-                  r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0);
+                  r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0,
+                  r.preset.c_str());
     os << buf;
-    if (!r.preset.empty()) {
-      os.seekp(-1, std::ios_base::end);
-      os << " " << r.preset << "\n";
-    }
   }
   return os.str();
 }
