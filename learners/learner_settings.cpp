@@ -14,6 +14,8 @@ ConfigSchema bind_run_config(RunConfig& c) {
   k.add("train.progress_s", &t.progress_s, 0.0, 1e6, "seconds between progress lines (0: none)");
   k.add("train.checkpoint_every", &t.checkpoint_every, 0, 1 << 30,
         "updates between checkpoints (0: at the end only)");
+  k.add("train.checkpoint_s", &t.checkpoint_s, 0.0, 1e9,
+        "also checkpoint after an update once this many seconds have passed (0: off)");
   k.add("train.log_every", &t.log_every, 1, 1 << 30, "updates per updates.csv row");
   k.add("train.select_every", &t.select_every, 0, int64_t(1) << 50,
         "env steps between evaluations that keep the best policy in DIR/best (0: off)");

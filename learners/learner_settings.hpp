@@ -66,6 +66,7 @@ struct TrainSettings {
   int64_t steps = 200000;    // env steps (all instances together)
   float progress_s = 2.0f;   // seconds between progress lines
   int checkpoint_every = 0;  // updates between checkpoints (0: only at the end)
+  float checkpoint_s = 300;  // also checkpoint when this many seconds have passed (0: never)
   int log_every = 1;         // updates per updates.csv row
   int eval_episodes = 200;   // evaluation after training (0: none)
   int64_t select_every = 0;  // env steps between selection evaluations (0: keep the last policy)

@@ -401,7 +401,7 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
   const BatchState& st = env.state();
   const auto t0 = Clock::now();
   const double elapsed0 = k.elapsed_s;
-  auto last_print = t0, last_flush = t0;
+  auto last_print = t0, last_flush = t0, last_checkpoint = t0;
   // Statistics since the last updates.csv row (kept in checkpoints), and since the last
   // progress line.
   struct Window {
@@ -512,11 +512,13 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
                     human(double(k.env_steps)).c_str(), r.success_rate, r.collision_rate,
                     best ? "  (best so far: kept in best/)" : "");
     }
-    if (updated && ts.checkpoint_every > 0 && agent->updates() % ts.checkpoint_every == 0 &&
-        !agent->update_due()) {
+    const bool by_count = ts.checkpoint_every > 0 && agent->updates() % ts.checkpoint_every == 0;
+    const bool by_time = ts.checkpoint_s > 0 && seconds_since(last_checkpoint) >= ts.checkpoint_s;
+    if (updated && (by_count || by_time) && !agent->update_due() && agent->at_boundary()) {
       sync();
       flush_logs();
       save_checkpoint(opts.out_dir, c, *agent, env, k, seg_len, seg_ret);
+      last_checkpoint = Clock::now();
       last_flush = Clock::now();
     } else if (seconds_since(last_flush) > 30.0) {
       flush_logs();
