@@ -22,23 +22,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-// Best of three windows of seconds / 3 (the machine is shared), in work units per second.
-template <class Work>
-double best_rate(double seconds, Work work) {
-  double best = 0.0;
-  for (int w = 0; w < 3; ++w) {
-    double done = 0.0;
-    const auto t0 = Clock::now();
-    double el = 0.0;
-    do {
-      done += work();
-      el = since(t0);
-    } while (el < seconds / 3.0);
-    best = std::max(best, done / el);
-  }
-  return best;
-}
-
 constexpr int kObs = 16;
 
 void random_obs(CounterRng& rng, float* o) {

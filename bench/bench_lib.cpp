@@ -19,12 +19,6 @@ namespace batchnav {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
 Settings bench_settings(const std::string& world, int n_rays, int n_envs,
                         const std::string& broadphase = "auto") {
   Settings s = resolve_settings(world, "", {"map.broadphase=" + broadphase});
@@ -48,24 +42,6 @@ struct ActionTape {
   }
   const float* block(int step) const { return data.data() + size_t(step % kBlocks) * n * 2; }
 };
-
-// The machine is shared: another tenant can steal the core for a while. Each figure is the best
-// of three windows of min_seconds / 3, so a stall in one window does not set the number.
-template <class Work>
-double best_rate(double min_seconds, Work work) {
-  double best = 0.0;
-  for (int window = 0; window < 3; ++window) {
-    long done = 0;
-    const auto t0 = Clock::now();
-    double elapsed = 0.0;
-    do {
-      done += work();
-      elapsed = seconds_since(t0);
-    } while (elapsed < min_seconds / 3.0);
-    best = std::max(best, double(done) / elapsed);
-  }
-  return best;
-}
 
 }  // namespace
 

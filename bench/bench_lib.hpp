@@ -9,10 +9,31 @@
 // callback), on one thread, with the same kinematics, collision rule and resets.
 #pragma once
 
+#include <algorithm>
+#include <chrono>
 #include <string>
 #include <vector>
 
 namespace batchnav {
+
+// The machine is shared: another tenant can steal the core for a while. Each figure is the best
+// of three windows of min_seconds / 3 of work() calls (each returns the units it did), in
+// units per second, so a stall in one window does not set the number.
+template <class Work>
+double best_rate(double min_seconds, Work work) {
+  using Clock = std::chrono::steady_clock;
+  double best = 0.0;
+  for (int window = 0; window < 3; ++window) {
+    double done = 0.0, elapsed = 0.0;
+    const auto t0 = Clock::now();
+    do {
+      done += double(work());
+      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    } while (elapsed < min_seconds / 3.0);
+    best = std::max(best, done / elapsed);
+  }
+  return best;
+}
 
 struct BenchCase {
   std::string world;

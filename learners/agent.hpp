@@ -14,6 +14,7 @@
 
 #include "core/batch_state.hpp"
 #include "core/rng.hpp"
+#include "learners/network.hpp"
 #include "learners/safetensors.hpp"
 
 namespace batchnav {
@@ -55,5 +56,17 @@ inline float normal01(CounterRng& rng) {
 // Action bounds of the policy units: a0 in [0, 1], a1 in [-1, 1].
 inline float clamp_a0(float a) { return a < 0.0f ? 0.0f : (a > 1.0f ? 1.0f : a); }
 inline float clamp_a1(float a) { return a < -1.0f ? -1.0f : (a > 1.0f ? 1.0f : a); }
+
+// The deterministic policy: the actor's output for obs (n x obs_dim, row-major), clamped to the
+// action bounds, into actions (n x 2).
+inline void mean_actions(const Network& actor, Workspace& ws, const float* obs, int obs_dim, int n,
+                         float* actions) {
+  ConstMatrixMap o(obs, obs_dim, n);
+  const Matrix& mean = actor.forward(ws, &o);
+  for (int i = 0; i < n; ++i) {
+    actions[2 * i] = clamp_a0(mean(0, i));
+    actions[2 * i + 1] = clamp_a1(mean(1, i));
+  }
+}
 
 }  // namespace batchnav

@@ -68,12 +68,7 @@ void Ddpg::act(const BatchState& st, float* actions, int64_t step) {
 }
 
 void Ddpg::act_deterministic(const float* obs, int n, float* actions) {
-  ConstMatrixMap o(obs, obs_dim_, n);
-  const Matrix& mean = actor_.forward(act_ws_, &o);
-  for (int i = 0; i < n; ++i) {
-    actions[2 * i] = clamp_a0(mean(0, i));
-    actions[2 * i + 1] = clamp_a1(mean(1, i));
-  }
+  mean_actions(actor_, act_ws_, obs, obs_dim_, n, actions);
 }
 
 void Ddpg::observe(const BatchState& st, int64_t env_steps) {
