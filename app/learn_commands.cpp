@@ -14,7 +14,8 @@ namespace batchnav {
 void add_train_options(CLI::App* cmd, TrainArgs& a) {
   cmd->add_option("--preset", a.preset, "training preset (--list shows them)");
   cmd->add_option("--config", a.config_file, "YAML config file")->check(CLI::ExistingFile);
-  cmd->add_option("--envs", a.envs, "parallel instances (run.n_envs)")->check(CLI::Range(1, 1 << 24));
+  cmd->add_option("--envs", a.envs, "parallel instances (run.n_envs)")
+      ->check(CLI::Range(1, 1 << 24));
   cmd->add_option("--threads", a.threads, "thread budget (0 = all hardware threads)")
       ->check(CLI::Range(0, 1024));
   cmd->add_option("--steps", a.steps, "env steps to train (train.steps)")
@@ -38,7 +39,8 @@ void add_eval_options(CLI::App* cmd, EvalArgs& a) {
   cmd->add_option("--seed", a.seed, "seed of the evaluation targets")
       ->check(CLI::Range(0LL, 1LL << 62));
   cmd->add_option("--threads", a.threads, "thread budget")->check(CLI::Range(0, 1024));
-  cmd->add_option("overrides", a.overrides, "env overrides, key=value (e.g. env.arrival_radius=0.3)");
+  cmd->add_option("overrides", a.overrides,
+                  "env overrides, key=value (e.g. env.arrival_radius=0.3)");
 }
 
 int cmd_train(const TrainArgs& a) {
@@ -77,9 +79,8 @@ int cmd_train(const TrainArgs& a) {
                    "-seed" + std::to_string(c.env.seed);
   if (std::filesystem::exists(std::filesystem::path(opts.out_dir) / "checkpoint" /
                               "checkpoint.json"))
-    throw std::runtime_error(opts.out_dir +
-                             " already holds a run: continue it with --resume " + opts.out_dir +
-                             ", or choose another --out");
+    throw std::runtime_error(opts.out_dir + " already holds a run: continue it with --resume " +
+                             opts.out_dir + ", or choose another --out");
   train(c, opts);
   return 0;
 }
@@ -106,10 +107,9 @@ int cmd_eval(const EvalArgs& a) {
                          ? ck.config.env.sensor.n_rays / ck.config.env.sensor.pool + 4
                          : ck.config.env.sensor.n_rays / ck.config.env.sensor.pool + 6;
     if (probe.obs_dim() != want)
-      throw std::runtime_error("eval: world " + s.world + " gives " +
-                               std::to_string(probe.obs_dim()) +
-                               "-wide observations; the checkpoint's policy takes " +
-                               std::to_string(want));
+      throw std::runtime_error(
+          "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
+          "-wide observations; the checkpoint's policy takes " + std::to_string(want));
   }
   std::vector<std::vector<Vec2>> paths;
   std::vector<Vec2> targets;

@@ -1,5 +1,7 @@
 // The batchnav command-line program. Every command accepts config overrides as trailing
 // key=value words (`batchnav config` lists the keys).
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <cerrno>
 #include <cmath>
@@ -9,7 +11,6 @@
 #include <iostream>
 #include <map>
 #include <sstream>
-#include <unistd.h>
 
 #include "app/learn_commands.hpp"
 #include "app/render.hpp"
@@ -256,12 +257,15 @@ std::vector<LearnerRow> run_torch(const std::string& script, int threads, double
   if (script == "none") return {};
   std::ifstream probe(script);
   if (!probe) {
-    std::fprintf(stderr, "bench: pytorch comparison skipped: %s not found (run from the "
-                 "repository root, or pass --torch-script)\n", script.c_str());
+    std::fprintf(stderr,
+                 "bench: pytorch comparison skipped: %s not found (run from the "
+                 "repository root, or pass --torch-script)\n",
+                 script.c_str());
     return {};
   }
   if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0) {
-    std::fprintf(stderr, "bench: pytorch comparison skipped: /usr/bin/python3 cannot import torch "
+    std::fprintf(stderr,
+                 "bench: pytorch comparison skipped: /usr/bin/python3 cannot import torch "
                  "(apt-get install python3-torch libopenblas0)\n");
     return {};
   }
@@ -276,8 +280,10 @@ std::vector<LearnerRow> run_torch(const std::string& script, int threads, double
                           " --json " + tmpl + " >&2";
   std::fprintf(stderr, "bench: %s\n", cmd.c_str());
   std::vector<LearnerRow> rows;
-  if (std::system(cmd.c_str()) == 0) rows = read_torch_rows(tmpl);
-  else std::fprintf(stderr, "bench: the pytorch script failed; its rows are left out\n");
+  if (std::system(cmd.c_str()) == 0)
+    rows = read_torch_rows(tmpl);
+  else
+    std::fprintf(stderr, "bench: the pytorch script failed; its rows are left out\n");
   std::remove(tmpl);
   return rows;
 }
@@ -295,8 +301,8 @@ std::vector<LearnerRow> measure_learners(bool quick, double seconds) {
     if (len > 0 && fd >= 0) {
       close(fd);
       self[len] = '\0';
-      const std::string cmd = std::string("env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE ") +
-                              self + " bench --learners-only --torch-script none" +
+      const std::string cmd = std::string("env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE ") + self +
+                              " bench --learners-only --torch-script none" +
                               (quick ? " --quick" : "") + " --json " + tmpl + " >/dev/null";
       std::fprintf(stderr, "bench: %s\n", cmd.c_str());
       std::vector<LearnerRow> rows;
@@ -454,7 +460,8 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("config")) return cmd_config(common, config_help);
     if (app.got_subcommand("rollout")) return cmd_rollout(common, ra);
     if (app.got_subcommand("render")) return cmd_render(common, rr);
-    if (app.got_subcommand("bench")) return cmd_bench(quick, json, seconds, !no_learners || only_learners, torch_script,
+    if (app.got_subcommand("bench"))
+      return cmd_bench(quick, json, seconds, !no_learners || only_learners, torch_script,
                        only_learners);
     if (app.got_subcommand("train")) return cmd_train(ta);
     if (app.got_subcommand("eval")) return cmd_eval(ea);

@@ -20,7 +20,9 @@ namespace batchnav {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 constexpr int kObs = 16;
 
@@ -196,8 +198,14 @@ std::string learner_table(const std::vector<LearnerRow>& rows,
     if (theirs > 0) ratio = r.algo == "ppo" ? theirs / ours : ours / theirs;
     char o[32], p[32], x[16];
     std::snprintf(o, sizeof o, "%.4g %s", ours, unit);
-    if (theirs > 0) std::snprintf(p, sizeof p, "%.4g", theirs); else std::snprintf(p, sizeof p, "-");
-    if (ratio > 0) std::snprintf(x, sizeof x, "%.2f", ratio); else std::snprintf(x, sizeof x, "-");
+    if (theirs > 0)
+      std::snprintf(p, sizeof p, "%.4g", theirs);
+    else
+      std::snprintf(p, sizeof p, "-");
+    if (ratio > 0)
+      std::snprintf(x, sizeof x, "%.2f", ratio);
+    else
+      std::snprintf(x, sizeof x, "-");
     std::snprintf(b, sizeof b, "%-10s %-11s %9d %7d %16s %16s %9s\n", r.algo.c_str(),
                   r.network.c_str(), r.minibatch, r.threads, o, p, x);
     os << b;

@@ -154,8 +154,8 @@ void BatchEnv::reset(uint64_t seed) {
 std::vector<std::pair<std::string, std::string>> BatchEnv::save_state() {
   std::vector<std::pair<std::string, std::string>> out;
   state_.for_each_column([&](const char* name, const auto& c) {
-    out.emplace_back(name, std::string(reinterpret_cast<const char*>(c.data()),
-                                       c.size() * sizeof(c.data()[0])));
+    out.emplace_back(
+        name, std::string(reinterpret_cast<const char*>(c.data()), c.size() * sizeof(c.data()[0])));
   });
   return out;
 }

@@ -71,7 +71,7 @@ struct Settings {
   int max_steps = 800;
   float arrival_radius = 0.2f;
   float test_arrival_radius = 0.0f;  // evaluation (the reference's test mode); 0: arrival_radius
-  float collision_range = 0.2f;            // c_o: minimum reading below this is a collision
+  float collision_range = 0.2f;      // c_o: minimum reading below this is a collision
   std::string collision_rule = "lidar";    // lidar | contact | either
   std::string nonfinite_action = "error";  // error | zero
 

@@ -1,7 +1,8 @@
 // Adam with PyTorch's semantics (torch.optim.Adam, amsgrad off): bias-corrected moments, eps
 // added to the bias-corrected root of the second moment, optional L2 weight decay added to the
 // gradient. One loop over the flat parameter array. Optional gradient-norm clipping as
-// torch.nn.utils.clip_grad_norm_ (total 2-norm over all parameters, scale max_norm / (norm + 1e-6)).
+// torch.nn.utils.clip_grad_norm_ (total 2-norm over all parameters, scale max_norm / (norm +
+// 1e-6)).
 #pragma once
 
 #include <cstdint>

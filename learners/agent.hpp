@@ -54,8 +54,12 @@ inline float normal01(CounterRng& rng) {
 }
 
 // Action bounds of the policy units: a0 in [0, 1], a1 in [-1, 1].
-inline float clamp_a0(float a) { return a < 0.0f ? 0.0f : (a > 1.0f ? 1.0f : a); }
-inline float clamp_a1(float a) { return a < -1.0f ? -1.0f : (a > 1.0f ? 1.0f : a); }
+inline float clamp_a0(float a) {
+  return a < 0.0f ? 0.0f : (a > 1.0f ? 1.0f : a);
+}
+inline float clamp_a1(float a) {
+  return a < -1.0f ? -1.0f : (a > 1.0f ? 1.0f : a);
+}
 
 // The deterministic policy: the actor's output for obs (n x obs_dim, row-major), clamped to the
 // action bounds, into actions (n x 2).

@@ -35,8 +35,7 @@ void ReplayBuffer::gather(const std::vector<int64_t>& idx, Matrix& s, Matrix& a,
   for (Eigen::Index j = 0; j < b; ++j) {
     const int64_t k = idx[size_t(j)];
     std::memcpy(s.col(j).data(), obs.data() + k * obs_dim_, sizeof(float) * size_t(obs_dim_));
-    std::memcpy(s2.col(j).data(), next_obs.data() + k * obs_dim_,
-                sizeof(float) * size_t(obs_dim_));
+    std::memcpy(s2.col(j).data(), next_obs.data() + k * obs_dim_, sizeof(float) * size_t(obs_dim_));
     std::memcpy(a.col(j).data(), act.data() + k * act_dim_, sizeof(float) * size_t(act_dim_));
     r(0, j) = rew[size_t(k)];
     d(0, j) = done[size_t(k)];

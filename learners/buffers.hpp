@@ -39,13 +39,13 @@ class ReplayBuffer {
 // PPO's rollout: T steps of n instances; sample k = t * n + i.
 struct RolloutBuffer {
   int n = 0, steps = 0, obs_dim = 0, act_dim = 0;
-  Matrix obs;             // (obs_dim x T n)
-  Matrix act;             // (act_dim x T n), the action the env received (clipped)
-  std::vector<float> logp, value, reward;           // (T n)
-  std::vector<uint8_t> terminated, truncated;       // (T n)
-  std::vector<float> final_value;                   // (T n): V(final_obs) where truncated
-  std::vector<float> last_value;                    // (n): V(obs) after the last step
-  std::vector<float> advantage, ret;                // (T n), from compute_advantages
+  Matrix obs;                              // (obs_dim x T n)
+  Matrix act;                              // (act_dim x T n), the action the env received (clipped)
+  std::vector<float> logp, value, reward;  // (T n)
+  std::vector<uint8_t> terminated, truncated;  // (T n)
+  std::vector<float> final_value;              // (T n): V(final_obs) where truncated
+  std::vector<float> last_value;               // (n): V(obs) after the last step
+  std::vector<float> advantage, ret;           // (T n), from compute_advantages
   void reset(int n_instances, int n_steps, int obs_width, int act_width);
   int64_t size() const { return int64_t(n) * steps; }
 };

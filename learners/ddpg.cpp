@@ -93,7 +93,9 @@ void Ddpg::observe(const BatchState& st, int64_t env_steps) {
   if (replay_.size() < std::max<int64_t>(settings_.learning_starts, 1)) rounds_due_ = 0;
 }
 
-bool Ddpg::update_due() const { return rounds_due_ > 0 && settings_.updates_per_round > 0; }
+bool Ddpg::update_due() const {
+  return rounds_due_ > 0 && settings_.updates_per_round > 0;
+}
 
 UpdateStats Ddpg::gradient_step() {
   const int b = settings_.batch;
@@ -104,8 +106,7 @@ UpdateStats Ddpg::gradient_step() {
     idx_[size_t(j)] = int64_t((rng.next_u64() >> 11) % uint64_t(size));
   replay_.gather(idx_, s_, a_, r_, s2_, d_);
   const float inv_b = 1.0f / float(b);
-  const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b),
-      a(a_.data(), 2, b);
+  const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b), a(a_.data(), 2, b);
 
   // Critic: y = r + gamma (1 - done) Q'(s', mu'(s')),  L = mean((Q(s, a) - y)^2).
   const Matrix& a2 = actor_target_.forward(ws_actor_t_, &s2);

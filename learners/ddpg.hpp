@@ -48,8 +48,8 @@ class Ddpg : public Agent {
   Adam actor_opt_, critic_opt_;
   ReplayBuffer replay_;
   float sigma_;
-  std::vector<float> ou_;     // OU state (n x 2)
-  Matrix pending_obs_;        // (obs_dim x n): s of the step in flight
+  std::vector<float> ou_;  // OU state (n x 2)
+  Matrix pending_obs_;     // (obs_dim x n): s of the step in flight
   std::vector<float> pending_act_;
   int64_t gradient_steps_ = 0, rounds_ = 0, rounds_due_ = 0, steps_since_round_ = 0;
   int64_t env_steps_ = 0;

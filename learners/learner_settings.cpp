@@ -25,7 +25,8 @@ ConfigSchema bind_run_config(RunConfig& c) {
         "deterministic-policy evaluation episodes after training (0: none)");
 
   PpoSettings& p = t.ppo;
-  k.add("ppo.network", &p.network, {"residual", "mlp"}, "actor and critic networks (spec 5.1, 5.2)");
+  k.add("ppo.network", &p.network, {"residual", "mlp"},
+        "actor and critic networks (spec 5.1, 5.2)");
   k.add("ppo.hidden", &p.hidden, {}, "residual: block width; mlp: widths, e.g. 400,300");
   k.add("ppo.activation", &p.activation, {"relu", "leaky_relu", "tanh"}, "mlp hidden activation");
   k.add("ppo.steps_per_env", &p.steps_per_env, 1, 1 << 24,
@@ -140,25 +141,30 @@ std::vector<std::string> join(std::vector<std::string> a, const std::vector<std:
 }
 
 // Seed 001's code: proposed PPO (NAV ppo.py) on the 8x8 worlds.
-const std::vector<std::string> kPpoNav = {
-    "learner.algo=ppo", "run.n_envs=1", "ppo.steps_per_env=8000", "ppo.epochs=50",
-    "ppo.minibatches=1", "ppo.lr_actor=3e-4", "ppo.lr_critic=3e-4", "ppo.gamma=0.99",
-    "ppo.lambda=1", "ppo.clip=0.2", "ppo.adv_norm=true", "ppo.learned_std=false",
-    "ppo.var_init=0.8", "ppo.var_decay=0.995", "ppo.var_min=0.1", "ppo.var_decay_after=50000",
-    "ppo.bootstrap=false", "ppo.reset_each_rollout=true", "train.steps=1000000"};
+const std::vector<std::string> kPpoNav = {"learner.algo=ppo",       "run.n_envs=1",
+                                          "ppo.steps_per_env=8000", "ppo.epochs=50",
+                                          "ppo.minibatches=1",      "ppo.lr_actor=3e-4",
+                                          "ppo.lr_critic=3e-4",     "ppo.gamma=0.99",
+                                          "ppo.lambda=1",           "ppo.clip=0.2",
+                                          "ppo.adv_norm=true",      "ppo.learned_std=false",
+                                          "ppo.var_init=0.8",       "ppo.var_decay=0.995",
+                                          "ppo.var_min=0.1",        "ppo.var_decay_after=50000",
+                                          "ppo.bootstrap=false",    "ppo.reset_each_rollout=true",
+                                          "train.steps=1000000"};
 // LILI (the class team) on 4x4: lr 1e-3, 100 epochs.
-const std::vector<std::string> kPpoLili = join(kPpoNav, {"ppo.lr_actor=1e-3", "ppo.lr_critic=1e-3",
-                                                          "ppo.epochs=100", "train.steps=120000"});
+const std::vector<std::string> kPpoLili = join(
+    kPpoNav, {"ppo.lr_actor=1e-3", "ppo.lr_critic=1e-3", "ppo.epochs=100", "train.steps=120000"});
 const std::vector<std::string> kRes = {"ppo.network=residual", "ppo.hidden=512"};
 const std::vector<std::string> kMlp = {"ppo.network=mlp", "ppo.hidden=400,300",
                                        "ppo.activation=relu"};
 // D1: NAV DDPG/ddpg.py. The reference has no step cap; batchnav keeps env.max_steps (800).
 const std::vector<std::string> kDdpgNav = {
-    "learner.algo=ddpg", "run.n_envs=1", "ddpg.actor_hidden=400,300",
-    "ddpg.critic_hidden=400,300", "ddpg.critic_join=0", "ddpg.lr_actor=1e-4",
-    "ddpg.lr_critic=1e-3", "ddpg.gamma=0.99", "ddpg.tau=0.005", "ddpg.buffer=1000000",
-    "ddpg.batch=100", "ddpg.noise=gaussian", "ddpg.noise_sigma=0.1", "ddpg.update_every=0",
-    "ddpg.updates_per_round=200", "ddpg.learning_starts=100", "train.steps=1000000"};
+    "learner.algo=ddpg",          "run.n_envs=1",        "ddpg.actor_hidden=400,300",
+    "ddpg.critic_hidden=400,300", "ddpg.critic_join=0",  "ddpg.lr_actor=1e-4",
+    "ddpg.lr_critic=1e-3",        "ddpg.gamma=0.99",     "ddpg.tau=0.005",
+    "ddpg.buffer=1000000",        "ddpg.batch=100",      "ddpg.noise=gaussian",
+    "ddpg.noise_sigma=0.1",       "ddpg.update_every=0", "ddpg.updates_per_round=200",
+    "ddpg.learning_starts=100",   "train.steps=1000000"};
 // D2: LILI ddpg_stage_1.py: minibatch 8000, 100 iterations once 8000 steps are stored and then
 // after every episode (the reference's cumulative-counter behaviour), sigma 1.0.
 const std::vector<std::string> kDdpgLili =
@@ -166,20 +172,37 @@ const std::vector<std::string> kDdpgLili =
                     "ddpg.noise_sigma=1.0", "train.steps=300000"});
 
 // Fast variants: 64 instances, 128-step rollouts (8192 samples), GAE, minibatches.
-const std::vector<std::string> kPpoFast = {
-    "run.n_envs=64", "ppo.steps_per_env=128", "ppo.epochs=10", "ppo.minibatches=4",
-    "ppo.lambda=0.95", "ppo.bootstrap=true", "ppo.reset_each_rollout=false",
-    "ppo.lr_actor=3e-4", "ppo.lr_critic=1e-3", "ppo.learned_std=true", "ppo.log_std_init=-0.5",
-    "ppo.ent_coef=0", "ppo.max_grad_norm=0.5"};
+const std::vector<std::string> kPpoFast = {"run.n_envs=64",
+                                           "ppo.steps_per_env=128",
+                                           "ppo.epochs=10",
+                                           "ppo.minibatches=4",
+                                           "ppo.lambda=0.95",
+                                           "ppo.bootstrap=true",
+                                           "ppo.reset_each_rollout=false",
+                                           "ppo.lr_actor=3e-4",
+                                           "ppo.lr_critic=1e-3",
+                                           "ppo.learned_std=true",
+                                           "ppo.log_std_init=-0.5",
+                                           "ppo.ent_coef=0",
+                                           "ppo.max_grad_norm=0.5"};
 // DDPG: 32 instances, 4 gradient steps of 128 per 32 env steps, noise decaying from 0.2 to
 // 0.05, gradient-norm clipping, and the best deterministic policy kept (DDPG's policy can
 // collapse late in a run; the selection evaluations use targets apart from the final eval's).
-const std::vector<std::string> kDdpgFast = {
-    "run.n_envs=32",          "ddpg.batch=128",           "ddpg.update_every=32",
-    "ddpg.updates_per_round=4", "ddpg.learning_starts=5000", "ddpg.random_steps=5000",
-    "ddpg.noise_sigma=0.2",   "ddpg.noise_decay=0.9998",  "ddpg.noise_min=0.05",
-    "ddpg.lr_actor=1e-4",     "ddpg.lr_critic=1e-3",      "ddpg.max_grad_norm=10",
-    "train.select_every=20000", "train.select_episodes=100", "train.log_every=50"};
+const std::vector<std::string> kDdpgFast = {"run.n_envs=32",
+                                            "ddpg.batch=128",
+                                            "ddpg.update_every=32",
+                                            "ddpg.updates_per_round=4",
+                                            "ddpg.learning_starts=5000",
+                                            "ddpg.random_steps=5000",
+                                            "ddpg.noise_sigma=0.2",
+                                            "ddpg.noise_decay=0.9998",
+                                            "ddpg.noise_min=0.05",
+                                            "ddpg.lr_actor=1e-4",
+                                            "ddpg.lr_critic=1e-3",
+                                            "ddpg.max_grad_norm=10",
+                                            "train.select_every=20000",
+                                            "train.select_episodes=100",
+                                            "train.log_every=50"};
 
 std::vector<TrainPreset> build_presets() {
   std::vector<TrainPreset> out;
@@ -193,8 +216,8 @@ std::vector<TrainPreset> build_presets() {
   for (const std::string world : {"tb3_4x4_simple", "tb3_4x4_complex"}) {
     out.push_back({world + "_ppo_res", world, "class team's proposed PPO (lr 1e-3, 100 epochs)",
                    join(kPpoLili, kRes)});
-    out.push_back({world + "_ppo_mlp", world, "class team's PPO with the 400-300 MLP",
-                   join(kPpoLili, kMlp)});
+    out.push_back(
+        {world + "_ppo_mlp", world, "class team's PPO with the 400-300 MLP", join(kPpoLili, kMlp)});
     out.push_back({world + "_ddpg", world, "class team's modified DDPG (D2), spec 5.3", kDdpgLili});
   }
   const size_t n_ref = out.size();

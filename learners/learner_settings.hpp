@@ -28,13 +28,13 @@ struct PpoSettings {
   float vf_coef = 1.0f;
   float max_grad_norm = 0.0f;  // 0: off
   bool adv_norm = true;
-  bool learned_std = false;       // false: the reference's fixed, decaying variance
-  float var_init = 0.8f;          // fixed variance per action dimension (reference 0.8)
-  float var_decay = 0.995f;       // multiplied at each segment end once past var_decay_after
-  float var_min = 0.1f;           // decay only while var >= var_min (reference)
+  bool learned_std = false;         // false: the reference's fixed, decaying variance
+  float var_init = 0.8f;            // fixed variance per action dimension (reference 0.8)
+  float var_decay = 0.995f;         // multiplied at each segment end once past var_decay_after
+  float var_min = 0.1f;             // decay only while var >= var_min (reference)
   int64_t var_decay_after = 50000;  // env steps
-  float log_std_init = -0.11f;    // learned std: initial log sigma (sqrt(0.8) -> -0.11)
-  bool bootstrap = true;          // bootstrap timeouts and the rollout end from V
+  float log_std_init = -0.11f;      // learned std: initial log sigma (sqrt(0.8) -> -0.11)
+  bool bootstrap = true;            // bootstrap timeouts and the rollout end from V
   bool reset_each_rollout = false;  // the reference resets the env at every rollout start
 };
 
@@ -53,7 +53,7 @@ struct DdpgSettings {
   float noise_decay = 1.0f;        // sigma multiplied by this after each update round
   float noise_min = 0.0f;
   float ou_theta = 0.15f;
-  int update_every = 0;       // env steps (all instances) between update rounds; 0: per episode
+  int update_every = 0;  // env steps (all instances) between update rounds; 0: per episode
   int updates_per_round = 200;
   int64_t learning_starts = 0;  // transitions stored before the first update
   int64_t random_steps = 0;     // env steps with uniform random actions at the start
@@ -62,15 +62,15 @@ struct DdpgSettings {
 };
 
 struct TrainSettings {
-  std::string algo = "ppo";  // ppo | ddpg
-  int64_t steps = 200000;    // env steps (all instances together)
-  float progress_s = 2.0f;   // seconds between progress lines
-  int checkpoint_every = 0;  // updates between checkpoints (0: only at the end)
-  float checkpoint_s = 300;  // also checkpoint when this many seconds have passed (0: never)
-  int log_every = 1;         // updates per updates.csv row
-  int eval_episodes = 200;   // evaluation after training (0: none)
-  int64_t select_every = 0;  // env steps between selection evaluations (0: keep the last policy)
-  int select_episodes = 100; // episodes per selection evaluation
+  std::string algo = "ppo";   // ppo | ddpg
+  int64_t steps = 200000;     // env steps (all instances together)
+  float progress_s = 2.0f;    // seconds between progress lines
+  int checkpoint_every = 0;   // updates between checkpoints (0: only at the end)
+  float checkpoint_s = 300;   // also checkpoint when this many seconds have passed (0: never)
+  int log_every = 1;          // updates per updates.csv row
+  int eval_episodes = 200;    // evaluation after training (0: none)
+  int64_t select_every = 0;   // env steps between selection evaluations (0: keep the last policy)
+  int select_episodes = 100;  // episodes per selection evaluation
   PpoSettings ppo;
   DdpgSettings ddpg;
 };

@@ -109,11 +109,15 @@ void gemm(bool ta, bool tb, int m, int n, int k, const float* a, int lda, const 
   Eigen::Map<const Matrix, 0, Stride> A(a, ta ? k : m, ta ? m : k, Stride(lda));
   Eigen::Map<const Matrix, 0, Stride> B(b, tb ? n : k, tb ? k : n, Stride(ldb));
   Eigen::Map<Matrix, 0, Stride> C(c, m, n, Stride(ldc));
-  if (!ta && !tb) accumulate ? C.noalias() += A * B : C.noalias() = A * B;
-  else if (ta && !tb) accumulate ? C.noalias() += A.transpose() * B : C.noalias() = A.transpose() * B;
-  else if (!ta && tb) accumulate ? C.noalias() += A * B.transpose() : C.noalias() = A * B.transpose();
-  else accumulate ? C.noalias() += A.transpose() * B.transpose()
-                  : C.noalias() = A.transpose() * B.transpose();
+  if (!ta && !tb)
+    accumulate ? C.noalias() += A * B : C.noalias() = A * B;
+  else if (ta && !tb)
+    accumulate ? C.noalias() += A.transpose() * B : C.noalias() = A.transpose() * B;
+  else if (!ta && tb)
+    accumulate ? C.noalias() += A * B.transpose() : C.noalias() = A * B.transpose();
+  else
+    accumulate ? C.noalias() += A.transpose() * B.transpose()
+               : C.noalias() = A.transpose() * B.transpose();
 #endif
 }
 }  // namespace
@@ -137,7 +141,9 @@ void Network::init(uint64_t seed) {
   zero_grad();
 }
 
-void Network::zero_grad() { std::fill(grads.begin(), grads.end(), 0.0f); }
+void Network::zero_grad() {
+  std::fill(grads.begin(), grads.end(), 0.0f);
+}
 
 std::vector<Network::TensorView> Network::tensors() const {
   std::vector<TensorView> out;
@@ -174,11 +180,16 @@ namespace {
 
 inline float activate(Activation a, float x, float slope) {
   switch (a) {
-    case Activation::kIdentity: return x;
-    case Activation::kRelu: return x > 0.0f ? x : 0.0f;
-    case Activation::kLeakyRelu: return x > 0.0f ? x : slope * x;
-    case Activation::kTanh: return std::tanh(x);
-    case Activation::kSigmoid: return 1.0f / (1.0f + std::exp(-x));
+    case Activation::kIdentity:
+      return x;
+    case Activation::kRelu:
+      return x > 0.0f ? x : 0.0f;
+    case Activation::kLeakyRelu:
+      return x > 0.0f ? x : slope * x;
+    case Activation::kTanh:
+      return std::tanh(x);
+    case Activation::kSigmoid:
+      return 1.0f / (1.0f + std::exp(-x));
   }
   return x;
 }
@@ -186,20 +197,30 @@ inline float activate(Activation a, float x, float slope) {
 // d(activation)/dx from the input x and the output y.
 inline float activate_grad(Activation a, float x, float y, float slope) {
   switch (a) {
-    case Activation::kIdentity: return 1.0f;
-    case Activation::kRelu: return x > 0.0f ? 1.0f : 0.0f;
-    case Activation::kLeakyRelu: return x > 0.0f ? 1.0f : slope;
-    case Activation::kTanh: return 1.0f - y * y;
-    case Activation::kSigmoid: return y * (1.0f - y);
+    case Activation::kIdentity:
+      return 1.0f;
+    case Activation::kRelu:
+      return x > 0.0f ? 1.0f : 0.0f;
+    case Activation::kLeakyRelu:
+      return x > 0.0f ? 1.0f : slope;
+    case Activation::kTanh:
+      return 1.0f - y * y;
+    case Activation::kSigmoid:
+      return y * (1.0f - y);
   }
   return 1.0f;
 }
 
 void forward_activation(Activation a, float slope, const Matrix& x, Matrix& y) {
   switch (a) {  // the two hot cases as Eigen expressions (vectorised)
-    case Activation::kRelu: y = x.cwiseMax(0.0f); return;
-    case Activation::kLeakyRelu: y = x.cwiseMax(slope * x); return;  // slope in [0, 1]
-    default: break;
+    case Activation::kRelu:
+      y = x.cwiseMax(0.0f);
+      return;
+    case Activation::kLeakyRelu:
+      y = x.cwiseMax(slope * x);
+      return;  // slope in [0, 1]
+    default:
+      break;
   }
   const float* px = x.data();
   float* py = y.data();
@@ -253,8 +274,12 @@ const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) cons
         y.colwise() += b;
         break;
       }
-      case Op::Kind::kActivation: forward_activation(op.act, op.slope, x, y); break;
-      case Op::Kind::kAdd: y = x + ws.values_[size_t(op.in1)]; break;
+      case Op::Kind::kActivation:
+        forward_activation(op.act, op.slope, x, y);
+        break;
+      case Op::Kind::kAdd:
+        y = x + ws.values_[size_t(op.in1)];
+        break;
       case Op::Kind::kConcat:
         y.topRows(x.rows()) = x;
         y.bottomRows(ws.values_[size_t(op.in1)].rows()) = ws.values_[size_t(op.in1)];
@@ -321,24 +346,32 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
         break;
       case Op::Kind::kAdd:
         if (needed(op.in0)) {
-          if (first(op.in0)) dx = dy;
-          else dx += dy;
+          if (first(op.in0))
+            dx = dy;
+          else
+            dx += dy;
         }
         if (needed(op.in1)) {
           Matrix& d1 = ws.grads_[size_t(op.in1)];
-          if (first(op.in1)) d1 = dy;
-          else d1 += dy;
+          if (first(op.in1))
+            d1 = dy;
+          else
+            d1 += dy;
         }
         break;
       case Op::Kind::kConcat:
         if (needed(op.in0)) {
-          if (first(op.in0)) dx = dy.topRows(x.rows());
-          else dx += dy.topRows(x.rows());
+          if (first(op.in0))
+            dx = dy.topRows(x.rows());
+          else
+            dx += dy.topRows(x.rows());
         }
         if (needed(op.in1)) {
           Matrix& d1 = ws.grads_[size_t(op.in1)];
-          if (first(op.in1)) d1 = dy.bottomRows(d1.rows());
-          else d1 += dy.bottomRows(d1.rows());
+          if (first(op.in1))
+            d1 = dy.bottomRows(d1.rows());
+          else
+            d1 += dy.bottomRows(d1.rows());
         }
         break;
       case Op::Kind::kHeads: {

@@ -160,8 +160,8 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   const float lo = 1.0f - settings_.clip, hi = 1.0f + settings_.clip;
   for (Eigen::Index j = 0; j < b; ++j) {
     const float e0 = (*act)(0, j) - mean(0, j), e1 = (*act)(1, j) - mean(1, j);
-    const float logp = -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) - log_sig_sum -
-                       2.0f * kHalfLog2Pi;
+    const float logp =
+        -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) - log_sig_sum - 2.0f * kHalfLog2Pi;
     const float r = std::exp(logp - logp_old[j]);
     const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
     policy_loss -= double(std::min(s1, s2));
@@ -228,8 +228,8 @@ UpdateStats Ppo::update() {
       sum.entropy = u.entropy, sum.noise_scale = u.noise_scale;
       continue;
     }
-    CounterRng rng(stream_key(seed_, 0x5045524Dull /* "PERM" */, uint64_t(updates_)),
-                   uint64_t(e) << 32);
+    CounterRng rng(stream_key(seed_, 0x5045524Dull /* "PERM" */, uint64_t(updates_)), uint64_t(e)
+                                                                                          << 32);
     for (int64_t i = m - 1; i > 0; --i)  // Fisher-Yates
       std::swap(perm[size_t(i)], perm[size_t(rng.below(uint32_t(i + 1)))]);
     for (int mb = 0; mb < settings_.minibatches; ++mb) {

@@ -25,7 +25,8 @@ namespace batchnav {
 namespace {
 
 constexpr int kCheckpointVersion = 1;
-const char* kEpisodesHeader = "episode,env_steps,instance,length,return,avg_reward_per_step,outcome";
+const char* kEpisodesHeader =
+    "episode,env_steps,instance,length,return,avg_reward_per_step,outcome";
 const char* kUpdatesHeader =
     "update,env_steps,elapsed_s,env_steps_per_s,policy_loss,value_loss,entropy,noise_scale,"
     "episodes,success_rate,collision_rate,avg_reward_per_step";
@@ -44,9 +45,12 @@ std::string num(double v) {
 
 std::string human(double v) {
   char b[32];
-  if (v >= 1e6) std::snprintf(b, sizeof b, "%.2fM", v / 1e6);
-  else if (v >= 1e3) std::snprintf(b, sizeof b, "%.1fk", v / 1e3);
-  else std::snprintf(b, sizeof b, "%.0f", v);
+  if (v >= 1e6)
+    std::snprintf(b, sizeof b, "%.2fM", v / 1e6);
+  else if (v >= 1e3)
+    std::snprintf(b, sizeof b, "%.1fk", v / 1e3);
+  else
+    std::snprintf(b, sizeof b, "%.0f", v);
   return b;
 }
 
@@ -54,8 +58,10 @@ std::string clock_text(double s) {
   char b[32];
   if (!std::isfinite(s) || s < 0) return "?";
   const int t = int(s + 0.5);
-  if (t >= 3600) std::snprintf(b, sizeof b, "%dh%02dm", t / 3600, (t / 60) % 60);
-  else std::snprintf(b, sizeof b, "%dm%02ds", t / 60, t % 60);
+  if (t >= 3600)
+    std::snprintf(b, sizeof b, "%dh%02dm", t / 3600, (t / 60) % 60);
+  else
+    std::snprintf(b, sizeof b, "%dm%02ds", t / 60, t % 60);
   return b;
 }
 
@@ -121,7 +127,8 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
       const bool end = st.terminated[i] || st.truncated[i];
       // Arrival keeps the pose, so the last move is exact; a reset moves the robot away.
       if (!end || st.outcome[i] == kArrival) {
-        length[size_t(i)] += std::hypot(double(st.x[i] - px[size_t(i)]), double(st.y[i] - py[size_t(i)]));
+        length[size_t(i)] +=
+            std::hypot(double(st.x[i] - px[size_t(i)]), double(st.y[i] - py[size_t(i)]));
         if (paths) (*paths)[size_t(i)].push_back({st.x[i], st.y[i]});
       }
       if (!end) continue;
@@ -182,8 +189,8 @@ struct TrainerCounters {
          acc_noise = 0;
 };
 
-void save_checkpoint(const std::string& dir, const RunConfig& c, const Agent& agent,
-                     BatchEnv& env, const TrainerCounters& k, const std::vector<float>& seg_len,
+void save_checkpoint(const std::string& dir, const RunConfig& c, const Agent& agent, BatchEnv& env,
+                     const TrainerCounters& k, const std::vector<float>& seg_len,
                      const std::vector<float>& seg_ret) {
   const fs::path cdir = fs::path(dir) / "checkpoint";
   fs::create_directories(cdir);
@@ -310,7 +317,7 @@ LoadedCheckpoint load_checkpoint(const std::string& dir) {
   out.config = cf.config;
   const Settings& s = out.config.env;
   const int obs_dim = s.obs_layout == "dra14" ? s.sensor.n_rays / s.sensor.pool + 4
-                                               : s.sensor.n_rays / s.sensor.pool + 6;
+                                              : s.sensor.n_rays / s.sensor.pool + 6;
   out.agent = make_agent(out.config, obs_dim);
   out.agent->load(cf.state);
   out.env_steps = get_int(cf.state, "trainer.env_steps");
@@ -330,7 +337,8 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
   const fs::path dir(opts.out_dir);
   std::error_code ec;
   fs::create_directories(dir, ec);
-  if (ec) throw std::runtime_error(opts.out_dir + ": cannot create the run folder: " + ec.message());
+  if (ec)
+    throw std::runtime_error(opts.out_dir + ": cannot create the run folder: " + ec.message());
   set_thread_budget(c.env.threads);
 
   BatchEnv env(c.env);
@@ -384,7 +392,8 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
       std::vector<std::string> f;
       std::stringstream ls(line);
       for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
-      if (f.size() >= 7 && f[6] == "1") best_success = std::stod(f[2]), best_steps = std::stod(f[5]);
+      if (f.size() >= 7 && f[6] == "1")
+        best_success = std::stod(f[2]), best_steps = std::stod(f[5]);
     }
   }
   auto flush_logs = [&] {
@@ -393,7 +402,8 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
     if (c.train.select_every > 0)
       write_file_atomic(sel_path,
                         "selection,env_steps,success_rate,collision_rate,timeout_rate,mean_steps,"
-                        "best\n" + selection_csv);
+                        "best\n" +
+                            selection_csv);
   };
   flush_logs();
 
@@ -477,8 +487,7 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
                     (long long)agent->updates(), (long long)k.env_steps, now,
                     num(dt > 0 ? double(k.env_steps - steps_at_row) / dt : NAN).c_str(),
                     num(acc.policy_loss / acc_n).c_str(), num(acc.value_loss / acc_n).c_str(),
-                    num(acc.entropy).c_str(), num(acc.noise_scale).c_str(),
-                    (long long)row.episodes,
+                    num(acc.entropy).c_str(), num(acc.noise_scale).c_str(), (long long)row.episodes,
                     num(row.episodes ? double(row.arrivals) / row.episodes : NAN).c_str(),
                     num(row.episodes ? double(row.collisions) / row.episodes : NAN).c_str(),
                     num(row.episodes ? row.avg_sum / row.episodes : NAN).c_str());
@@ -536,8 +545,7 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
           human(rate).c_str(), (long long)agent->updates(), (long long)k.episodes,
           line.episodes ? num(double(line.arrivals) / line.episodes).c_str() : "-",
           line.episodes ? num(double(line.collisions) / line.episodes).c_str() : "-",
-          line.episodes ? num(line.avg_sum / line.episodes).c_str() : "-",
-          clock_text(eta).c_str());
+          line.episodes ? num(line.avg_sum / line.episodes).c_str() : "-", clock_text(eta).c_str());
       std::fflush(stdout);
       line = Window{};
       last_print = Clock::now();
@@ -554,9 +562,8 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
   sum.env_steps_per_s = double(k.env_steps) / std::max(1e-9, k.elapsed_s);
   if (!opts.quiet)
     std::printf("train: done: %s env steps, %lld episodes, %lld updates in %s (%s steps/s)\n",
-                human(double(k.env_steps)).c_str(), (long long)k.episodes,
-                (long long)sum.updates, clock_text(sum.wall_s).c_str(),
-                human(sum.env_steps_per_s).c_str());
+                human(double(k.env_steps)).c_str(), (long long)k.episodes, (long long)sum.updates,
+                clock_text(sum.wall_s).c_str(), human(sum.env_steps_per_s).c_str());
   if (ts.eval_episodes > 0) {
     // With selection on, the final evaluation is of the kept policy (DIR/best).
     const bool use_best = ts.select_every > 0 && fs::exists(dir / "best" / "checkpoint");
@@ -568,11 +575,11 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
                       eval_json(sum.eval, c.env.world,
                                 (dir / (use_best ? "best/checkpoint" : "checkpoint")).string()));
     if (!opts.quiet)
-      std::printf("eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  "
-                  "path %.2f m  steps %.1f -> %s\n",
-                  sum.eval.episodes, sum.eval.success_rate, sum.eval.collision_rate,
-                  sum.eval.timeout_rate, sum.eval.mean_path_length_m, sum.eval.mean_steps,
-                  (dir / "eval.json").c_str());
+      std::printf(
+          "eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  "
+          "path %.2f m  steps %.1f -> %s\n",
+          sum.eval.episodes, sum.eval.success_rate, sum.eval.collision_rate, sum.eval.timeout_rate,
+          sum.eval.mean_path_length_m, sum.eval.mean_steps, (dir / "eval.json").c_str());
   }
   return sum;
 }

@@ -32,7 +32,7 @@ struct EvalResult {
   double mean_path_length_m = 0;  // successful episodes: distance driven to the target
   double mean_steps = 0;          // successful episodes: steps to the target
   double mean_time_to_target_s = 0;
-  double mean_steps_all = 0;      // every episode
+  double mean_steps_all = 0;  // every episode
   double wall_s = 0;
   double arrival_radius_m = 0;  // env.test_arrival_radius when set, else env.arrival_radius
 };

@@ -45,7 +45,9 @@ double ref_clip(std::vector<double>& g, double max_norm) {
   return norm;
 }
 
-std::vector<float> to_f(const std::vector<double>& v) { return std::vector<float>(v.begin(), v.end()); }
+std::vector<float> to_f(const std::vector<double>& v) {
+  return std::vector<float>(v.begin(), v.end());
+}
 
 void expect_close(const std::vector<float>& got, const std::vector<double>& want, double rel,
                   const char* what) {
@@ -62,7 +64,8 @@ TEST(AdamStep, ThreeStepsMatchTorchByHand) {
   s.beta1 = 0.9f;
   s.beta2 = 0.999f;
   s.eps = 1e-8f;
-  const std::vector<std::vector<double>> grads = {{0.5, -1.0, 2.0}, {0.25, 0.5, -1.0}, {-0.1, -2.0, 0.3}};
+  const std::vector<std::vector<double>> grads = {
+      {0.5, -1.0, 2.0}, {0.25, 0.5, -1.0}, {-0.1, -2.0, 0.3}};
   std::vector<double> p = {1.0, -0.5, 0.25};
   // First step by hand: m = 0.1 g, v = 0.001 g^2, m_hat = g, v_hat = g^2: p -= lr * sign(g).
   {
@@ -132,7 +135,8 @@ TEST(AdamStep, WeightDecayIsAddedToTheGradient) {
   RefAdam ref{double(0.05f), kB1, kB2, double(1e-8f), double(0.1f), {0, 0, 0}, {0, 0, 0}};
   std::vector<double> p = {2.0, -3.0, 0.5};
   std::vector<float> pf = to_f(p);
-  const std::vector<std::vector<double>> grads = {{0.0, 0.1, -0.03}, {0.2, -0.3, 0.0}, {0.0, 0.0, 0.0}};
+  const std::vector<std::vector<double>> grads = {
+      {0.0, 0.1, -0.03}, {0.2, -0.3, 0.0}, {0.0, 0.0, 0.0}};
   for (const auto& g : grads) {
     std::vector<float> gf = to_f(g);
     opt.step(pf, gf);
@@ -182,7 +186,8 @@ TEST(AdamClip, ClipGradNormSemantics) {
   RefAdam ref{double(0.1f), kB1, kB2, double(1e-8f), 0.0, {0, 0, 0}, {0, 0, 0}};
   std::vector<double> p = {1.0, 2.0, 3.0};
   std::vector<float> pf = to_f(p);
-  const std::vector<std::vector<double>> grads = {{2.0, -1.0, 0.5}, {0.1, 0.1, -0.1}, {-4.0, 3.0, 0.0}};
+  const std::vector<std::vector<double>> grads = {
+      {2.0, -1.0, 0.5}, {0.1, 0.1, -0.1}, {-4.0, 3.0, 0.0}};
   for (const auto& g0 : grads) {
     std::vector<double> g = g0;
     const double norm = ref_clip(g, 0.5);

@@ -31,7 +31,9 @@ RolloutBuffer make_rollout() {
   return rb;
 }
 
-size_t at(int t, int i) { return size_t(t * kN + i); }
+size_t at(int t, int i) {
+  return size_t(t * kN + i);
+}
 
 void expect_adv(const RolloutBuffer& rb, int i, const std::vector<double>& adv, double tol = 1e-6) {
   for (int t = 0; t < kT; ++t) {
@@ -70,8 +72,9 @@ TEST(GaeAdvantages, NoEndsBootstrapFromLastValue) {
   // Without bootstrap the rollout end is terminal: A3 = r3 - V3 = 2 for instance 0.
   RolloutBuffer nb = make_rollout();
   compute_advantages(nb, 0.5f, 0.5f, false);
-  expect_adv(nb, 0, {1 + 0.25 * (1.75 + 0.25 * (2.5 + 0.25 * 2.0)), 1.75 + 0.25 * (2.5 + 0.25 * 2.0),
-                     2.5 + 0.25 * 2.0, 2.0});
+  expect_adv(nb, 0,
+             {1 + 0.25 * (1.75 + 0.25 * (2.5 + 0.25 * 2.0)), 1.75 + 0.25 * (2.5 + 0.25 * 2.0),
+              2.5 + 0.25 * 2.0, 2.0});
 }
 
 // (b) a terminated step: no bootstrap past it, and the chain is cut there.

@@ -149,7 +149,8 @@ int step_with(Ddpg& d, BatchState& st, tst::Rng& g, int64_t& step, int64_t& env_
 
 }  // namespace
 
-// ---- one gradient step -----------------------------------------------------------------------------
+// ---- one gradient step
+// -----------------------------------------------------------------------------
 
 TEST(DdpgGradient, CriticAndActorGradientsOfOneStep) {
   for (bool done : {false, true}) {
@@ -162,7 +163,7 @@ TEST(DdpgGradient, CriticAndActorGradientsOfOneStep) {
     const float a[2] = {0.3f, -0.6f};
     const float r = 1.5f;
     d.replay().push(st.data(), a, r, s2.data(), done);  // one transition: the minibatch is known
-    const Network A0 = d.actor(), C0 = d.critic();  // the targets start as copies
+    const Network A0 = d.actor(), C0 = d.critic();      // the targets start as copies
     const std::vector<float> a2 = mu_of(A0, s2);
     const double y = r + (done ? 0.0 : 0.9 * q_of(C0, s2, a2.data()));
     const double q0 = q_of(C0, st, a);
@@ -292,7 +293,8 @@ TEST(DdpgReplay, SamplesAfterWrapAroundStayInTheRing) {
   for (int k = 2; k < 6; ++k) EXPECT_GT(seen[size_t(k)], 50) << k;
 }
 
-// ---- observe(), act() ------------------------------------------------------------------------------
+// ---- observe(), act()
+// ------------------------------------------------------------------------------
 
 TEST(DdpgObserve, StoresTransitionsWithFinalObsAndTerminationAsDone) {
   DdpgSettings s = small_settings();
@@ -441,7 +443,8 @@ TEST(DdpgAct, RandomStepsAreUniformThenThePolicy) {
   EXPECT_EQ(a, det);
 }
 
-// ---- the update schedule ----------------------------------------------------------------------------
+// ---- the update schedule
+// ----------------------------------------------------------------------------
 
 TEST(DdpgSchedule, OneRoundPerCollisionOrTimeoutEpisodeEnd) {
   DdpgSettings s = small_settings();
@@ -480,8 +483,8 @@ TEST(DdpgSchedule, EveryKEnvSteps) {
   int total = 0;
   for (int t = 1; t <= 12; ++t) {
     // Episode ends do not add rounds in this mode.
-    const int got = step_with(d, st, g, step, env, t % 3 == 0 ? std::vector<int>{2, 3, 2, 3}
-                                                              : std::vector<int>{});
+    const int got = step_with(d, st, g, step, env,
+                              t % 3 == 0 ? std::vector<int>{2, 3, 2, 3} : std::vector<int>{});
     total += got;
     EXPECT_EQ(got, (4 * t) / 6 - (4 * (t - 1)) / 6) << "after " << 4 * t << " env steps";
     EXPECT_EQ(total, (4 * t) / 6);
@@ -535,7 +538,8 @@ TEST(DdpgSchedule, NoiseDecaysPerRoundToItsFloor) {
   }
 }
 
-// ---- checkpoints ------------------------------------------------------------------------------------
+// ---- checkpoints
+// ------------------------------------------------------------------------------------
 
 TEST(DdpgState, SaveLoadRoundTripContinuesIdentically) {
   DdpgSettings s = small_settings();

@@ -196,7 +196,9 @@ Vec cat(Vec a, const Vec& b) {
   a.insert(a.end(), b.begin(), b.end());
   return a;
 }
-double sigm(double x) { return 1.0 / (1.0 + std::exp(-x)); }
+double sigm(double x) {
+  return 1.0 / (1.0 + std::exp(-x));
+}
 
 Vec column(const Matrix& m, int j) {
   Vec v(size_t(m.rows()));
@@ -250,11 +252,21 @@ TEST(NetworkGrad, EachActivationForwardAndBackward) {
       const double v = x.data()[i];
       double want = v;
       switch (cs.a) {
-        case Activation::kIdentity: want = v; break;
-        case Activation::kRelu: want = v > 0 ? v : 0.0; break;
-        case Activation::kLeakyRelu: want = v > 0 ? v : double(cs.slope) * v; break;
-        case Activation::kTanh: want = std::tanh(v); break;
-        case Activation::kSigmoid: want = sigm(v); break;
+        case Activation::kIdentity:
+          want = v;
+          break;
+        case Activation::kRelu:
+          want = v > 0 ? v : 0.0;
+          break;
+        case Activation::kLeakyRelu:
+          want = v > 0 ? v : double(cs.slope) * v;
+          break;
+        case Activation::kTanh:
+          want = std::tanh(v);
+          break;
+        case Activation::kSigmoid:
+          want = sigm(v);
+          break;
       }
       EXPECT_NEAR(y.data()[i], want, 1e-6) << "x = " << v;
     }
@@ -270,7 +282,8 @@ TEST(NetworkGrad, AddOfTwoInputsAndAResidual) {
   const int a = net.input(3), b = net.input(3);
   net.add(net.linear(a, 3), b);
   net.init(2);
-  const FdReport r = grad_check(net, {random_matrix(g, 3, 5, -1, 1), random_matrix(g, 3, 5, -1, 1)}, 103);
+  const FdReport r =
+      grad_check(net, {random_matrix(g, 3, 5, -1, 1), random_matrix(g, 3, 5, -1, 1)}, 103);
   expect_fd_ok(r, "add", 12 + 30);
 
   Network twice;  // y = x + x: both operands are the same buffer
@@ -322,7 +335,8 @@ TEST(NetworkGrad, HeadsIncludingTheCoupledHead) {
   tst::Rng g(15);
   {  // rows picked out of order, one activation each
     Network net;
-    net.heads(net.input(3), {2, 0, 1}, {Activation::kSigmoid, Activation::kTanh, Activation::kIdentity});
+    net.heads(net.input(3), {2, 0, 1},
+              {Activation::kSigmoid, Activation::kTanh, Activation::kIdentity});
     net.init(0);
     const Matrix x = random_matrix(g, 3, 4, -2, 2);
     Workspace ws;
@@ -495,7 +509,8 @@ TEST(NetworkBackward, GradientsAccumulateAndZeroGradClears) {
   run_forward(v, w1, {x1});
   v.backward(w1, c1);
   v.backward(w1, c1);
-  for (size_t i = 0; i < g1.size(); ++i) EXPECT_NEAR(v.grads[i], 2 * g1[i], 1e-6 * (1 + std::fabs(g1[i])));
+  for (size_t i = 0; i < g1.size(); ++i)
+    EXPECT_NEAR(v.grads[i], 2 * g1[i], 1e-6 * (1 + std::fabs(g1[i])));
   v.zero_grad();
   for (float x : v.grads) ASSERT_EQ(x, 0.0f);
 }
@@ -628,10 +643,10 @@ TEST(NetworkForward, HandComputedTwoLayerNetwork) {
   EXPECT_NEAR(net.grads[size_t(lin[1]->b)], 3.0, 1e-6);
   // dh0 = 2 (col 2 only), dh1 = -1 (cols 0, 1): dW1 = [[4, -2], [-(1 - 1), -(2 + 0.5)]].
   const Op& l0 = *lin[0];
-  EXPECT_NEAR(net.grads[size_t(l0.w + 0 * 2 + 0)], 4.0, 1e-5);    // W1(0, 0)
-  EXPECT_NEAR(net.grads[size_t(l0.w + 1 * 2 + 0)], -2.0, 1e-5);   // W1(0, 1)
-  EXPECT_NEAR(net.grads[size_t(l0.w + 0 * 2 + 1)], 0.0, 1e-5);    // W1(1, 0)
-  EXPECT_NEAR(net.grads[size_t(l0.w + 1 * 2 + 1)], -2.5, 1e-5);   // W1(1, 1)
+  EXPECT_NEAR(net.grads[size_t(l0.w + 0 * 2 + 0)], 4.0, 1e-5);   // W1(0, 0)
+  EXPECT_NEAR(net.grads[size_t(l0.w + 1 * 2 + 0)], -2.0, 1e-5);  // W1(0, 1)
+  EXPECT_NEAR(net.grads[size_t(l0.w + 0 * 2 + 1)], 0.0, 1e-5);   // W1(1, 0)
+  EXPECT_NEAR(net.grads[size_t(l0.w + 1 * 2 + 1)], -2.5, 1e-5);  // W1(1, 1)
   EXPECT_NEAR(net.grads[size_t(l0.b)], 2.0, 1e-6);
   EXPECT_NEAR(net.grads[size_t(l0.b + 1)], -2.0, 1e-6);
   // dx = W1^T dh: col 0: (-0.5, -3); col 2: (2, -4).
@@ -685,7 +700,7 @@ TEST(NetworkForward, SeedNetworksMatchIndependentDoubleForwards) {
   }
   {
     Network n = make_mlp_q(obs, 2, spec, 1);  // seed 002: the action joins after layer 1
-    Workspace ws;  // one per network (see NetworkWorkspace below)
+    Workspace ws;                             // one per network (see NetworkWorkspace below)
     n.init(4);
     const Matrix& y = run_forward(n, ws, {x, a});
     for (int j = 0; j < batch; ++j) {
@@ -700,7 +715,8 @@ TEST(NetworkForward, SeedNetworksMatchIndependentDoubleForwards) {
     n.init(5);
     const Matrix& y = run_forward(n, ws, {x});
     for (int j = 0; j < batch; ++j)
-      EXPECT_NEAR(y(0, j), dense(n, 2, relu(dense(n, 1, relu(dense(n, 0, column(x, j))))))[0], 1e-5);
+      EXPECT_NEAR(y(0, j), dense(n, 2, relu(dense(n, 1, relu(dense(n, 0, column(x, j))))))[0],
+                  1e-5);
   }
   {
     Network n = make_residual_actor(obs, 8, 0.2f);
@@ -741,7 +757,8 @@ TEST(NetworkWorkspace, ReuseWithAnotherArchitectureIsSafe) {
   EXPECT_EQ(got, want);
 }
 
-// ---- initialisation ------------------------------------------------------------------------------
+// ---- initialisation
+// ------------------------------------------------------------------------------
 
 TEST(NetworkInit, PyTorchLinearBoundsAndSpread) {
   MlpSpec spec;
@@ -784,10 +801,12 @@ TEST(NetworkInit, ResidualActorHeadBounds) {
   };
   auto bmax = [&](const Op& op) {
     double m = 0;
-    for (int i = 0; i < op.rows; ++i) m = std::max(m, std::fabs(double(net.params[size_t(op.b + i)])));
+    for (int i = 0; i < op.rows; ++i)
+      m = std::max(m, std::fabs(double(net.params[size_t(op.b + i)])));
     return m;
   };
-  for (int l = 0; l < 4; ++l) EXPECT_LE(wmax(*lin[size_t(l)]), 1.0 / std::sqrt(double(lin[size_t(l)]->cols)) + 1e-7);
+  for (int l = 0; l < 4; ++l)
+    EXPECT_LE(wmax(*lin[size_t(l)]), 1.0 / std::sqrt(double(lin[size_t(l)]->cols)) + 1e-7);
   const Op& h1 = *lin[4];
   const Op& h2 = *lin[5];
   EXPECT_EQ(h1.cols, 2 * obs);
@@ -818,7 +837,8 @@ TEST(NetworkInit, SameSeedSameParamsOtherSeedOthers) {
   EXPECT_NE(a.params[size_t(lin[0]->w)], a.params[size_t(lin[2]->w)]);
 }
 
-// ---- tensor naming --------------------------------------------------------------------------------
+// ---- tensor naming
+// --------------------------------------------------------------------------------
 
 TEST(NetworkTensors, NamesShapesAndOffsets) {
   MlpSpec spec;
@@ -826,7 +846,7 @@ TEST(NetworkTensors, NamesShapesAndOffsets) {
   Network q = make_mlp_q(5, 2, spec, 1);
   const auto tv = q.tensors();
   ASSERT_EQ(tv.size(), 6u);
-  const char* names[] = {"layer0.weight", "layer0.bias", "layer1.weight",
+  const char* names[] = {"layer0.weight", "layer0.bias",   "layer1.weight",
                          "layer1.bias",   "layer2.weight", "layer2.bias"};
   const int rows[] = {8, 8, 6, 6, 1, 1}, cols[] = {5, 1, 10, 1, 6, 1};
   int64_t offset = 0;
@@ -859,7 +879,7 @@ TEST(NetworkBuild, RejectsBadGraphs) {
   Network n;
   const int x = n.input(3);
   n.linear(x, 2);
-  EXPECT_THROW(n.input(2), std::logic_error);  // inputs come first
+  EXPECT_THROW(n.input(2), std::logic_error);        // inputs come first
   EXPECT_THROW(n.add(x, 1), std::invalid_argument);  // 3 vs 2
   EXPECT_THROW(n.heads(x, {3}, {Activation::kTanh}), std::invalid_argument);
   EXPECT_THROW(n.heads(x, {0, 1}, {Activation::kTanh}), std::invalid_argument);

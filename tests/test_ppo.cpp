@@ -24,7 +24,7 @@ PpoSettings small_settings() {
   PpoSettings s;
   s.network = "mlp";
   s.hidden = std::string(1, '8');  // (a literal here trips a GCC 12 -Wrestrict false positive)
-  s.activation = "tanh";  // smooth: no kinks in the finite differences
+  s.activation = "tanh";           // smooth: no kinks in the finite differences
   s.steps_per_env = 4;
   s.epochs = 1;
   s.minibatches = 1;
@@ -90,7 +90,8 @@ void fill_rollout(Ppo& ppo, tst::Rng& g, const std::vector<double>& ratios) {
   for (int64_t k = 0; k < rb.size(); ++k) {
     rb.act(0, k) = float(g.u(0, 1));
     rb.act(1, k) = float(g.u(-1, 1));
-    const double lp = gauss_logp(rb.act(0, k), rb.act(1, k), mean(0, k), mean(1, k), sig[0], sig[1]);
+    const double lp =
+        gauss_logp(rb.act(0, k), rb.act(1, k), mean(0, k), mean(1, k), sig[0], sig[1]);
     rb.logp[size_t(k)] = float(lp - std::log(ratios[size_t(k) % ratios.size()]));
     rb.advantage[size_t(k)] = float((g.below(2) ? 1 : -1) * g.u(0.3, 1.5));
     rb.ret[size_t(k)] = float(g.u(-2, 2));
@@ -146,7 +147,8 @@ void drive(Ppo& ppo, int n, int obs_dim, int updates, uint64_t seed) {
 
 }  // namespace
 
-// ---- acting --------------------------------------------------------------------------------------
+// ---- acting
+// --------------------------------------------------------------------------------------
 
 TEST(PpoAct, ActionsInBoundsAndLogpOfTheClippedAction) {
   for (bool learned : {false, true}) {
@@ -209,7 +211,8 @@ TEST(PpoAct, NoiseIsStandardNormalScaledBySigma) {
   for (int step = 0; step < 400; ++step) {
     ppo.act(st, a.data(), step);
     for (int i = 0; i < n; ++i) {
-      const double z0 = (a[size_t(2 * i)] - mean(0, i)) / 0.05, z1 = (a[size_t(2 * i + 1)] - mean(1, i)) / 0.05;
+      const double z0 = (a[size_t(2 * i)] - mean(0, i)) / 0.05,
+                   z1 = (a[size_t(2 * i + 1)] - mean(1, i)) / 0.05;
       sum[0] += z0, sum[1] += z1, sq[0] += z0 * z0, sq[1] += z1 * z1, cross += z0 * z1;
       ++m;
     }
@@ -244,7 +247,8 @@ TEST(PpoAct, DeterministicIsTheClampedMean) {
   EXPECT_NEAR(one[1], a[7], 1e-6);
 }
 
-// ---- the losses' gradients -----------------------------------------------------------------------
+// ---- the losses' gradients
+// -----------------------------------------------------------------------
 
 TEST(PpoGradient, PolicyAndValueGradientsMatchFiniteDifferences) {
   PpoSettings s = small_settings();
@@ -266,7 +270,9 @@ TEST(PpoGradient, PolicyAndValueGradientsMatchFiniteDifferences) {
   const UpdateStats u = ppo.gradient_step({});
   EXPECT_NEAR(u.policy_loss, L0, 1e-5 * (1 + std::fabs(L0)));
   EXPECT_NEAR(u.value_loss, V0, 1e-5 * (1 + V0));
-  EXPECT_NEAR(u.entropy, 2 * (0.5 + 0.5 * kLog2Pi) + std::log(double(sig[0])) + std::log(double(sig[1])), 1e-5);
+  EXPECT_NEAR(u.entropy,
+              2 * (0.5 + 0.5 * kLog2Pi) + std::log(double(sig[0])) + std::log(double(sig[1])),
+              1e-5);
   EXPECT_NEAR(u.noise_scale, 0.5, 1e-6);  // sqrt(0.25)
 
   Network a = actor0;
@@ -346,7 +352,8 @@ TEST(PpoGradient, LearnedStdStepsAgainstTheLossGradient) {
         double ls[2] = {-0.5, -0.5};
         ls[k] += d;
         const double H = 2 * (0.5 + 0.5 * kLog2Pi) + ls[0] + ls[1];
-        return surrogate(actor0, ppo.rollout(), idx, std::exp(ls[0]), std::exp(ls[1]), s.clip) - ent * H;
+        return surrogate(actor0, ppo.rollout(), idx, std::exp(ls[0]), std::exp(ls[1]), s.clip) -
+               ent * H;
       };
       grad[k] = (loss(1e-4) - loss(-1e-4)) / 2e-4;
       ASSERT_GT(std::fabs(grad[k]), 1e-3) << "scenario: gradient too small to show a sign";
@@ -361,7 +368,8 @@ TEST(PpoGradient, LearnedStdStepsAgainstTheLossGradient) {
   }
 }
 
-// ---- update(), observe() --------------------------------------------------------------------------
+// ---- update(), observe()
+// --------------------------------------------------------------------------
 
 TEST(PpoUpdate, AdvantagesNormalisedWithTheUnbiasedStd) {
   PpoSettings s = small_settings();
@@ -471,7 +479,8 @@ TEST(PpoVariance, DecayRule) {
   EXPECT_NEAR(learned.sigma()[0], std::exp(-0.3), 1e-6);
 }
 
-// ---- checkpoints and determinism -------------------------------------------------------------------
+// ---- checkpoints and determinism
+// -------------------------------------------------------------------
 
 TEST(PpoState, SaveLoadRoundTripAndRejectsMidRollout) {
   PpoSettings s = small_settings();

@@ -32,7 +32,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const char* kEpisodesHeader = "episode,env_steps,instance,length,return,avg_reward_per_step,outcome";
+const char* kEpisodesHeader =
+    "episode,env_steps,instance,length,return,avg_reward_per_step,outcome";
 const char* kUpdatesHeader =
     "update,env_steps,elapsed_s,env_steps_per_s,policy_loss,value_loss,entropy,noise_scale,"
     "episodes,success_rate,collision_rate,avg_reward_per_step";
@@ -42,9 +43,8 @@ struct TempDir {
   fs::path path;
   explicit TempDir(const std::string& name) {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path = fs::temp_directory_path() /
-           ("batchnav_" + std::string(info ? info->name() : "x") + "_" + name + "_" +
-            std::to_string(::getpid()));
+    path = fs::temp_directory_path() / ("batchnav_" + std::string(info ? info->name() : "x") + "_" +
+                                        name + "_" + std::to_string(::getpid()));
     fs::remove_all(path);
     fs::create_directories(path);
   }
@@ -78,22 +78,35 @@ std::vector<std::string> split(const std::string& line) {
   if (!line.empty() && line.back() == ',') out.push_back("");
   return out;
 }
-bool contains(const std::string& s, const std::string& sub) { return s.find(sub) != std::string::npos; }
+bool contains(const std::string& s, const std::string& sub) {
+  return s.find(sub) != std::string::npos;
+}
 
 RunConfig ppo_config(int64_t steps, std::vector<std::string> extra = {}) {
-  std::vector<std::string> o = {"train.steps=" + std::to_string(steps), "ppo.hidden=16,16",
-                                "run.n_envs=8", "ppo.steps_per_env=16", "train.eval_episodes=0",
+  std::vector<std::string> o = {"train.steps=" + std::to_string(steps),
+                                "ppo.hidden=16,16",
+                                "run.n_envs=8",
+                                "ppo.steps_per_env=16",
+                                "train.eval_episodes=0",
                                 "train.progress_s=0"};
   o.insert(o.end(), extra.begin(), extra.end());
   return resolve_run_config("tb3_4x4_simple_ppo_mlp_fast", "", o);
 }
 
 RunConfig ddpg_config(int64_t steps, std::vector<std::string> extra = {}) {
-  std::vector<std::string> o = {
-      "train.steps=" + std::to_string(steps), "ddpg.actor_hidden=16", "ddpg.critic_hidden=16,16",
-      "run.n_envs=8", "ddpg.buffer=1500", "ddpg.batch=32", "ddpg.update_every=16",
-      "ddpg.updates_per_round=2", "ddpg.learning_starts=200", "ddpg.random_steps=200",
-      "train.log_every=1", "train.eval_episodes=0", "train.progress_s=0"};
+  std::vector<std::string> o = {"train.steps=" + std::to_string(steps),
+                                "ddpg.actor_hidden=16",
+                                "ddpg.critic_hidden=16,16",
+                                "run.n_envs=8",
+                                "ddpg.buffer=1500",
+                                "ddpg.batch=32",
+                                "ddpg.update_every=16",
+                                "ddpg.updates_per_round=2",
+                                "ddpg.learning_starts=200",
+                                "ddpg.random_steps=200",
+                                "train.log_every=1",
+                                "train.eval_episodes=0",
+                                "train.progress_s=0"};
   o.insert(o.end(), extra.begin(), extra.end());
   return resolve_run_config("tb3_4x4_simple_ddpg_fast", "", o);
 }
@@ -265,7 +278,8 @@ std::string load_error(const std::string& dir) {
 
 }  // namespace
 
-// ---- (a) the run folder ----------------------------------------------------------------------------
+// ---- (a) the run folder
+// ----------------------------------------------------------------------------
 
 TEST(TrainerRun, FolderFilesAndLogHeaders) {
   TempDir d("run");
@@ -273,7 +287,8 @@ TEST(TrainerRun, FolderFilesAndLogHeaders) {
   const auto t0 = std::chrono::steady_clock::now();
   const TrainSummary s = run(c, d.path.string());
   std::cout << "[ timing   ] ppo 1024 env steps: "
-            << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s\n";
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()
+            << " s\n";
   EXPECT_EQ(s.env_steps, 1024);
   EXPECT_EQ(s.updates, 1024 / (8 * 16));
   EXPECT_FALSE(s.evaluated);
@@ -289,7 +304,8 @@ TEST(TrainerRun, FolderFilesAndLogHeaders) {
   EXPECT_EQ(fs::path(state_path(d.path.string())).filename().string(),
             "state-000000001024.safetensors");
   const std::string manifest = read_file(d / "checkpoint/checkpoint.json");
-  EXPECT_TRUE(contains(manifest, "\"sha256\": \"" + sha256_file_hex(state_path(d.path.string())) + "\""));
+  EXPECT_TRUE(
+      contains(manifest, "\"sha256\": \"" + sha256_file_hex(state_path(d.path.string())) + "\""));
   EXPECT_TRUE(contains(manifest, "\"env_steps\": 1024"));
   EXPECT_TRUE(contains(manifest, "\"algo\": \"ppo\""));
   EXPECT_TRUE(contains(manifest, "\"preset\": \"tb3_4x4_simple_ppo_mlp_fast\""));
@@ -338,8 +354,8 @@ TEST(TrainerRun, FolderFilesAndLogHeaders) {
 
 TEST(TrainerRun, LogEveryAndEvalJson) {
   TempDir d("logevery");
-  const TrainSummary s = run(ppo_config(1024, {"train.log_every=3", "train.eval_episodes=16"}),
-                             d.path.string());
+  const TrainSummary s =
+      run(ppo_config(1024, {"train.log_every=3", "train.eval_episodes=16"}), d.path.string());
   const auto up = lines_of(read_file(d / "updates.csv"));
   ASSERT_EQ(up.size(), 1u + 2u) << "8 updates, a row per 3";
   EXPECT_EQ(split(up[1])[0], "3");
@@ -352,7 +368,8 @@ TEST(TrainerRun, LogEveryAndEvalJson) {
   EXPECT_TRUE(contains(j, "\"world\": \"tb3_4x4_simple\""));
 }
 
-// ---- (b) checkpoint round trip ---------------------------------------------------------------------
+// ---- (b) checkpoint round trip
+// ---------------------------------------------------------------------
 
 TEST(CheckpointRoundTrip, LoadedAgentActsBitIdentically) {
   TempDir d("roundtrip");
@@ -404,12 +421,14 @@ TEST(CheckpointRoundTrip, LoadedAgentActsBitIdentically) {
     const NamedTensor* u = f.find(t.name);
     ASSERT_NE(u, nullptr) << t.name;
     EXPECT_EQ(t.shape, u->shape) << t.name;
-    EXPECT_EQ(0, std::memcmp(t.data.data(), u->data.data(), t.data.size() * sizeof(float))) << t.name;
+    EXPECT_EQ(0, std::memcmp(t.data.data(), u->data.data(), t.data.size() * sizeof(float)))
+        << t.name;
   }
   for (const auto& [k, v] : again.metadata) EXPECT_EQ(f.metadata.at(k), v) << k;
 }
 
-// ---- (c) resume --------------------------------------------------------------------------------------
+// ---- (c) resume
+// --------------------------------------------------------------------------------------
 
 TEST(CheckpointResume, PpoExtendedRunEqualsUninterrupted) {
   const int64_t S = 512;
@@ -418,9 +437,9 @@ TEST(CheckpointResume, PpoExtendedRunEqualsUninterrupted) {
 
 TEST(CheckpointResume, PpoWithPeriodicCheckpointsAndReferenceResets) {
   // The reference PPO resets the env at every rollout start and uses Monte-Carlo returns.
-  const std::vector<std::string> ref = {"ppo.reset_each_rollout=true", "ppo.bootstrap=false",
-                                        "ppo.lambda=1", "train.checkpoint_every=2",
-                                        "ppo.learned_std=false", "ppo.var_decay_after=100"};
+  const std::vector<std::string> ref = {
+      "ppo.reset_each_rollout=true", "ppo.bootstrap=false",   "ppo.lambda=1",
+      "train.checkpoint_every=2",    "ppo.learned_std=false", "ppo.var_decay_after=100"};
   expect_resume_exact(ppo_config(768, ref), ppo_config(384, ref), 768, "ppo_ref");
 }
 
@@ -443,18 +462,18 @@ TEST(CheckpointResume, DdpgPerEpisodeScheduleState) {
 // env state, the random streams, the replay memory, the counters, the schedule and both logs
 // must come back exactly after a resume.
 TEST(CheckpointResume, FrozenPpoResumesExactly) {
-  const std::vector<std::string> o = {"ppo.lr_actor=0", "ppo.lr_critic=0",
-                                      "ppo.learned_std=false", "ppo.var_decay_after=0",
-                                      "ppo.var_decay=0.99"};
+  const std::vector<std::string> o = {"ppo.lr_actor=0", "ppo.lr_critic=0", "ppo.learned_std=false",
+                                      "ppo.var_decay_after=0", "ppo.var_decay=0.99"};
   expect_resume_exact(ppo_config(1024, o), ppo_config(512, o), 1024, "ppo_frozen", true);
 }
 
 TEST(CheckpointResume, FrozenDdpgResumesExactly) {
   for (const std::string every : {"16", "0"}) {
     SCOPED_TRACE("update_every " + every);
-    const std::vector<std::string> o = {"ddpg.lr_actor=0", "ddpg.lr_critic=0", "ddpg.noise=ou",
-                                        "ddpg.update_every=" + every, "ddpg.noise_decay=0.99",
-                                        "ddpg.learning_starts=64", "ddpg.random_steps=64"};
+    const std::vector<std::string> o = {"ddpg.lr_actor=0",       "ddpg.lr_critic=0",
+                                        "ddpg.noise=ou",         "ddpg.update_every=" + every,
+                                        "ddpg.noise_decay=0.99", "ddpg.learning_starts=64",
+                                        "ddpg.random_steps=64"};
     expect_resume_exact(ddpg_config(2048, o), ddpg_config(1000, o), 2048, "ddpg_frozen_" + every,
                         true);
   }
@@ -469,7 +488,8 @@ TEST(CheckpointResume, UpdatesLogWindowSurvivesResume) {
   expect_resume_exact(ppo_config(1024, o), ppo_config(512, o), 1024, "ppo_log3", true);
 }
 
-// ---- (d) bad checkpoints -----------------------------------------------------------------------------
+// ---- (d) bad checkpoints
+// -----------------------------------------------------------------------------
 
 TEST(CheckpointErrors, CorruptedTruncatedMissingAndForeign) {
   const std::string& ref = reference_run();
@@ -569,7 +589,8 @@ TEST(CheckpointErrors, CorruptedTruncatedMissingAndForeign) {
   }
 }
 
-// ---- (e) threads -------------------------------------------------------------------------------------
+// ---- (e) threads
+// -------------------------------------------------------------------------------------
 
 TEST(TrainerDeterminism, SameSeedSameWeightsForOneAndTwoThreads) {
   // 512 instances: enough for the simulator to split the batch over two threads.
@@ -621,9 +642,9 @@ TEST(TrainerDeterminism, FrozenLearnersGiveTheSameRunForOneAndTwoThreads) {
   expect_same_state(state_path(p1.path.string()), state_path(p2.path.string()), true);
   EXPECT_EQ(read_file(p1 / "episodes.csv"), read_file(p2 / "episodes.csv"));
   EXPECT_EQ(updates_rows(p1.path.string()), updates_rows(p2.path.string()));
-  const std::vector<std::string> qo = {"run.n_envs=512", "ddpg.update_every=512",
+  const std::vector<std::string> qo = {"run.n_envs=512",           "ddpg.update_every=512",
                                        "ddpg.learning_starts=512", "ddpg.random_steps=512",
-                                       "ddpg.lr_actor=0", "ddpg.lr_critic=0"};
+                                       "ddpg.lr_actor=0",          "ddpg.lr_critic=0"};
   auto qw = [&](const std::string& t) {
     std::vector<std::string> x = qo;
     x.push_back(t);
@@ -637,7 +658,8 @@ TEST(TrainerDeterminism, FrozenLearnersGiveTheSameRunForOneAndTwoThreads) {
   EXPECT_EQ(updates_rows(q1.path.string()), updates_rows(q2.path.string()));
 }
 
-// ---- (f) learning smoke test -------------------------------------------------------------------------
+// ---- (f) learning smoke test
+// -------------------------------------------------------------------------
 
 TEST(TrainerLearning, PpoReachesTargetsInTheEmptyRoom) {
   // 32768 steps already reach 1.0 for seeds 0-3 (measured); the sanitized build uses that.
@@ -658,14 +680,15 @@ TEST(TrainerLearning, PpoReachesTargetsInTheEmptyRoom) {
 
   const auto t0 = std::chrono::steady_clock::now();
   run(c, d.path.string());
-  const double train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double train_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   LoadedCheckpoint lc = load_checkpoint(d.path.string());
   const EvalResult et = evaluate(*lc.agent, lc.config.env, episodes, eval_seed);
-  std::cout << "[ learning ] tb3_4x4_simple, PPO mlp 64-64, " << steps << " env steps in " << train_s
-            << " s: success " << et.success_rate << " (collision " << et.collision_rate
-            << ", mean steps " << et.mean_steps << ", eval arrival radius "
-            << et.arrival_radius_m << " m); untrained " << e0.success_rate
-            << "; random actions " << er.success_rate << "\n";
+  std::cout << "[ learning ] tb3_4x4_simple, PPO mlp 64-64, " << steps << " env steps in "
+            << train_s << " s: success " << et.success_rate << " (collision " << et.collision_rate
+            << ", mean steps " << et.mean_steps << ", eval arrival radius " << et.arrival_radius_m
+            << " m); untrained " << e0.success_rate << "; random actions " << er.success_rate
+            << "\n";
   RecordProperty("env_steps", std::to_string(steps));
   RecordProperty("train_s", std::to_string(train_s));
   RecordProperty("success_trained", std::to_string(et.success_rate));
@@ -677,4 +700,3 @@ TEST(TrainerLearning, PpoReachesTargetsInTheEmptyRoom) {
   EXPECT_GE(et.success_rate, 0.5);
   EXPECT_GT(et.success_rate, baseline + 0.3);
 }
-
