@@ -36,13 +36,6 @@ DdpgSettings small_settings() {
   return s;
 }
 
-BatchState make_state(int n, int obs_dim, tst::Rng& g) {
-  BatchState st;
-  st.resize(n, obs_dim, 1, 0);
-  for (float& x : st.obs) x = float(g.u(-1, 1));
-  return st;
-}
-
 std::vector<float> rand_vec(tst::Rng& g, int n, double lo, double hi) {
   std::vector<float> v(static_cast<size_t>(n));
   for (float& x : v) x = float(g.u(lo, hi));
@@ -302,7 +295,7 @@ TEST(DdpgObserve, StoresTransitionsWithFinalObsAndTerminationAsDone) {
   const int n = 4, obs = 3;
   Ddpg d(s, n, obs, 35);
   tst::Rng g(35);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   const BatchState before = st;
   std::vector<float> a(size_t(2 * n));
   d.act(st, a.data(), 0);
@@ -343,7 +336,7 @@ TEST(DdpgAct, ZeroSigmaIsDeterministicNoiseOtherwise) {
     const int n = 32, obs = 5;
     Ddpg d(s, n, obs, 36);
     tst::Rng g(36);
-    BatchState st = make_state(n, obs, g);
+    BatchState st = tst::random_obs_state(n, obs, g);
     std::vector<float> a(size_t(2 * n)), det(size_t(2 * n));
     d.act(st, a.data(), 3);
     d.act_deterministic(st.obs.data(), n, det.data());
@@ -363,7 +356,7 @@ TEST(DdpgAct, ZeroSigmaIsDeterministicNoiseOtherwise) {
   const int n = 16, obs = 4;
   Ddpg d(s, n, obs, 37);
   tst::Rng g(37);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n)), det(size_t(2 * n));
   d.act_deterministic(st.obs.data(), n, det.data());
   double sq = 0, sum = 0;
@@ -389,7 +382,7 @@ TEST(DdpgAct, OuNoiseStateResetsAtEpisodeEnd) {
   const int n = 3, obs = 3;
   Ddpg d(s, n, obs, 38);
   tst::Rng g(38);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n)), det(size_t(2 * n));
   d.act_deterministic(st.obs.data(), n, det.data());
   d.act(st, a.data(), 0);
@@ -420,7 +413,7 @@ TEST(DdpgAct, RandomStepsAreUniformThenThePolicy) {
   const int n = 8, obs = 3;
   Ddpg d(s, n, obs, 39);
   tst::Rng g(39);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n)), det(size_t(2 * n));
   d.act_deterministic(st.obs.data(), n, det.data());
   double lo1 = 1, hi1 = -1;
@@ -453,7 +446,7 @@ TEST(DdpgSchedule, OneRoundPerCollisionOrTimeoutEpisodeEnd) {
   const int n = 3, obs = 3;
   Ddpg d(s, n, obs, 40);
   tst::Rng g(40);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
   EXPECT_EQ(step_with(d, st, g, step, env, {0, 0, 0}), 0);
   EXPECT_EQ(step_with(d, st, g, step, env, {1, 1, 0}), 0) << "an arrival is not an episode end";
@@ -478,7 +471,7 @@ TEST(DdpgSchedule, EveryKEnvSteps) {
   const int n = 4, obs = 3;
   Ddpg d(s, n, obs, 41);
   tst::Rng g(41);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
   int total = 0;
   for (int t = 1; t <= 12; ++t) {
@@ -507,7 +500,7 @@ TEST(DdpgSchedule, LearningStartsIsRespected) {
     const int n = 3, obs = 3;
     Ddpg d(s, n, obs, 42);
     tst::Rng g(42);
-    BatchState st = make_state(n, obs, g);
+    BatchState st = tst::random_obs_state(n, obs, g);
     int64_t step = 0, env = 0;
     for (int t = 0; t < 3; ++t)  // 3, 6, 9 transitions stored: < 10
       EXPECT_EQ(step_with(d, st, g, step, env, {2, 3, 2}), 0) << d.replay().size();
@@ -529,7 +522,7 @@ TEST(DdpgSchedule, NoiseDecaysPerRoundToItsFloor) {
   const int n = 1, obs = 3;
   Ddpg d(s, n, obs, 43);
   tst::Rng g(43);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
   const float want[] = {0.5f, 0.25f, 0.2f, 0.2f};
   for (float w : want) {
@@ -551,7 +544,7 @@ TEST(DdpgState, SaveLoadRoundTripContinuesIdentically) {
   const int n = 2, obs = 3;
   Ddpg a(s, n, obs, 44);
   tst::Rng g(44);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
   for (int t = 0; t < 7; ++t) step_with(a, st, g, step, env, {t == 3 ? 2 : 0, 0});
   ASSERT_EQ(a.replay().size(), 8);

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "core/batch_state.hpp"
 #include "core/map.hpp"
 #include "core/rng.hpp"
 #include "envs/env.hpp"
@@ -137,6 +138,14 @@ struct Rng {
   }
   int below(int n) { return int(r.below(uint32_t(n))); }
 };
+
+// A BatchState of n instances whose observations are uniform in [-1, 1] (learner tests).
+inline batchnav::BatchState random_obs_state(int n, int obs_dim, Rng& g) {
+  batchnav::BatchState st;
+  st.resize(n, obs_dim, 1, 0);
+  for (float& x : st.obs) x = float(g.u(-1, 1));
+  return st;
+}
 
 // A random scene of axis-aligned boxes (some rotated by multiples of 90 degrees), rotated boxes,
 // segments and circles inside [-span, span]^2.

@@ -33,13 +33,6 @@ PpoSettings small_settings() {
   return s;
 }
 
-BatchState make_state(int n, int obs_dim, tst::Rng& g) {
-  BatchState st;
-  st.resize(n, obs_dim, 1, 0);
-  for (float& x : st.obs) x = float(g.u(-1, 1));
-  return st;
-}
-
 Matrix forward_copy(const Network& net, const Matrix& x) {
   Workspace ws;
   ConstMatrixMap m(x.data(), x.rows(), x.cols());
@@ -126,7 +119,7 @@ double max_fd_error(std::vector<float>& params, const std::vector<float>& grads,
 // a0 = 0.7 and a1 = -0.3, a termination now and then.
 void drive(Ppo& ppo, int n, int obs_dim, int updates, uint64_t seed) {
   tst::Rng g(seed);
-  BatchState st = make_state(n, obs_dim, g);
+  BatchState st = tst::random_obs_state(n, obs_dim, g);
   std::vector<float> actions(size_t(2 * n));
   int64_t step = 0, env_steps = 0;
   while (ppo.updates() < updates) {
@@ -164,7 +157,7 @@ TEST(PpoAct, ActionsInBoundsAndLogpOfTheClippedAction) {
     EXPECT_NEAR(sig[0], want_sig, 1e-6);
     EXPECT_NEAR(sig[1], want_sig, 1e-6);
     tst::Rng g(3);
-    BatchState st = make_state(n, obs, g);
+    BatchState st = tst::random_obs_state(n, obs, g);
     std::vector<float> a(size_t(2 * n));
     ppo.act(st, a.data(), 17);
     const Matrix o = obs_matrix(st);
@@ -203,7 +196,7 @@ TEST(PpoAct, NoiseIsStandardNormalScaledBySigma) {
   const int n = 16, obs = 4;
   Ppo ppo(s, n, obs, 9);
   tst::Rng g(4);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   const Matrix mean = forward_copy(ppo.actor(), obs_matrix(st));
   std::vector<float> a(size_t(2 * n));
   double sum[2] = {0, 0}, sq[2] = {0, 0}, cross = 0;
@@ -231,7 +224,7 @@ TEST(PpoAct, DeterministicIsTheClampedMean) {
   // Large weights push the tanh/sigmoid heads close to their limits; the clamp must keep them.
   for (float& p : ppo.actor().params) p *= 4.0f;
   tst::Rng g(5);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n));
   ppo.act_deterministic(st.obs.data(), n, a.data());
   const Matrix mean = forward_copy(ppo.actor(), obs_matrix(st));
@@ -377,7 +370,7 @@ TEST(PpoUpdate, AdvantagesNormalisedWithTheUnbiasedStd) {
   const int n = 4, obs = 3;
   Ppo ppo(s, n, obs, 81);
   tst::Rng g(12);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n));
   for (int t = 0; t < s.steps_per_env; ++t) {
     ppo.act(st, a.data(), t);
@@ -406,7 +399,7 @@ TEST(PpoObserve, StoresRewardsEndsAndBootstrapValues) {
   const int n = 3, obs = 4;
   Ppo ppo(s, n, obs, 82);
   tst::Rng g(13);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n));
   for (int t = 0; t < s.steps_per_env; ++t) {
     ppo.act(st, a.data(), t);
@@ -447,7 +440,7 @@ TEST(PpoVariance, DecayRule) {
   const int n = 2, obs = 3;
   Ppo ppo(s, n, obs, 83);
   tst::Rng g(14);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> a(size_t(2 * n));
   int64_t step = 0;
   auto observe = [&](int64_t env_steps, bool end0, bool end1, bool trunc = false) {
@@ -513,7 +506,7 @@ TEST(PpoState, SaveLoadRoundTripAndRejectsMidRollout) {
 
   // Mid-rollout state is refused.
   tst::Rng g(15);
-  BatchState st = make_state(n, obs, g);
+  BatchState st = tst::random_obs_state(n, obs, g);
   std::vector<float> act(size_t(2 * n));
   a.act(st, act.data(), 0);
   a.observe(st, 1);
