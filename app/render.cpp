@@ -71,6 +71,16 @@ std::string svg(const Scene& s, const View& v) {
   os << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << v.px << "\" height=\"" << v.px
      << "\" viewBox=\"0 0 " << v.px << " " << v.px
      << "\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
+  for (const Box& b : s.world->zones.boxes()) {  // impassable zones
+    Vec2 c[4];
+    box_corners(b, c);
+    os << "<polygon fill=\"#9ecae1\" points=\"";
+    for (auto& p : c) os << v.X(p.x) << "," << v.Y(p.y) << " ";
+    os << "\"/>\n";
+  }
+  for (const Circle& c : s.world->zones.circles())
+    os << "<circle fill=\"#9ecae1\" cx=\"" << v.X(c.cx) << "\" cy=\"" << v.Y(c.cy) << "\" r=\""
+       << c.r * v.scale << "\"/>\n";
   for (const Box& b : m.boxes()) {
     Vec2 c[4];
     box_corners(b, c);
@@ -172,6 +182,15 @@ void chunk(std::string& out, const char* type, const std::string& data) {
 std::string png(const Scene& s, const View& v) {
   Canvas cv(v.px, v.px);
   const Rgb wall{68, 68, 68}, moving{153, 153, 153}, target{214, 39, 40}, black{0, 0, 0};
+  const Rgb zone{158, 202, 225};
+  for (const Box& b : s.world->zones.boxes()) {
+    Vec2 c[4];
+    box_corners(b, c);
+    for (auto& p : c) p = {v.X(p.x), v.Y(p.y)};
+    cv.polygon(c, 4, zone);
+  }
+  for (const Circle& c : s.world->zones.circles())
+    cv.disc(v.X(c.cx), v.Y(c.cy), c.r * v.scale, zone);
   const Map& m = s.world->map;
   for (const Box& b : m.boxes()) {
     Vec2 c[4];

@@ -14,11 +14,13 @@
 namespace batchnav {
 
 struct BatchState {
-  int n = 0;              // instances
-  int obs_dim = 0;        // observation width
-  int n_readings = 0;     // LiDAR readings per instance (after pooling)
-  int n_moving = 0;       // moving obstacles per instance
-  int ranges_stride = 0;  // floats per row of `ranges` (n_readings rounded up to 16)
+  int n = 0;               // instances
+  int obs_dim = 0;         // observation width
+  int n_readings = 0;      // LiDAR readings per instance (after pooling)
+  int n_moving = 0;        // moving obstacles per instance
+  int ranges_stride = 0;   // floats per row of `ranges` (n_readings rounded up to 16)
+  int n_stages = 0;        // targets per episode (multi-stage episodes; 0: endless)
+  bool zone_rows = false;  // `zone_ranges` holds readings of the impassable zones
   static constexpr int kActDim = 2;
 
   // Hot, per step (n).
@@ -33,12 +35,21 @@ struct BatchState {
   Column<int32_t> step_count, target_index;
   Column<uint32_t> episode, segment;
   Column<uint64_t> rng_counter;  // scans taken by this instance (keys its sensor noise)
+  // Multi-stage episodes: the episode's targets in visiting order (n x n_stages), the index of
+  // the current one, and the target as the observation sees it (detector error included).
+  Column<float> stage_x, stage_y, seen_x, seen_y;
+  Column<int32_t> stage;
+  // Set where a segment ended this step: the stage index of that segment, and whether the
+  // episode ended with it (the robot went back to the start pose).
+  Column<int32_t> ended_stage;
+  Column<uint8_t> episode_end;
 
   // Moving obstacles (n x n_moving): centre and rotation.
   Column<float> moving_x, moving_y, moving_a;
 
   // Sensor (n x ranges_stride), metres: row i's first n_readings floats are its readings.
   Column<float> ranges;
+  Column<float> zone_ranges;  // (n x ranges_stride) when zone_rows, else empty
 
   // Exported blocks.
   Column<float> obs;        // (n x obs_dim), after the step (and after any auto-reset)
@@ -46,9 +57,10 @@ struct BatchState {
   Column<float> action;     // (n x 2), written by the caller before step()
   Column<float> reward;     // (n)
   Column<uint8_t> terminated, truncated;  // (n)
-  Column<uint8_t> outcome;                // (n) 0 none, 1 arrival, 2 collision, 3 timeout
+  Column<uint8_t> outcome;  // (n) 0 none, 1 arrival, 2 collision, 3 timeout, 4 impassable
 
-  void resize(int n_instances, int obs_width, int readings, int moving);
+  void resize(int n_instances, int obs_width, int readings, int moving, int stages = 0,
+              bool zones = false);
   const float* ranges_of(int i) const { return ranges.data() + size_t(i) * ranges_stride; }
 
   // FNV-1a over every column's bytes (determinism tests).
@@ -66,7 +78,9 @@ struct BatchState {
     f("moving_x", moving_x), f("moving_y", moving_y), f("moving_a", moving_a);
     f("ranges", ranges), f("obs", obs), f("final_obs", final_obs), f("action", action);
     f("reward", reward), f("terminated", terminated), f("truncated", truncated);
-    f("outcome", outcome);
+    f("outcome", outcome), f("stage_x", stage_x), f("stage_y", stage_y), f("seen_x", seen_x);
+    f("seen_y", seen_y), f("stage", stage), f("ended_stage", ended_stage);
+    f("episode_end", episode_end), f("zone_ranges", zone_ranges);
   }
 };
 

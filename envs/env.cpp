@@ -67,6 +67,7 @@ void RewardColumns::assign(int n, const RewardWeights& w) {
   obstacle.assign(n, w.obstacle);
   obstacle_gamma.assign(n, w.obstacle_gamma);
   step.assign(n, w.step);
+  impassable.assign(n, w.impassable);
 }
 
 void RewardColumns::set(int i, const RewardWeights& w) {
@@ -80,19 +81,30 @@ void RewardColumns::set(int i, const RewardWeights& w) {
   obstacle[i] = w.obstacle;
   obstacle_gamma[i] = w.obstacle_gamma;
   step[i] = w.step;
+  impassable[i] = w.impassable;
 }
 
 RewardWeights RewardColumns::get(int i) const {
-  return {arrive[i], collision[i], progress[i], regress[i],        regress_const[i],
-          g_dis[i],  distance[i],  obstacle[i], obstacle_gamma[i], step[i]};
+  return {arrive[i],   collision[i], progress[i],       regress[i], regress_const[i], g_dis[i],
+          distance[i], obstacle[i],  obstacle_gamma[i], step[i],    impassable[i]};
 }
 
-BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), lidar_(s.sensor) {
+namespace {
+LidarSpec noiseless(LidarSpec s) {
+  s.noise_sigma = 0.0f;
+  return s;
+}
+}  // namespace
+
+BatchEnv::BatchEnv(const Settings& s)
+    : settings_(s), world_(build_world(s)), lidar_(s.sensor), zone_lidar_(noiseless(s.sensor)) {
   validate_settings(s);
   unicycle_ = s.drive == "unicycle";
   collision_rule_ = s.collision_rule == "lidar" ? 0 : s.collision_rule == "contact" ? 1 : 2;
   ref16_ = s.obs_layout == "ref16";
   nonfinite_zero_ = s.nonfinite_action == "zero";
+  zones_ = world_.zones.n_colliders() > 0;
+  n_stages_ = s.target_count;
   target_mode_ = s.target_mode == "list"   ? TargetMode::kList
                  : s.target_mode == "grid" ? TargetMode::kGrid
                                            : TargetMode::kUniform;
@@ -105,9 +117,10 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), world_(build_world(s)), li
   check_start_pose();  // cheap checks before the large allocation
   check_target_region();
   const int n_read = lidar_.n_readings();
-  const int obs_dim = s.obs_layout == "ref16" ? n_read + 6 : n_read + 4;
+  const int obs_dim = n_read * (s.zone_readings ? 2 : 1) + (s.obs_layout == "ref16" ? 6 : 4);
   try {
-    state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()));
+    state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()), s.target_count,
+                  s.zone_readings);
   } catch (const std::bad_alloc&) {
     const double floats = double(s.n_envs) * (2.0 * obs_dim + (n_read + 15) / 16 * 16 + 40 +
                                               3.0 * world_.moving.size());
@@ -146,6 +159,8 @@ void BatchEnv::reset(uint64_t seed) {
     st.target_x[i] = st.target_y[i] = 1e9f;  // no previous goal
     st.reward[i] = 0.0f;
     st.terminated[i] = st.truncated[i] = st.outcome[i] = 0;
+    st.stage[i] = st.ended_stage[i] = 0;
+    st.episode_end[i] = 0;
     reset_instance(i, true);
   }
   std::fill(st.final_obs.begin(), st.final_obs.end(), 0.0f);
@@ -196,13 +211,87 @@ void BatchEnv::reset_instance(int i, bool full) {
     }
     sense(i);
   }
-  const Vec2 t = draw_target(i, !full);
+  Vec2 t;
+  if (n_stages_ > 0) {
+    if (full)
+      draw_stages(i);
+    else
+      ++st.stage[i];
+    const size_t k = size_t(i) * size_t(n_stages_) + size_t(st.stage[i]);
+    t = {st.stage_x[k], st.stage_y[k]};
+  } else {
+    t = draw_target(i, !full);
+  }
   st.target_x[i] = t.x;
   st.target_y[i] = t.y;
   st.prev_dist[i] = distance(t.x - st.x[i], t.y - st.y[i]);
   st.step_count[i] = 0;
   st.segment_return[i] = 0.0f;
+  see_target(i);
   observe(i, st.obs.data() + size_t(i) * st.obs_dim);
+}
+
+// A multi-stage episode's K targets, each drawn by the target rules, at least two arrival
+// radii from the start and from each other; "nearest" orders them greedily from the start.
+void BatchEnv::draw_stages(int i) {
+  BatchState& st = state_;
+  const int K = n_stages_;
+  CounterRng rng(stream_key(seed_, uint64_t(i), uint64_t(RngPurpose::kTarget),
+                            (uint64_t(1) << 40) + st.episode[i]));
+  const float sep2 = 4.0f * settings_.arrival_radius * settings_.arrival_radius;
+  Vec2 pts[64];
+  Vec2 prev{1e9f, 1e9f};
+  const Vec2 start{settings_.start_x, settings_.start_y};
+  for (int k = 0; k < K; ++k) {
+    Vec2 p{};
+    for (int attempt = 0; attempt < kMaxTargetAttempts; ++attempt) {
+      p = target_candidate(rng);
+      if (!target_acceptable(p, false, prev)) continue;
+      bool apart = (p.x - start.x) * (p.x - start.x) + (p.y - start.y) * (p.y - start.y) >= sep2;
+      for (int j = 0; j < k && apart; ++j)
+        apart = (p.x - pts[j].x) * (p.x - pts[j].x) + (p.y - pts[j].y) * (p.y - pts[j].y) >= sep2;
+      if (apart) break;
+    }
+    pts[k] = prev = p;
+  }
+  if (settings_.target_order == "nearest") {
+    Vec2 at = start;
+    for (int k = 0; k < K; ++k) {
+      int best = k;
+      float best_d = 3.4e38f;
+      for (int j = k; j < K; ++j) {
+        const float d =
+            (pts[j].x - at.x) * (pts[j].x - at.x) + (pts[j].y - at.y) * (pts[j].y - at.y);
+        if (d < best_d) best_d = d, best = j;
+      }
+      std::swap(pts[k], pts[best]);
+      at = pts[k];
+    }
+  }
+  for (int k = 0; k < K; ++k) {
+    st.stage_x[size_t(i) * K + k] = pts[k].x;
+    st.stage_y[size_t(i) * K + k] = pts[k].y;
+  }
+  st.stage[i] = 0;
+}
+
+// The target as the observation sees it: exact, or with the detector's Gaussian error drawn
+// afresh for each scan (target.noise).
+void BatchEnv::see_target(int i) {
+  BatchState& st = state_;
+  const float sigma = settings_.target_noise;
+  if (sigma == 0.0f) {
+    st.seen_x[i] = st.target_x[i];
+    st.seen_y[i] = st.target_y[i];
+    return;
+  }
+  CounterRng rng(stream_key(seed_, uint64_t(i), uint64_t(RngPurpose::kDetector)),
+                 st.rng_counter[i] * 2u);
+  const float u1 = (float(rng.next_u64() >> 40) + 0.5f) * 0x1.0p-24f;
+  const float u2 = float(rng.next_u64() >> 40) * 0x1.0p-24f;
+  const float rad = sigma * std::sqrt(-2.0f * std::log(u1));
+  st.seen_x[i] = st.target_x[i] + rad * std::cos(2.0f * kPi * u2);
+  st.seen_y[i] = st.target_y[i] + rad * std::sin(2.0f * kPi * u2);
 }
 
 Vec2 BatchEnv::draw_target(int i, bool respawn) {
@@ -259,6 +348,8 @@ bool BatchEnv::target_acceptable(Vec2 p, bool respawn, Vec2 prev) const {
       return false;
   }
   const float c = settings_.target_clearance;
+  if (zones_ && circle_hits_map(world_.zones, p.x, p.y, std::max(c, settings_.radius)))
+    return false;  // no target in (or at the edge of) an impassable zone
   return !(c > 0.0f && world_.map.squared_distance_to_nearest(p.x, p.y) < c * c);
 }
 
@@ -307,6 +398,16 @@ void BatchEnv::sense(int i) {
   const uint32_t word = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
   ++st.rng_counter[i];
   lidar_.to_readings_padded(dist, word, st.ranges.data() + size_t(i) * st.ranges_stride);
+  if (st.zone_rows) sense_zones(i);
+}
+
+void BatchEnv::sense_zones(int i) {
+  BatchState& st = state_;
+  alignas(64) float dist[kMaxRays];
+  const float ox = st.x[i] + settings_.sensor.offset_x * st.cos_yaw[i];
+  const float oy = st.y[i] + settings_.sensor.offset_x * st.sin_yaw[i];
+  zone_lidar_.cast(world_.zones, {}, ox, oy, st.cos_yaw[i], st.sin_yaw[i], dist);
+  zone_lidar_.to_readings_padded(dist, 0u, st.zone_ranges.data() + size_t(i) * st.ranges_stride);
 }
 
 // The non-range features of one observation (ref16: 6, dra14: 4). Branch-free so that
@@ -337,6 +438,7 @@ inline void observation_features(float distance_norm, float x, float y, float ya
   } else {
     // Seed 002 / DRA (14-D for 10 rays): previous v and w, heading to the target relative to
     // the robot in [-pi, pi), distance in m.
+    // The distance is divided by obs.dra_distance_norm (1 by default: metres).
     float heading = wrap_angle(fast_atan2(dy, dx) - yaw);
     float dist = d;
     if constexpr (round_angles) {
@@ -346,7 +448,7 @@ inline void observation_features(float distance_norm, float x, float y, float ya
     f0 = v;
     f1 = w;
     f2 = heading;
-    f3 = dist;
+    f3 = dist / distance_norm;
     f4 = f5 = 0.0f;
   }
 }
@@ -356,8 +458,8 @@ namespace {
 template <bool ref16, bool round_angles>
 void features_one(const BatchState& st, float dn, int i, float* f) {
   float g[6];
-  observation_features<ref16, round_angles>(dn, st.x[i], st.y[i], st.yaw[i], st.target_x[i],
-                                            st.target_y[i], st.prev_a0[i], st.prev_a1[i], st.v[i],
+  observation_features<ref16, round_angles>(dn, st.x[i], st.y[i], st.yaw[i], st.seen_x[i],
+                                            st.seen_y[i], st.prev_a0[i], st.prev_a1[i], st.v[i],
                                             st.w[i], g[0], g[1], g[2], g[3], g[4], g[5]);
   std::copy_n(g, ref16 ? 6 : 4, f);
 }
@@ -368,8 +470,8 @@ void features_range(const BatchState& st, float dn, int b, int e, float (*f)[64]
   const float* __restrict x = st.x.data();
   const float* __restrict y = st.y.data();
   const float* __restrict yaw = st.yaw.data();
-  const float* __restrict tx = st.target_x.data();
-  const float* __restrict ty = st.target_y.data();
+  const float* __restrict tx = st.seen_x.data();
+  const float* __restrict ty = st.seen_y.data();
   const float* __restrict a0 = st.prev_a0.data();
   const float* __restrict a1 = st.prev_a1.data();
   const float* __restrict v = st.v.data();
@@ -418,6 +520,8 @@ void BatchEnv::sense_range(int b, int e) {
     }
     lidar_.readings_group(dist, words, count, st.ranges.data() + size_t(i0) * st.ranges_stride,
                           st.ranges_stride);
+    if (st.zone_rows)
+      for (int k = 0; k < count; ++k) sense_zones(i0 + k);
   }
 }
 
@@ -427,32 +531,45 @@ void BatchEnv::observe(int i, float* out) const {
   const int n = st.n_readings;
   const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
   for (int k = 0; k < n; ++k) out[k] = r[k] * scale;
-  const float dn = settings_.distance_norm;
+  int nf = n;  // where the features start
+  if (st.zone_rows) {
+    const float* z = st.zone_ranges.data() + size_t(i) * st.ranges_stride;
+    for (int k = 0; k < n; ++k) out[n + k] = z[k] * scale;
+    nf = 2 * n;
+  }
+  const float dn = ref16_ ? settings_.distance_norm : settings_.dra_distance_norm;
   const bool round = settings_.round_angles;
   if (ref16_)
-    round ? features_one<true, true>(st, dn, i, out + n)
-          : features_one<true, false>(st, dn, i, out + n);
+    round ? features_one<true, true>(st, dn, i, out + nf)
+          : features_one<true, false>(st, dn, i, out + nf);
   else
-    round ? features_one<false, true>(st, dn, i, out + n)
-          : features_one<false, false>(st, dn, i, out + n);
+    round ? features_one<false, true>(st, dn, i, out + nf)
+          : features_one<false, false>(st, dn, i, out + nf);
 }
 
 void BatchEnv::observe_range(int b, int e) {
   BatchState& st = state_;
-  const int n = st.n_readings, od = st.obs_dim, nf = od - n;
+  const int n = st.n_readings, od = st.obs_dim, n_rows = st.zone_rows ? 2 * n : n;
+  const int nf = od - n_rows;
   const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
   // When the padded readings row fits in the observation row (ref16 with 10 or 30 rays), copy it
   // whole: the features written next overwrite the padding.
-  const int width = st.ranges_stride <= od ? st.ranges_stride : n;
+  const int width = !st.zone_rows && st.ranges_stride <= od ? st.ranges_stride : n;
   for (int i = b; i < e; ++i) {
     const float* r = st.ranges_of(i);
     float* o = st.obs.data() + size_t(i) * od;
 #pragma omp simd
     for (int k = 0; k < width; ++k) o[k] = r[k] * scale;
+    if (st.zone_rows) {
+      const float* z = st.zone_ranges.data() + size_t(i) * st.ranges_stride;
+      for (int k = 0; k < n; ++k) o[n + k] = z[k] * scale;
+    }
   }
+  if (settings_.target_noise > 0.0f)
+    for (int i = b; i < e; ++i) see_target(i);
   static_assert(kChunk == 64);
   float f[6][kChunk];
-  const float dn = settings_.distance_norm;
+  const float dn = ref16_ ? settings_.distance_norm : settings_.dra_distance_norm;
   const bool round = settings_.round_angles;
   if (ref16_)
     round ? features_range<true, true>(st, dn, b, e, f)
@@ -461,7 +578,7 @@ void BatchEnv::observe_range(int b, int e) {
     round ? features_range<false, true>(st, dn, b, e, f)
           : features_range<false, false>(st, dn, b, e, f);
   for (int i = b; i < e; ++i)
-    for (int j = 0; j < nf; ++j) st.obs[size_t(i) * od + n + j] = f[j][i - b];
+    for (int j = 0; j < nf; ++j) st.obs[size_t(i) * od + n_rows + j] = f[j][i - b];
 }
 
 void BatchEnv::step(std::span<const float> actions) {
@@ -693,9 +810,11 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
   const RewardColumns& rc = rewards_;
   const int stride = st.ranges_stride;
   const float c_o = s.collision_range, c_d = s.arrival_radius;
-  float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk];
+  float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk], zone_f[kChunk];
   for (int i = b; i < e; ++i) {
     contact_f[i - b] = contact[i - b] ? 1.0f : 0.0f;
+    zone_f[i - b] =
+        zones_ && circle_hits_map(world_.zones, st.x[i], st.y[i], s.radius) ? 1.0f : 0.0f;
     // The lidar rule: any reading below c_o. The row's padding reads no_return, which
     // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
     const float* r = st.ranges_of(i);
@@ -721,6 +840,7 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
   const float* __restrict wd = rc.distance.data();
   const float* __restrict ws = rc.step.data();
   const float* __restrict wo = rc.obstacle.data();
+  const float* __restrict wi = rc.impassable.data();
   float* __restrict prev = st.prev_dist.data();
   float* __restrict rew = st.reward.data();
   float* __restrict ret = st.segment_return.data();
@@ -731,11 +851,12 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
     // Every load is unconditional so that the loop if-converts and vectorises.
     const float w_arrive = wa[i], w_collision = wc[i], w_progress = wp[i];
     const float w_regress = wr[i], w_regress_const = wrc[i], w_gdis = wg[i];
-    const float w_distance = wd[i], w_step = ws[i], w_obstacle = wo[i];
+    const float w_distance = wd[i], w_step = ws[i], w_obstacle = wo[i], w_zone = wi[i];
     const float d = distance(tx[i] - x[i], ty[i] - y[i]);
     const float dd = prev[i] - d;
     const bool lidar_hit = lidar_hit_f[i - b] != 0.0f;
     const bool touch = contact_f[i - b] != 0.0f;
+    const bool in_zone = zone_f[i - b] != 0.0f;
     const bool arrived = d <= c_d;
     const bool collided = (rule != 1 && lidar_hit) | (rule != 0 && touch);
     const bool closer = dd > 0.0f;
@@ -744,21 +865,24 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
                           w_obstacle * obstacle_sum[i - b];
     const float r_arrive = arrived ? w_arrive : 0.0f;
     const float r_collide = collided ? w_collision : 0.0f;
-    const float exclusive_reward = arrived ? w_arrive : (collided ? w_collision : shaping);
-    const float reward = exclusive ? exclusive_reward : shaping + r_arrive + r_collide;
+    const float r_zone = in_zone ? w_zone : 0.0f;
+    const float exclusive_reward =
+        arrived ? w_arrive : (collided ? w_collision : (in_zone ? w_zone : shaping));
+    const float reward = exclusive ? exclusive_reward : shaping + r_arrive + r_collide + r_zone;
     rew[i] = reward;
     ret[i] += reward;
     prev[i] = d;
     const int32_t steps = steps_col[i] + 1;
     steps_col[i] = steps;
-    code[i - b] =
-        arrived ? int32_t(kArrival)
-                : (collided ? int32_t(kCollision) : (steps >= max_steps ? int32_t(kTimeout) : 0));
+    code[i - b] = arrived    ? int32_t(kArrival)
+                  : collided ? int32_t(kCollision)
+                  : in_zone  ? int32_t(kImpassable)
+                             : (steps >= max_steps ? int32_t(kTimeout) : 0);
   }
   for (int i = b; i < e; ++i) {
     const int32_t c = code[i - b];
     st.outcome[i] = uint8_t(c);
-    st.terminated[i] = c == kArrival || c == kCollision;
+    st.terminated[i] = c == kArrival || c == kCollision || c == kImpassable;
     st.truncated[i] = c == kTimeout;
   }
 }
@@ -767,9 +891,13 @@ void BatchEnv::auto_reset(int b, int e) {
   BatchState& st = state_;
   const int od = st.obs_dim;
   for (int i = b; i < e; ++i) {
+    st.episode_end[i] = 0;
     if (st.outcome[i] == kNoOutcome) continue;
     std::copy_n(st.obs.data() + size_t(i) * od, od, st.final_obs.data() + size_t(i) * od);
-    const bool full = st.outcome[i] != kArrival;
+    // An arrival ends the episode only at the last of a multi-stage episode's targets.
+    const bool full = st.outcome[i] != kArrival || (n_stages_ > 0 && st.stage[i] + 1 >= n_stages_);
+    st.ended_stage[i] = st.stage[i];
+    st.episode_end[i] = full;
     if (full) ++st.episode[i];
     ++st.segment[i];
     reset_instance(i, full);

@@ -7,6 +7,11 @@
 //    a new target is drawn, the step counter restarts. The segment ends here: no bootstrap.
 //  - collision: terminated = 1, outcome = 2; the robot goes back to the start pose.
 //  - env.max_steps steps in the segment: truncated = 1, outcome = 3; back to the start pose.
+//  - entering an impassable zone: terminated = 1, outcome = 4; back to the start pose.
+// Multi-stage episodes (target.count = K > 0): an episode draws K targets; an arrival makes the
+// next one current (the robot goes on from the point of arrival) and the last arrival ends the
+// episode (start pose, K new targets). st.episode_end marks the steps where an episode ended,
+// st.ended_stage the index of the target whose segment ended.
 // In each case final_obs holds the observation of the step's end state (the old target, the
 // pose before any reset) and obs holds the first observation of what follows.
 #pragma once
@@ -25,12 +30,18 @@
 
 namespace batchnav {
 
-enum Outcome : uint8_t { kNoOutcome = 0, kArrival = 1, kCollision = 2, kTimeout = 3 };
+enum Outcome : uint8_t {
+  kNoOutcome = 0,
+  kArrival = 1,
+  kCollision = 2,
+  kTimeout = 3,
+  kImpassable = 4,
+};
 
 // Reward weights as per-instance columns, so one batch can hold many reward configurations.
 struct RewardColumns {
   Column<float> arrive, collision, progress, regress, regress_const, g_dis, distance, obstacle,
-      obstacle_gamma, step;
+      obstacle_gamma, step, impassable;
   void assign(int n, const RewardWeights& w);
   void set(int i, const RewardWeights& w);
   RewardWeights get(int i) const;
@@ -84,6 +95,9 @@ class BatchEnv {
   void auto_reset(int b, int e);
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);
+  void draw_stages(int i);
+  void sense_zones(int i);
+  void see_target(int i);
   Vec2 target_candidate(CounterRng& rng) const;
   bool target_acceptable(Vec2 p, bool respawn, Vec2 prev) const;
   void check_target_region() const;
@@ -95,6 +109,7 @@ class BatchEnv {
   Settings settings_;
   World world_;
   Lidar lidar_;
+  Lidar zone_lidar_;  // the same rays against the impassable zones (obs.zone_readings)
   BatchState state_;
   RewardColumns rewards_;
   Column<uint64_t> noise_key_;
@@ -103,6 +118,8 @@ class BatchEnv {
   int collision_rule_ = 0;  // 0 lidar, 1 contact, 2 either
   bool ref16_ = true;
   bool nonfinite_zero_ = false;
+  bool zones_ = false;  // the world has impassable zones
+  int n_stages_ = 0;    // target.count
   enum class TargetMode { kUniform, kGrid, kList } target_mode_ = TargetMode::kUniform;
   enum class Reject { kNone, kNavBars, kRobotis } reject_ = Reject::kNone;
 };

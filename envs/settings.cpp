@@ -42,6 +42,10 @@ ConfigSchema bind_settings(Settings& s) {
   c.add("obs.layout", &s.obs_layout, {"ref16", "dra14"}, "observation layout (docs/ENVS.md)");
   c.add("obs.range_norm", &s.range_norm, 1e-6, 1000.0, "ref16: ranges are divided by this");
   c.add("obs.distance_norm", &s.distance_norm, 1e-6, 1e6, "ref16: target distance divisor D");
+  c.add("obs.dra_distance_norm", &s.dra_distance_norm, 1e-6, 1e6,
+        "dra14: target distance divisor (1: metres)");
+  c.add("obs.zone_readings", &s.zone_readings,
+        "append a second set of readings: the same rays cast against the impassable zones only");
   c.add("obs.round_angles", &s.round_angles,
         "round yaw to whole degrees and the target offset to 0.1 m, as the reference code");
 
@@ -57,6 +61,8 @@ ConfigSchema bind_settings(Settings& s) {
         "beta: -beta * sum exp(-gamma * obstacle distance)");
   c.add("reward.obstacle_gamma", &s.reward.obstacle_gamma, 0.0, 1e6, "gamma of the obstacle term");
   c.add("reward.step", &s.reward.step, -1e6, 1e6, "added every step");
+  c.add("reward.impassable", &s.reward.impassable, -1e6, 1e6,
+        "reward on entering an impassable zone");
   c.add("reward.exclusive", &s.reward_exclusive, "arrival / collision reward replaces the others");
 
   c.add("env.max_steps", &s.max_steps, 1, 1 << 30, "steps before a segment is truncated");
@@ -84,6 +90,12 @@ ConfigSchema bind_settings(Settings& s) {
         "rejection zones (docs/ENVS.md)");
   c.add("target.clearance", &s.target_clearance, 0.0, 100.0,
         "reject targets nearer than this to a collider, m");
+  c.add("target.count", &s.target_count, 0, 64,
+        "targets per episode, visited in order (0: endless, a new one after each arrival)");
+  c.add("target.order", &s.target_order, {"given", "nearest"},
+        "order of an episode's targets: as drawn, or nearest first (greedy from the start)");
+  c.add("target.noise", &s.target_noise, 0.0, 100.0,
+        "detector error: Gaussian sigma of the observed target position, m (0: exact)");
 
   c.add("map.broadphase", &s.broadphase, {"auto", "on", "off"},
         "LiDAR broad-phase tree: auto = above 64 colliders");
@@ -99,6 +111,9 @@ void validate_settings(const Settings& s) {
          " must divide sensor.n_rays = " + std::to_string(s.sensor.n_rays));
   if (!(s.sensor.range_min < s.sensor.range_max))
     fail("sensor.range_min must be below sensor.range_max");
+  if (s.target_count > 0 && s.target_mode == "list")
+    fail("target.count = " + std::to_string(s.target_count) +
+         " (multi-stage episodes) needs target.mode = uniform or grid, not list");
   if (s.target_x_min > s.target_x_max) fail("target.x_min must not exceed target.x_max");
   if (s.target_y_min > s.target_y_max) fail("target.y_min must not exceed target.y_max");
   auto num = [](float v) {

@@ -23,6 +23,7 @@ namespace batchnav {
 //   -obstacle * sum_j exp(-obstacle_gamma * |q - o_j|)   (seed 003 eq. 13, beta and gamma; o_j
 //                        is the nearest point of collider j or moving obstacle j)
 //   step                 every step (a time penalty when negative)
+//   impassable           on entering an impassable zone (ditch, river; seed 000)
 struct RewardWeights {
   float arrive = 120.0f;
   float collision = -100.0f;
@@ -34,6 +35,7 @@ struct RewardWeights {
   float obstacle = 0.0f;
   float obstacle_gamma = 1.0f;
   float step = 0.0f;
+  float impassable = -100.0f;
 };
 
 struct Settings {
@@ -61,6 +63,8 @@ struct Settings {
   std::string obs_layout = "ref16";  // ref16 | dra14
   float range_norm = 3.5f;           // ranges are divided by this in ref16
   float distance_norm = 10.748f;     // D in d/D
+  float dra_distance_norm = 1.0f;    // dra14: the distance is divided by this (1: metres)
+  bool zone_readings = false;        // append the rays cast against the impassable zones
   bool round_angles = true;          // the reference's integer-degree yaw and 0.1 m bearing
 
   // reward
@@ -84,6 +88,12 @@ struct Settings {
   float target_grid = 0.1f;
   std::string target_reject = "nav_bars";  // none | nav_bars | robotis
   float target_clearance = 0.0f;           // reject targets nearer than this to any collider
+  // Multi-stage episodes (seed 000): K targets per episode, visited one after another; each
+  // arrival ends a segment and the robot starts the next leg from where it arrived. 0: endless
+  // (a new target after each arrival, the TurtleBot3 worlds).
+  int target_count = 0;
+  std::string target_order = "given";  // given (as drawn) | nearest (greedy from the start)
+  float target_noise = 0.0f;           // detector error: sigma of the observed target, m
 
   // map
   std::string broadphase = "auto";  // auto | on | off: b2DynamicTree culling for the LiDAR

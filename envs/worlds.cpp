@@ -112,6 +112,83 @@ void build_stage3(World& w, bool boxes) {
   robotis_goals(w, true);
 }
 
+// Seed 000's cleaning task: a 50 x 50 m park. The robot (0.2 m radius, 1 m/s) starts at its
+// dock on the south side and collects K = 5 garbage items, nearest first. Buildings and benches
+// are boxes, trees circles; a river band, a ditch and a pond are impassable zones, which the
+// LiDAR does not see (a second set of readings, obs.zone_readings, stands for the camera that
+// would). The layout is fixed: the same park for every seed.
+void cleaning_settings(Settings& s) {
+  s.radius = 0.2f;
+  s.v_max = 1.0f;
+  s.w_max = 1.5f;
+  s.sensor.n_rays = 10;
+  s.sensor.fov_deg = 180.0f;
+  s.sensor.pool = 1;
+  s.sensor.range_max = 5.0f;
+  s.sensor.no_return = 5.0f;
+  s.sensor.offset_x = 0.0f;
+  s.obs_layout = "dra14";
+  s.dra_distance_norm = 10.0f;
+  s.zone_readings = true;
+  s.round_angles = false;
+  s.max_steps = 500;
+  s.arrival_radius = 0.5f;
+  s.test_arrival_radius = 0.5f;
+  s.collision_rule = "either";
+  s.collision_range = 0.3f;  // seed 000's d_2, measured from the LiDAR at the robot centre
+  s.start_x = 0.0f;
+  s.start_y = -22.0f;
+  s.start_yaw = 0.5f * kPi;
+  s.target_mode = "uniform";
+  s.target_x_min = s.target_y_min = -24.0f;
+  s.target_x_max = s.target_y_max = 24.0f;
+  s.target_reject = "none";
+  s.target_clearance = 0.6f;
+  s.target_count = 5;
+  s.target_order = "nearest";
+  // Seed 000 eq. 12-14 and an impassable-zone term; no other shaping.
+  s.reward = RewardWeights{};
+  s.reward.arrive = 200.0f;
+  s.reward.collision = -100.0f;
+  s.reward.impassable = -100.0f;
+  s.reward.g_dis = 1.0f;
+  s.reward.progress = s.reward.regress = 0.0f;
+  s.reward_exclusive = true;
+}
+
+void build_cleaning_park(World& w) {
+  Map& m = w.map;
+  square_room(m, 25.0f, 50.3f, 0.3f);
+  const Box buildings[] = {{-15.0f, 15.0f, 4.0f, 3.0f, 0.0f},
+                           {16.0f, -12.0f, 3.0f, 5.0f, 0.3f},
+                           {15.0f, 16.0f, 3.5f, 2.5f, 0.0f},
+                           {-6.0f, -10.0f, 1.5f, 1.5f, 0.0f}};
+  for (const Box& b : buildings) m.add_box(b);
+  w.zones.add_box({-13.5f, 4.5f, 11.5f, 1.5f, 0.0f});  // river, from the west wall to x = -2
+  w.zones.add_box({10.0f, 2.0f, 0.6f, 5.0f, 0.5f});    // ditch
+  w.zones.add_circle({-14.0f, -14.0f, 3.0f});          // pond
+  // Trees and benches at fixed random places, 1.5 m clear of everything else and 3 m of the dock.
+  CounterRng rng(stream_key(0xc1ea9, 5));
+  auto free_at = [&](float x, float y) {
+    if (std::hypot(x, y + 22.0f) < 3.0f) return false;
+    const float d2 = 1.5f * 1.5f;
+    return m.squared_distance_to_nearest(x, y) > d2 &&
+           w.zones.squared_distance_to_nearest(x, y) > d2;
+  };
+  for (int placed = 0; placed < 60;) {
+    const float x = rng.uniform(-23.5f, 23.5f), y = rng.uniform(-23.5f, 23.5f);
+    if (!free_at(x, y)) continue;
+    m.add_circle({x, y, rng.uniform(0.25f, 0.5f)});
+    ++placed;
+  }
+  for (int placed = 0; placed < 20;) {
+    const float x = rng.uniform(-23.0f, 23.0f), y = rng.uniform(-23.0f, 23.0f);
+    if (!free_at(x, y)) continue;
+    m.add_box({x, y, 0.8f, 0.25f, rng.uniform(-kPi, kPi)});
+    ++placed;
+  }
+}
+
 const std::vector<WorldPreset> kPresets = {
     {"tb3_8x8_simple", "8 x 8 m room, walls only (seed 001 simple; NAV train_world1)", nav8,
      [](World& w) { square_room(w.map, 4.0f, 8.1f, 0.1f); }},
@@ -218,6 +295,10 @@ const std::vector<WorldPreset> kPresets = {
          ++placed;
        }
      }},
+    {"cleaning_park",
+     "seed 000: 50 x 50 m park, trees, benches, buildings, river, ditch and pond (impassable), "
+     "5 garbage items per episode",
+     cleaning_settings, build_cleaning_park},
 };
 
 }  // namespace
@@ -252,6 +333,7 @@ World build_world(const Settings& s) {
                  : s.broadphase == "off" ? Map::Broadphase::kOff
                                          : Map::Broadphase::kAuto,
                  s.sensor.range_max);
+  w.zones.finalize(Map::Broadphase::kAuto, s.sensor.range_max);
   for (auto& m : w.moving) {
     const bool box = m.hx > 0.0f;
     w.moving_r.push_back(box ? std::hypot(m.hx, m.hy) : m.r);

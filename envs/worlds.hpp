@@ -28,6 +28,9 @@ struct MovingObstacle {
 struct World {
   std::string name;
   Map map;
+  // Impassable zones (ditch, river, pond): entering one ends the episode. They are not part of
+  // `map`, so the LiDAR and the contact test do not see them.
+  Map zones;
   std::vector<MovingObstacle> moving;
   std::vector<float> moving_r;              // radii, parallel to `moving` (boxes: bounding radius)
   std::vector<float> moving_hx, moving_hy;  // box half extents (0 for circles)

@@ -285,8 +285,9 @@ TEST(Worlds, PresetParametersMatchSpec) {
     EXPECT_FLOAT_EQ(s.collision_range, 0.13f) << n;
     EXPECT_FLOAT_EQ(s.arrival_radius, 0.2f) << n;
   }
-  // Every preset: the reference robot, step and action scale (spec section 2).
+  // Every TurtleBot3 preset: the reference robot, step and action scale (spec section 2).
   for (const std::string& n : world_names()) {
+    if (n == "cleaning_park") continue;  // seed 000's robot (CleaningPark tests)
     const Settings s = tst::settings_for(n, {});
     EXPECT_FLOAT_EQ(s.dt, 0.2f) << n;
     EXPECT_FLOAT_EQ(s.v_max, 0.25f) << n;
