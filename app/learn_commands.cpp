@@ -103,9 +103,7 @@ int cmd_eval(const EvalArgs& a) {
   s.n_envs = a.episodes;
   {
     BatchEnv probe(s);  // the observation must be the one the policy was trained on
-    const int want = ck.config.env.obs_layout == "dra14"
-                         ? ck.config.env.sensor.n_rays / ck.config.env.sensor.pool + 4
-                         : ck.config.env.sensor.n_rays / ck.config.env.sensor.pool + 6;
+    const int want = observation_dim(ck.config.env);
     if (probe.obs_dim() != want)
       throw std::runtime_error(
           "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +

@@ -42,6 +42,7 @@ struct BatchState {
   // Set where a segment ended this step: the stage index of that segment, and whether the
   // episode ended with it (the robot went back to the start pose).
   Column<int32_t> ended_stage;
+  Column<float> end_x, end_y;  // the robot's position at the end of that segment
   Column<uint8_t> episode_end;
 
   // Moving obstacles (n x n_moving): centre and rotation.
@@ -80,7 +81,8 @@ struct BatchState {
     f("reward", reward), f("terminated", terminated), f("truncated", truncated);
     f("outcome", outcome), f("stage_x", stage_x), f("stage_y", stage_y), f("seen_x", seen_x);
     f("seen_y", seen_y), f("stage", stage), f("ended_stage", ended_stage);
-    f("episode_end", episode_end), f("zone_ranges", zone_ranges);
+    f("episode_end", episode_end), f("zone_ranges", zone_ranges), f("end_x", end_x);
+    f("end_y", end_y);
   }
 };
 

@@ -89,6 +89,11 @@ RewardWeights RewardColumns::get(int i) const {
           distance[i], obstacle[i],  obstacle_gamma[i], step[i],    impassable[i]};
 }
 
+int observation_dim(const Settings& s) {
+  const int n_read = s.sensor.n_rays / std::max(1, s.sensor.pool);
+  return n_read * (s.zone_readings ? 2 : 1) + (s.obs_layout == "ref16" ? 6 : 4);
+}
+
 namespace {
 LidarSpec noiseless(LidarSpec s) {
   s.noise_sigma = 0.0f;
@@ -117,7 +122,7 @@ BatchEnv::BatchEnv(const Settings& s)
   check_start_pose();  // cheap checks before the large allocation
   check_target_region();
   const int n_read = lidar_.n_readings();
-  const int obs_dim = n_read * (s.zone_readings ? 2 : 1) + (s.obs_layout == "ref16" ? 6 : 4);
+  const int obs_dim = observation_dim(s);
   try {
     state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()), s.target_count,
                   s.zone_readings);
@@ -897,6 +902,8 @@ void BatchEnv::auto_reset(int b, int e) {
     // An arrival ends the episode only at the last of a multi-stage episode's targets.
     const bool full = st.outcome[i] != kArrival || (n_stages_ > 0 && st.stage[i] + 1 >= n_stages_);
     st.ended_stage[i] = st.stage[i];
+    st.end_x[i] = st.x[i];
+    st.end_y[i] = st.y[i];
     st.episode_end[i] = full;
     if (full) ++st.episode[i];
     ++st.segment[i];

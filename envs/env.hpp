@@ -47,6 +47,9 @@ struct RewardColumns {
   RewardWeights get(int i) const;
 };
 
+// Width of the observation the settings give (LiDAR readings, zone readings, features).
+int observation_dim(const Settings& s);
+
 class BatchEnv {
  public:
   static constexpr int kActDim = BatchState::kActDim;

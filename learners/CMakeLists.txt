@@ -1,5 +1,5 @@
 add_library(batchnav_learners adam.cpp buffers.cpp ddpg.cpp learner_settings.cpp network.cpp
-  ppo.cpp safetensors.cpp state_io.cpp trainer.cpp)
+  mddpg.cpp ppo.cpp safetensors.cpp state_io.cpp trainer.cpp)
 target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen PRIVATE yaml-cpp)
 # Eigen's products stay on one thread: the learners' results must not depend on the thread
 # count, and the thread budget goes to the simulator's instance loop.

@@ -20,6 +20,10 @@ class ReplayBuffer {
   void gather(const std::vector<int64_t>& idx, Matrix& s, Matrix& a, Matrix& r, Matrix& s2,
               Matrix& done) const;
 
+  // Copies transition k into column j of minibatch matrices already sized (dim x batch).
+  void copy_to(int64_t k, Eigen::Index j, Matrix& s, Matrix& a, Matrix& r, Matrix& s2,
+               Matrix& done) const;
+
   int64_t size() const { return size_; }
   int64_t capacity() const { return capacity_; }
   int64_t next() const { return next_; }  // slot of the next push

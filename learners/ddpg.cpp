@@ -79,8 +79,9 @@ void Ddpg::observe(const BatchState& st, int64_t env_steps) {
     replay_.push(pending_obs_.col(i).data(), pending_act_.data() + 2 * i, st.reward[i], s2,
                  st.terminated[i] != 0);
     if (ended) ou_[size_t(2 * i)] = ou_[size_t(2 * i + 1)] = 0.0f;
-    // An episode (the robot goes back to the start) ends at a collision or a timeout.
-    if (settings_.update_every == 0 && (st.outcome[i] == 2 || st.outcome[i] == 3)) ++rounds_due_;
+    // An episode ends when the robot goes back to the start (collision, timeout, impassable
+    // zone, or the last target of a multi-stage episode).
+    if (settings_.update_every == 0 && st.episode_end[i]) ++rounds_due_;
   }
   env_steps_ = env_steps;
   if (settings_.update_every > 0) {
@@ -174,18 +175,7 @@ void Ddpg::save(TensorFile& f) const {
   put_int(f, "ddpg.rounds_due", rounds_due_);
   put_int(f, "ddpg.steps_since_round", steps_since_round_);
   put_int(f, "ddpg.env_steps", env_steps_);
-  // The replay memory, only the filled part.
-  const int64_t m = replay_.size();
-  auto part = [&](const std::vector<float>& v, int64_t width) {
-    return std::vector<float>(v.begin(), v.begin() + m * width);
-  };
-  f.tensors.push_back({"replay.obs", {m, obs_dim_}, part(replay_.obs, obs_dim_)});
-  f.tensors.push_back({"replay.act", {m, 2}, part(replay_.act, 2)});
-  f.tensors.push_back({"replay.rew", {m}, part(replay_.rew, 1)});
-  f.tensors.push_back({"replay.next_obs", {m, obs_dim_}, part(replay_.next_obs, obs_dim_)});
-  f.tensors.push_back({"replay.done", {m}, part(replay_.done, 1)});
-  put_int(f, "replay.size", m);
-  put_int(f, "replay.next", replay_.next());
+  put_replay(f, "replay", replay_);
 }
 
 void Ddpg::load(const TensorFile& f) {
@@ -202,22 +192,7 @@ void Ddpg::load(const TensorFile& f) {
   rounds_due_ = get_int(f, "ddpg.rounds_due");
   steps_since_round_ = get_int(f, "ddpg.steps_since_round");
   env_steps_ = get_int(f, "ddpg.env_steps");
-  const int64_t m = get_int(f, "replay.size"), next = get_int(f, "replay.next");
-  if (m < 0 || m > replay_.capacity() || next < 0 || next >= replay_.capacity())
-    throw CheckpointError(f.path + ": replay size " + std::to_string(m) +
-                          " does not fit ddpg.buffer = " + std::to_string(replay_.capacity()));
-  auto take = [&](const std::string& name, std::vector<float>& dst, int64_t width) {
-    const NamedTensor& t = f.at(name);
-    if (int64_t(t.data.size()) != m * width)
-      throw CheckpointError(f.path + ": tensor '" + name + "' has the wrong size");
-    std::copy(t.data.begin(), t.data.end(), dst.begin());
-  };
-  take("replay.obs", replay_.obs, obs_dim_);
-  take("replay.act", replay_.act, 2);
-  take("replay.rew", replay_.rew, 1);
-  take("replay.next_obs", replay_.next_obs, obs_dim_);
-  take("replay.done", replay_.done, 1);
-  replay_.restore(m, next);
+  get_replay(f, "replay", replay_, "ddpg.buffer");
 }
 
 }  // namespace batchnav

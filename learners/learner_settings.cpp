@@ -9,7 +9,7 @@ namespace batchnav {
 ConfigSchema bind_run_config(RunConfig& c) {
   ConfigSchema k = bind_settings(c.env);
   TrainSettings& t = c.train;
-  k.add("learner.algo", &t.algo, {"ppo", "ddpg"}, "learning algorithm");
+  k.add("learner.algo", &t.algo, {"ppo", "ddpg", "mddpg"}, "learning algorithm");
   k.add("train.steps", &t.steps, 1, int64_t(1) << 50, "env steps to train (all instances)");
   k.add("train.progress_s", &t.progress_s, 0.0, 1e6, "seconds between progress lines (0: none)");
   k.add("train.checkpoint_every", &t.checkpoint_every, 0, 1 << 30,
@@ -80,6 +80,21 @@ ConfigSchema bind_run_config(RunConfig& c) {
         "env steps with uniform random actions at the start");
   k.add("ddpg.critic_weight_decay", &d.critic_weight_decay, 0.0, 10.0, "critic L2 weight decay");
   k.add("ddpg.max_grad_norm", &d.max_grad_norm, 0.0, 1e6, "gradient-norm clip (0: off)");
+
+  MddpgSettings& m = t.mddpg;
+  k.add("mddpg.actors", &m.actors, 1, 256, "actor networks sharing the critic (seed 000 N)");
+  k.add("mddpg.replay", &m.replay, {"single", "outcome"},
+        "one replay ring per actor, or four per actor split by the step's outcome");
+  k.add("mddpg.p_arrival", &m.p_arrival, 0.0, 1.0, "outcome replay: share of arrival samples");
+  k.add("mddpg.p_exploration", &m.p_exploration, 0.0, 1.0,
+        "outcome replay: share of exploration samples (no outcome or timeout)");
+  k.add("mddpg.p_collision", &m.p_collision, 0.0, 1.0, "outcome replay: share of collisions");
+  k.add("mddpg.p_impassable", &m.p_impassable, 0.0, 1.0,
+        "outcome replay: share of impassable-zone samples");
+  k.add("mddpg.eval_actor", &m.eval_actor, -1, 255,
+        "actor used for deterministic evaluation (-1: the best by recent return)");
+  k.add("mddpg.return_smoothing", &m.return_smoothing, 1e-6, 1.0,
+        "weight of each new segment return in an actor's recent-return average");
   return k;
 }
 
@@ -122,7 +137,24 @@ void validate_run_config(const RunConfig& c) {
       throw ConfigError("ppo.steps_per_env x run.n_envs = " + std::to_string(batch) +
                         " samples is too large a batch");
   }
-  if (t.algo == "ddpg" && t.ddpg.critic_join == 1 &&
+  if (t.algo == "mddpg") {
+    const MddpgSettings& m = t.mddpg;
+    if (m.actors > c.env.n_envs)
+      throw ConfigError("mddpg.actors = " + std::to_string(m.actors) + " exceeds run.n_envs = " +
+                        std::to_string(c.env.n_envs) + ": every actor needs instances to drive");
+    if (t.ddpg.batch % m.actors != 0)
+      throw ConfigError("ddpg.batch = " + std::to_string(t.ddpg.batch) +
+                        " must be a multiple of mddpg.actors = " + std::to_string(m.actors) +
+                        " (each actor's transitions fill an equal share of a minibatch)");
+    if (m.eval_actor >= m.actors)
+      throw ConfigError("mddpg.eval_actor = " + std::to_string(m.eval_actor) +
+                        " must be -1 or below mddpg.actors = " + std::to_string(m.actors));
+    if (m.replay == "outcome" &&
+        !(m.p_arrival + m.p_exploration + m.p_collision + m.p_impassable > 0.0f))
+      throw ConfigError("mddpg.p_arrival + p_exploration + p_collision + p_impassable is 0: "
+                        "no buffer would ever be sampled");
+  }
+  if (t.algo != "ppo" && t.ddpg.critic_join == 1 &&
       parse_widths("ddpg.critic_hidden", t.ddpg.critic_hidden).size() < 2)
     throw ConfigError("ddpg.critic_join = 1 needs at least two ddpg.critic_hidden layers");
 }
@@ -204,6 +236,35 @@ const std::vector<std::string> kDdpgFast = {"run.n_envs=32",
                                             "train.select_episodes=100",
                                             "train.log_every=50"};
 
+// Seed 000's cleaning task (cleaning_park): DDPG and MDDPG with the same budget, instances,
+// networks, rates, noise and schedule; MDDPG adds 4 actors and the outcome-split replay. The
+// two ablations change one of the two. Seed 000 does not give its networks or rates: these
+// are the DDPG fast settings.
+const std::vector<std::string> kCleaningDdpg = {"learner.algo=ddpg",
+                                                "run.n_envs=32",
+                                                "ddpg.actor_hidden=400,300",
+                                                "ddpg.critic_hidden=400,300",
+                                                "ddpg.critic_join=0",
+                                                "ddpg.gamma=0.99",
+                                                "ddpg.tau=0.005",
+                                                "ddpg.buffer=200000",
+                                                "ddpg.batch=128",
+                                                "ddpg.noise=gaussian",
+                                                "ddpg.noise_sigma=0.2",
+                                                "ddpg.noise_decay=0.9998",
+                                                "ddpg.noise_min=0.05",
+                                                "ddpg.update_every=32",
+                                                "ddpg.updates_per_round=4",
+                                                "ddpg.learning_starts=5000",
+                                                "ddpg.random_steps=5000",
+                                                "ddpg.lr_actor=1e-4",
+                                                "ddpg.lr_critic=1e-3",
+                                                "ddpg.max_grad_norm=10",
+                                                "train.steps=400000",
+                                                "train.select_every=50000",
+                                                "train.select_episodes=50",
+                                                "train.log_every=50"};
+
 std::vector<TrainPreset> build_presets() {
   std::vector<TrainPreset> out;
   for (const std::string world : {"tb3_8x8_simple", "tb3_8x8_complex"}) {
@@ -232,6 +293,17 @@ std::vector<TrainPreset> build_presets() {
                                 : (small ? "train.steps=300000" : "train.steps=600000"));
     out.push_back(f);
   }
+  const std::string park = "cleaning_park";
+  out.push_back({park + "_ddpg", park, "seed 000 baseline: DDPG, one replay ring", kCleaningDdpg});
+  out.push_back({park + "_mddpg", park, "seed 000 MDDPG: 4 actors, one critic, outcome-split replay",
+                 join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=4",
+                                      "mddpg.replay=outcome"})});
+  out.push_back({park + "_mddpg_actors", park, "ablation: MDDPG's 4 actors, one ring per actor",
+                 join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=4",
+                                      "mddpg.replay=single"})});
+  out.push_back({park + "_mddpg_split", park, "ablation: one actor, the outcome-split replay",
+                 join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=1",
+                                      "mddpg.replay=outcome"})});
   return out;
 }
 

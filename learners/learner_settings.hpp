@@ -61,8 +61,21 @@ struct DdpgSettings {
   float max_grad_norm = 0.0f;
 };
 
+// MDDPG (seed 000): `actors` actor networks act on disjoint groups of instances and share one
+// critic; the rest (networks, rates, noise, schedule) is DdpgSettings. The replay memory is one
+// ring per actor, or ("outcome") four per actor by the outcome of the step: arrival, exploration
+// (no outcome or a timeout), collision, impassable zone; a minibatch draws each sample's buffer
+// with the probabilities p_* (renormalised over the buffers that hold data).
+struct MddpgSettings {
+  int actors = 4;
+  std::string replay = "outcome";  // single | outcome
+  float p_arrival = 0.25f, p_exploration = 0.5f, p_collision = 0.15f, p_impassable = 0.10f;
+  int eval_actor = -1;          // evaluation policy: -1 the best by recent return, else an index
+  float return_smoothing = 0.01f;  // weight of each new segment return in the recent-return average
+};
+
 struct TrainSettings {
-  std::string algo = "ppo";   // ppo | ddpg
+  std::string algo = "ppo";   // ppo | ddpg | mddpg
   int64_t steps = 200000;     // env steps (all instances together)
   float progress_s = 2.0f;    // seconds between progress lines
   int checkpoint_every = 0;   // updates between checkpoints (0: only at the end)
@@ -73,6 +86,7 @@ struct TrainSettings {
   int select_episodes = 100;  // episodes per selection evaluation
   PpoSettings ppo;
   DdpgSettings ddpg;
+  MddpgSettings mddpg;
 };
 
 // The whole tree of a training run.

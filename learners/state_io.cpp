@@ -98,4 +98,38 @@ double get_float(const TensorFile& f, const std::string& key) {
   return v;
 }
 
+void put_replay(TensorFile& f, const std::string& prefix, const ReplayBuffer& rb) {
+  const int64_t m = rb.size(), od = rb.obs_dim(), ad = rb.act_dim();
+  auto part = [&](const std::vector<float>& v, int64_t width) {
+    return std::vector<float>(v.begin(), v.begin() + m * width);
+  };
+  f.tensors.push_back({prefix + ".obs", {m, od}, part(rb.obs, od)});
+  f.tensors.push_back({prefix + ".act", {m, ad}, part(rb.act, ad)});
+  f.tensors.push_back({prefix + ".rew", {m}, part(rb.rew, 1)});
+  f.tensors.push_back({prefix + ".next_obs", {m, od}, part(rb.next_obs, od)});
+  f.tensors.push_back({prefix + ".done", {m}, part(rb.done, 1)});
+  put_int(f, prefix + ".size", m);
+  put_int(f, prefix + ".next", rb.next());
+}
+
+void get_replay(const TensorFile& f, const std::string& prefix, ReplayBuffer& rb,
+                const std::string& capacity_key) {
+  const int64_t m = get_int(f, prefix + ".size"), next = get_int(f, prefix + ".next");
+  if (m < 0 || m > rb.capacity() || next < 0 || next >= rb.capacity())
+    throw CheckpointError(f.path + ": replay size " + std::to_string(m) + " does not fit " +
+                          capacity_key + " (a ring of " + std::to_string(rb.capacity()) + ")");
+  auto take = [&](const std::string& name, std::vector<float>& dst, int64_t width) {
+    const NamedTensor& t = f.at(prefix + name);
+    if (int64_t(t.data.size()) != m * width)
+      throw CheckpointError(f.path + ": tensor '" + prefix + name + "' has the wrong size");
+    std::copy(t.data.begin(), t.data.end(), dst.begin());
+  };
+  take(".obs", rb.obs, rb.obs_dim());
+  take(".act", rb.act, rb.act_dim());
+  take(".rew", rb.rew, 1);
+  take(".next_obs", rb.next_obs, rb.obs_dim());
+  take(".done", rb.done, 1);
+  rb.restore(m, next);
+}
+
 }  // namespace batchnav

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "learners/adam.hpp"
+#include "learners/buffers.hpp"
 #include "learners/network.hpp"
 #include "learners/safetensors.hpp"
 
@@ -21,6 +22,12 @@ void put_network(TensorFile& f, const std::string& prefix, const Network& net);
 void get_network(const TensorFile& f, const std::string& prefix, Network& net);
 void put_adam(TensorFile& f, const std::string& prefix, const Adam& opt);
 void get_adam(const TensorFile& f, const std::string& prefix, Adam& opt);
+
+// A replay ring's filled part ("<prefix>.obs", ... and its size and next slot). get_replay
+// throws CheckpointError when the stored ring does not fit `rb` (a different capacity).
+void put_replay(TensorFile& f, const std::string& prefix, const ReplayBuffer& rb);
+void get_replay(const TensorFile& f, const std::string& prefix, ReplayBuffer& rb,
+                const std::string& capacity_key);
 
 void put_int(TensorFile& f, const std::string& key, int64_t v);
 void put_float(TensorFile& f, const std::string& key, double v);

@@ -15,6 +15,7 @@
 #include "core/atomic_file.hpp"
 #include "core/parallel.hpp"
 #include "learners/ddpg.hpp"
+#include "learners/mddpg.hpp"
 #include "learners/ppo.hpp"
 #include "learners/state_io.hpp"
 
@@ -26,7 +27,7 @@ namespace {
 
 constexpr int kCheckpointVersion = 1;
 const char* kEpisodesHeader =
-    "episode,env_steps,instance,length,return,avg_reward_per_step,outcome";
+    "episode,env_steps,instance,length,return,avg_reward_per_step,outcome,stage,episode_end";
 const char* kUpdatesHeader =
     "update,env_steps,elapsed_s,env_steps_per_s,policy_loss,value_loss,entropy,noise_scale,"
     "episodes,success_rate,collision_rate,avg_reward_per_step";
@@ -66,7 +67,10 @@ std::string clock_text(double s) {
 }
 
 const char* outcome_name(uint8_t o) {
-  return o == kArrival ? "arrival" : o == kCollision ? "collision" : "timeout";
+  return o == kArrival      ? "arrival"
+         : o == kCollision  ? "collision"
+         : o == kImpassable ? "impassable"
+                            : "timeout";
 }
 
 // Keeps the header and the data rows whose env_steps column (index 1) is <= limit.
@@ -87,6 +91,8 @@ std::string cut_log(const std::string& path, int64_t limit) {
 
 std::unique_ptr<Agent> make_agent(const RunConfig& c, int obs_dim) {
   const uint64_t seed = stream_key(uint64_t(c.env.seed), 0x4C45524Eull);  // "LERN"
+  if (c.train.algo == "mddpg")
+    return std::make_unique<Mddpg>(c.train.ddpg, c.train.mddpg, c.env.n_envs, obs_dim, seed);
   if (c.train.algo == "ddpg")
     return std::make_unique<Ddpg>(c.train.ddpg, c.env.n_envs, obs_dim, seed);
   return std::make_unique<Ppo>(c.train.ppo, c.env.n_envs, obs_dim, seed);
@@ -102,6 +108,7 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
   s.n_envs = episodes;
   if (s.test_arrival_radius > 0.0f) s.arrival_radius = s.test_arrival_radius;
   r.arrival_radius_m = s.arrival_radius;
+  r.targets_per_episode = std::max(1, s.target_count);
   BatchEnv env(s);
   env.reset(stream_key(seed, 0x4556414Cull));  // "EVAL": streams apart from training
   const BatchState& st = env.state();
@@ -117,8 +124,12 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
   }
   std::vector<float> px(static_cast<size_t>(episodes)), py(static_cast<size_t>(episodes));
   int remaining = episodes;
-  double steps_ok = 0, steps_all = 0, len_ok = 0;
-  for (int t = 0; remaining > 0 && t <= s.max_steps + 1; ++t) {
+  double steps_ok = 0, steps_all = 0, len_ok = 0, collected = 0;
+  // A multi-stage episode ends with its last target (or earlier); otherwise at the first
+  // segment end.
+  const bool stages = s.target_count > 0;
+  const int64_t max_t = int64_t(s.max_steps) * std::max(1, s.target_count) + 1;
+  for (int64_t t = 0; remaining > 0 && t <= max_t; ++t) {
     for (int i = 0; i < episodes; ++i) px[size_t(i)] = st.x[i], py[size_t(i)] = st.y[i];
     agent.act_deterministic(st.obs.data(), episodes, env.action_block());
     env.step();
@@ -126,12 +137,17 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
       if (done[size_t(i)]) continue;
       const bool end = st.terminated[i] || st.truncated[i];
       // Arrival keeps the pose, so the last move is exact; a reset moves the robot away.
+      const bool last = end && (!stages || st.episode_end[i]);
       if (!end || st.outcome[i] == kArrival) {
-        length[size_t(i)] +=
-            std::hypot(double(st.x[i] - px[size_t(i)]), double(st.y[i] - py[size_t(i)]));
-        if (paths) (*paths)[size_t(i)].push_back({st.x[i], st.y[i]});
+        // Where the step ended (a reset may have moved the robot back to the start since).
+        const float x = end ? st.end_x[i] : st.x[i], y = end ? st.end_y[i] : st.y[i];
+        length[size_t(i)] += std::hypot(double(x - px[size_t(i)]), double(y - py[size_t(i)]));
+        if (paths) (*paths)[size_t(i)].push_back({x, y});
       }
-      if (!end) continue;
+      if (end && st.outcome[i] == kArrival) collected += 1;
+      if (stages && end && !last && targets)
+        targets->push_back({st.target_x[i], st.target_y[i]});  // the next leg's target
+      if (!last) continue;
       done[size_t(i)] = 1;
       --remaining;
       steps_all += t + 1;
@@ -141,11 +157,15 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
         len_ok += length[size_t(i)];
       } else if (st.outcome[i] == kCollision) {
         ++r.collisions;
+      } else if (st.outcome[i] == kImpassable) {
+        ++r.impassables;
       } else {
         ++r.timeouts;
       }
     }
   }
+  r.impassable_rate = double(r.impassables) / episodes;
+  r.mean_targets_collected = collected / episodes;
   r.episodes = episodes;
   r.success_rate = double(r.arrivals) / episodes;
   r.collision_rate = double(r.collisions) / episodes;
@@ -167,6 +187,9 @@ std::string eval_json(const EvalResult& r, const std::string& world, const std::
     << "  \"episodes\": " << r.episodes << ",\n  \"success_rate\": " << num(r.success_rate)
     << ",\n  \"collision_rate\": " << num(r.collision_rate)
     << ",\n  \"timeout_rate\": " << num(r.timeout_rate)
+    << ",\n  \"impassable_rate\": " << num(r.impassable_rate)
+    << ",\n  \"targets_per_episode\": " << r.targets_per_episode
+    << ",\n  \"mean_targets_collected\": " << num(r.mean_targets_collected)
     << ",\n  \"mean_path_length_m\": " << num(r.mean_path_length_m)
     << ",\n  \"mean_steps\": " << num(r.mean_steps)
     << ",\n  \"mean_time_to_target_s\": " << num(r.mean_time_to_target_s)
@@ -316,9 +339,7 @@ LoadedCheckpoint load_checkpoint(const std::string& dir) {
   LoadedCheckpoint out;
   out.config = cf.config;
   const Settings& s = out.config.env;
-  const int obs_dim = s.obs_layout == "dra14" ? s.sensor.n_rays / s.sensor.pool + 4
-                                              : s.sensor.n_rays / s.sensor.pool + 6;
-  out.agent = make_agent(out.config, obs_dim);
+  out.agent = make_agent(out.config, observation_dim(s));
   out.agent->load(cf.state);
   out.env_steps = get_int(cf.state, "trainer.env_steps");
   return out;
@@ -457,10 +478,11 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
       if (!st.terminated[i] && !st.truncated[i]) continue;
       const double len = seg_len[size_t(i)], ret = seg_ret[size_t(i)];
       const double avg = ret / len;
-      char b[160];
-      std::snprintf(b, sizeof b, "%lld,%lld,%d,%d,%s,%s,%s\n", (long long)k.episodes,
+      char b[192];
+      std::snprintf(b, sizeof b, "%lld,%lld,%d,%d,%s,%s,%s,%d,%d\n", (long long)k.episodes,
                     (long long)k.env_steps, i, int(len), num(ret).c_str(), num(avg).c_str(),
-                    outcome_name(st.outcome[i]));
+                    outcome_name(st.outcome[i]), int(st.ended_stage[i]),
+                    int(st.episode_end[i]));
       episodes_csv += b;
       ++k.episodes;
       for (Window* w : {&row, &line}) {

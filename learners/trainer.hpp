@@ -27,7 +27,10 @@ namespace batchnav {
 std::unique_ptr<Agent> make_agent(const RunConfig& c, int obs_dim);
 
 struct EvalResult {
-  int episodes = 0, arrivals = 0, collisions = 0, timeouts = 0;
+  int episodes = 0, arrivals = 0, collisions = 0, timeouts = 0, impassables = 0;
+  int targets_per_episode = 1;        // target.count of a multi-stage world, else 1
+  double mean_targets_collected = 0;  // targets reached per episode
+  double impassable_rate = 0;
   double success_rate = 0, collision_rate = 0, timeout_rate = 0;
   double mean_path_length_m = 0;  // successful episodes: distance driven to the target
   double mean_steps = 0;          // successful episodes: steps to the target
@@ -39,7 +42,9 @@ struct EvalResult {
 
 // Runs `episodes` evaluation episodes of the deterministic policy, one per instance, all in
 // parallel: each starts at the start pose with a fresh target and ends at its first arrival,
-// collision or timeout. `paths` / `targets`, if given, receive each episode's trajectory.
+// collision, timeout or impassable zone. In a multi-stage world (target.count = K) an episode
+// is the whole tour: it succeeds when all K targets are reached, and the path length and
+// steps are the tour's. `paths` / `targets`, if given, receive each episode's trajectory.
 EvalResult evaluate(Agent& agent, Settings env_settings, int episodes, uint64_t seed,
                     std::vector<std::vector<Vec2>>* paths = nullptr,
                     std::vector<Vec2>* targets = nullptr);

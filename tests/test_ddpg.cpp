@@ -115,30 +115,6 @@ std::vector<float> flat_from(const TensorFile& f, const std::string& prefix, con
   return out;
 }
 
-// One act + observe of the agent with the given per-instance outcomes (0 none, 1 arrival,
-// 2 collision, 3 timeout); returns the number of update rounds run afterwards.
-int step_with(Ddpg& d, BatchState& st, tst::Rng& g, int64_t& step, int64_t& env_steps,
-              const std::vector<int>& outcome) {
-  std::vector<float> a(size_t(2 * st.n));
-  d.act(st, a.data(), step++);
-  for (float& x : st.obs) x = float(g.u(-1, 1));
-  for (float& x : st.final_obs) x = float(g.u(-1, 1));
-  for (int i = 0; i < st.n; ++i) {
-    const int o = outcome.empty() ? 0 : outcome[size_t(i)];
-    st.outcome[i] = uint8_t(o);
-    st.terminated[i] = o == 1 || o == 2;
-    st.truncated[i] = o == 3;
-    st.reward[i] = float(g.u(-1, 1));
-  }
-  env_steps += st.n;
-  d.observe(st, env_steps);
-  int rounds = 0;
-  while (d.update_due()) {
-    d.update();
-    ++rounds;
-  }
-  return rounds;
-}
 
 }  // namespace
 
@@ -448,11 +424,11 @@ TEST(DdpgSchedule, OneRoundPerCollisionOrTimeoutEpisodeEnd) {
   tst::Rng g(40);
   BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
-  EXPECT_EQ(step_with(d, st, g, step, env, {0, 0, 0}), 0);
-  EXPECT_EQ(step_with(d, st, g, step, env, {1, 1, 0}), 0) << "an arrival is not an episode end";
-  EXPECT_EQ(step_with(d, st, g, step, env, {2, 0, 3}), 2);
-  EXPECT_EQ(step_with(d, st, g, step, env, {0, 3, 0}), 1);
-  EXPECT_EQ(step_with(d, st, g, step, env, {2, 2, 2}), 3);
+  EXPECT_EQ(tst::step_with(d, st, g, step, env, {0, 0, 0}), 0);
+  EXPECT_EQ(tst::step_with(d, st, g, step, env, {1, 1, 0}), 0) << "an arrival is not an episode end";
+  EXPECT_EQ(tst::step_with(d, st, g, step, env, {2, 0, 3}), 2);
+  EXPECT_EQ(tst::step_with(d, st, g, step, env, {0, 3, 0}), 1);
+  EXPECT_EQ(tst::step_with(d, st, g, step, env, {2, 2, 2}), 3);
   EXPECT_EQ(d.updates(), 6);
   TensorFile f;
   d.save(f);
@@ -462,7 +438,7 @@ TEST(DdpgSchedule, OneRoundPerCollisionOrTimeoutEpisodeEnd) {
   DdpgSettings z = s;  // updates_per_round = 0: never due
   z.updates_per_round = 0;
   Ddpg none(z, n, obs, 40);
-  EXPECT_EQ(step_with(none, st, g, step, env, {2, 2, 2}), 0);
+  EXPECT_EQ(tst::step_with(none, st, g, step, env, {2, 2, 2}), 0);
 }
 
 TEST(DdpgSchedule, EveryKEnvSteps) {
@@ -476,7 +452,7 @@ TEST(DdpgSchedule, EveryKEnvSteps) {
   int total = 0;
   for (int t = 1; t <= 12; ++t) {
     // Episode ends do not add rounds in this mode.
-    const int got = step_with(d, st, g, step, env,
+    const int got = tst::step_with(d, st, g, step, env,
                               t % 3 == 0 ? std::vector<int>{2, 3, 2, 3} : std::vector<int>{});
     total += got;
     EXPECT_EQ(got, (4 * t) / 6 - (4 * (t - 1)) / 6) << "after " << 4 * t << " env steps";
@@ -487,7 +463,7 @@ TEST(DdpgSchedule, EveryKEnvSteps) {
   DdpgSettings s2 = s;
   s2.update_every = 1;
   Ddpg e(s2, n, obs, 41);
-  EXPECT_EQ(step_with(e, st, g, step, env, {}), 4);
+  EXPECT_EQ(tst::step_with(e, st, g, step, env, {}), 4);
 }
 
 TEST(DdpgSchedule, LearningStartsIsRespected) {
@@ -503,9 +479,9 @@ TEST(DdpgSchedule, LearningStartsIsRespected) {
     BatchState st = tst::random_obs_state(n, obs, g);
     int64_t step = 0, env = 0;
     for (int t = 0; t < 3; ++t)  // 3, 6, 9 transitions stored: < 10
-      EXPECT_EQ(step_with(d, st, g, step, env, {2, 3, 2}), 0) << d.replay().size();
+      EXPECT_EQ(tst::step_with(d, st, g, step, env, {2, 3, 2}), 0) << d.replay().size();
     EXPECT_EQ(d.updates(), 0);
-    const int got = step_with(d, st, g, step, env, {2, 0, 0});  // 12 stored
+    const int got = tst::step_with(d, st, g, step, env, {2, 0, 0});  // 12 stored
     EXPECT_GE(got, 1);
     if (every == 0) {
       EXPECT_EQ(got, 1) << "only this step's episode end counts";
@@ -526,7 +502,7 @@ TEST(DdpgSchedule, NoiseDecaysPerRoundToItsFloor) {
   int64_t step = 0, env = 0;
   const float want[] = {0.5f, 0.25f, 0.2f, 0.2f};
   for (float w : want) {
-    EXPECT_EQ(step_with(d, st, g, step, env, {}), 1);
+    EXPECT_EQ(tst::step_with(d, st, g, step, env, {}), 1);
     EXPECT_FLOAT_EQ(d.noise_sigma(), w);
   }
 }
@@ -546,7 +522,7 @@ TEST(DdpgState, SaveLoadRoundTripContinuesIdentically) {
   tst::Rng g(44);
   BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
-  for (int t = 0; t < 7; ++t) step_with(a, st, g, step, env, {t == 3 ? 2 : 0, 0});
+  for (int t = 0; t < 7; ++t) tst::step_with(a, st, g, step, env, {t == 3 ? 2 : 0, 0});
   ASSERT_EQ(a.replay().size(), 8);
   ASSERT_NE(a.replay().next(), 0);
   TensorFile f;
@@ -564,8 +540,8 @@ TEST(DdpgState, SaveLoadRoundTripContinuesIdentically) {
   tst::Rng ga(45), gb(45);
   int64_t stepa = step, stepb = step, enva = env, envb = env;
   for (int t = 0; t < 6; ++t) {
-    step_with(a, sa, ga, stepa, enva, {0, t == 2 ? 3 : 0});
-    step_with(b, sb, gb, stepb, envb, {0, t == 2 ? 3 : 0});
+    tst::step_with(a, sa, ga, stepa, enva, {0, t == 2 ? 3 : 0});
+    tst::step_with(b, sb, gb, stepb, envb, {0, t == 2 ? 3 : 0});
   }
   EXPECT_EQ(b.actor().params, a.actor().params);
   EXPECT_EQ(b.critic().params, a.critic().params);

@@ -147,6 +147,34 @@ inline batchnav::BatchState random_obs_state(int n, int obs_dim, Rng& g) {
   return st;
 }
 
+// One act + observe of an agent (DDPG, MDDPG) with the given per-instance outcomes (0 none,
+// 1 arrival, 2 collision, 3 timeout, 4 impassable) as BatchEnv reports them: an arrival ends a
+// segment, the others an episode. Returns the number of update rounds run afterwards.
+template <class Agent>
+int step_with(Agent& d, batchnav::BatchState& st, Rng& g, int64_t& step, int64_t& env_steps,
+              const std::vector<int>& outcome) {
+  std::vector<float> a(size_t(2 * st.n));
+  d.act(st, a.data(), step++);
+  for (float& x : st.obs) x = float(g.u(-1, 1));
+  for (float& x : st.final_obs) x = float(g.u(-1, 1));
+  for (int i = 0; i < st.n; ++i) {
+    const int o = outcome.empty() ? 0 : outcome[size_t(i)];
+    st.outcome[i] = uint8_t(o);
+    st.terminated[i] = o == 1 || o == 2 || o == 4;
+    st.truncated[i] = o == 3;
+    st.episode_end[i] = o >= 2;
+    st.reward[i] = float(g.u(-1, 1));
+  }
+  env_steps += st.n;
+  d.observe(st, env_steps);
+  int rounds = 0;
+  while (d.update_due()) {
+    d.update();
+    ++rounds;
+  }
+  return rounds;
+}
+
 // A random scene of axis-aligned boxes (some rotated by multiples of 90 degrees), rotated boxes,
 // segments and circles inside [-span, span]^2.
 inline batchnav::Map random_scene(Rng& g, int n_objects, double span = 4.0) {

@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 namespace {
 
 const char* kEpisodesHeader =
-    "episode,env_steps,instance,length,return,avg_reward_per_step,outcome";
+    "episode,env_steps,instance,length,return,avg_reward_per_step,outcome,stage,episode_end";
 const char* kUpdatesHeader =
     "update,env_steps,elapsed_s,env_steps_per_s,policy_loss,value_loss,entropy,noise_scale,"
     "episodes,success_rate,collision_rate,avg_reward_per_step";
@@ -323,7 +323,9 @@ TEST(TrainerRun, FolderFilesAndLogHeaders) {
   int64_t last_steps = 0;
   for (size_t i = 1; i < ep.size(); ++i) {
     const auto c7 = split(ep[i]);
-    ASSERT_EQ(c7.size(), 7u) << ep[i];
+    ASSERT_EQ(c7.size(), 9u) << ep[i];
+    EXPECT_EQ(c7[7], "0") << "one target per episode: stage 0";
+    EXPECT_EQ(c7[8], c7[6] == "arrival" ? "0" : "1") << "only an arrival continues the episode";
     EXPECT_EQ(std::stoll(c7[0]), int64_t(i - 1)) << "episode numbers count up";
     const int64_t st = std::stoll(c7[1]);
     EXPECT_GE(st, last_steps);

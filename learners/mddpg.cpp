@@ -1,0 +1,329 @@
+#include "learners/mddpg.hpp"
+
+#include <algorithm>
+#include <cstring>
+#include <string>
+
+#include "envs/env.hpp"
+#include "learners/state_io.hpp"
+
+namespace batchnav {
+
+namespace {
+// The same stream names as Ddpg's, so that N = 1 with one ring reproduces it.
+constexpr uint64_t kNoise = 0x444E4F49ull;   // "DNOI"
+constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
+constexpr uint64_t kInit = 0x444450ull;      // "DDP"
+}  // namespace
+
+int replay_kind(uint8_t outcome) {
+  switch (outcome) {
+    case kArrival:
+      return kReplayArrival;
+    case kCollision:
+      return kReplayCollision;
+    case kImpassable:
+      return kReplayImpassable;
+    default:
+      return kReplayExploration;  // no outcome, or a timeout
+  }
+}
+
+Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_dim, uint64_t seed)
+    : settings_(d),
+      m_(m),
+      seed_(seed),
+      n_envs_(n_envs),
+      obs_dim_(obs_dim),
+      outcome_split_(m.replay == "outcome"),
+      sigma_(d.noise_sigma) {
+  const int n = m.actors;
+  if (n < 1 || n > n_envs)
+    throw ConfigError("mddpg.actors = " + std::to_string(n) + " must be in [1, run.n_envs = " +
+                      std::to_string(n_envs) + "]");
+  if (d.batch % n != 0)
+    throw ConfigError("ddpg.batch = " + std::to_string(d.batch) +
+                      " must be a multiple of mddpg.actors = " + std::to_string(n));
+  MlpSpec a, c;
+  a.hidden = parse_widths("ddpg.actor_hidden", d.actor_hidden);
+  c.hidden = parse_widths("ddpg.critic_hidden", d.critic_hidden);
+  AdamSettings aa, ca;
+  aa.lr = d.lr_actor, aa.max_grad_norm = d.max_grad_norm;
+  ca.lr = d.lr_critic, ca.max_grad_norm = d.max_grad_norm, ca.weight_decay = d.critic_weight_decay;
+  for (int k = 0; k < n; ++k) {
+    actors_.push_back(make_mlp_actor(obs_dim, a, d.coupled_head));
+    actors_.back().init(stream_key(seed, kInit, 1, uint64_t(k)));
+    actor_opts_.emplace_back();
+    actor_opts_.back().reset(actors_.back().n_params(), aa);
+  }
+  actor_targets_ = actors_;
+  critic_ = make_mlp_q(obs_dim, BatchState::kActDim, c, d.critic_join);
+  critic_.init(stream_key(seed, kInit, 2));
+  critic_target_ = critic_;
+  critic_opt_.reset(critic_.n_params(), ca);
+  const int64_t cap = std::max<int64_t>(1, d.buffer / n);
+  rings_.resize(size_t(n));
+  for (auto& rs : rings_)
+    for (int r = 0; r < n_rings(); ++r) rs[size_t(r)].reset(cap, obs_dim, BatchState::kActDim);
+  recent_.assign(size_t(n), 0.0);
+  has_recent_.assign(size_t(n), 0);
+  seg_return_.assign(size_t(n_envs), 0.0f);
+  ou_.assign(size_t(n_envs) * 2, 0.0f);
+  pending_obs_.resize(obs_dim, n_envs);
+  pending_act_.assign(size_t(n_envs) * 2, 0.0f);
+  act_ws_.resize(size_t(n));
+  ws_actor_.resize(size_t(n));
+  ws_actor_t_.resize(size_t(n));
+}
+
+int64_t Mddpg::stored() const {
+  int64_t s = 0;
+  for (const auto& rs : rings_)
+    for (int r = 0; r < n_rings(); ++r) s += rs[size_t(r)].size();
+  return s;
+}
+
+void Mddpg::act(const BatchState& st, float* actions, int64_t step) {
+  const int n = st.n;
+  ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
+  pending_obs_ = obs;
+  const bool random = env_steps_ < settings_.random_steps;
+  const bool ou = settings_.noise == "ou";
+  for (int k = 0; k < n_actors(); ++k) {
+    // Actor k's instances are the contiguous block [b, e).
+    const int b = int((int64_t(k) * n_envs_ + n_actors() - 1) / n_actors());
+    const int e = int((int64_t(k + 1) * n_envs_ + n_actors() - 1) / n_actors());
+    const Matrix* mean = nullptr;
+    ConstMatrixMap block(st.obs.data() + size_t(b) * obs_dim_, obs_dim_, e - b);
+    if (!random && e > b) mean = &actors_[size_t(k)].forward(act_ws_[size_t(k)], &block);
+    for (int i = b; i < e; ++i) {
+      CounterRng rng(stream_key(seed_, kNoise, uint64_t(i)), uint64_t(step) * 4u);
+      float a0, a1;
+      if (random) {
+        a0 = rng.uniform(0.0f, 1.0f);
+        a1 = rng.uniform(-1.0f, 1.0f);
+      } else {
+        float n0 = normal01(rng), n1 = normal01(rng);
+        if (ou) {
+          float& x0 = ou_[size_t(2 * i)];
+          float& x1 = ou_[size_t(2 * i + 1)];
+          x0 += -settings_.ou_theta * x0 + sigma_ * n0;
+          x1 += -settings_.ou_theta * x1 + sigma_ * n1;
+          n0 = x0, n1 = x1;
+        } else {
+          n0 *= sigma_, n1 *= sigma_;
+        }
+        a0 = clamp_a0((*mean)(0, i - b) + n0);
+        a1 = clamp_a1((*mean)(1, i - b) + n1);
+      }
+      actions[2 * i] = a0;
+      actions[2 * i + 1] = a1;
+    }
+  }
+  std::memcpy(pending_act_.data(), actions, sizeof(float) * size_t(2 * n));
+}
+
+int Mddpg::eval_actor() const {
+  if (m_.eval_actor >= 0) return m_.eval_actor;
+  int best = 0;
+  bool any = false;
+  for (int k = 0; k < n_actors(); ++k) {
+    if (!has_recent_[size_t(k)]) continue;
+    if (!any || recent_[size_t(k)] > recent_[size_t(best)]) best = k;
+    any = true;
+  }
+  return best;
+}
+
+void Mddpg::act_deterministic(const float* obs, int n, float* actions) {
+  const int k = eval_actor();
+  mean_actions(actors_[size_t(k)], act_ws_[size_t(k)], obs, obs_dim_, n, actions);
+}
+
+void Mddpg::observe(const BatchState& st, int64_t env_steps) {
+  const int n = st.n;
+  for (int i = 0; i < n; ++i) {
+    const int k = actor_of(i);
+    const bool ended = st.terminated[i] || st.truncated[i];
+    const float* s2 = (ended ? st.final_obs.data() : st.obs.data()) + size_t(i) * obs_dim_;
+    const int kind = outcome_split_ ? replay_kind(st.outcome[i]) : 0;
+    rings_[size_t(k)][size_t(kind)].push(pending_obs_.col(i).data(), pending_act_.data() + 2 * i,
+                                         st.reward[i], s2, st.terminated[i] != 0);
+    seg_return_[size_t(i)] += st.reward[i];
+    if (ended) {
+      ou_[size_t(2 * i)] = ou_[size_t(2 * i + 1)] = 0.0f;
+      float& r = recent_[size_t(k)];
+      r = has_recent_[size_t(k)] ? r + m_.return_smoothing * (seg_return_[size_t(i)] - r)
+                                 : seg_return_[size_t(i)];
+      has_recent_[size_t(k)] = 1;
+      seg_return_[size_t(i)] = 0.0f;
+    }
+    if (settings_.update_every == 0 && st.episode_end[i]) ++rounds_due_;
+  }
+  env_steps_ = env_steps;
+  if (settings_.update_every > 0) {
+    steps_since_round_ += n;
+    while (steps_since_round_ >= settings_.update_every) {
+      steps_since_round_ -= settings_.update_every;
+      ++rounds_due_;
+    }
+  }
+  if (stored() < std::max<int64_t>(settings_.learning_starts, 1)) rounds_due_ = 0;
+}
+
+bool Mddpg::update_due() const {
+  return rounds_due_ > 0 && settings_.updates_per_round > 0;
+}
+
+UpdateStats Mddpg::gradient_step() {
+  const int b = settings_.batch, n = n_actors(), m = b / n;
+  s_.resize(obs_dim_, b), s2_.resize(obs_dim_, b), a_.resize(2, b);
+  r_.resize(1, b), d_.resize(1, b);
+  kinds_.resize(size_t(b));
+  CounterRng rng(stream_key(seed_, kSample), uint64_t(gradient_steps_) * uint64_t(b));
+  const float p[4] = {m_.p_arrival, m_.p_exploration, m_.p_collision, m_.p_impassable};
+  for (int k = 0; k < n; ++k) {
+    const auto& rs = rings_[size_t(k)];
+    float total = 0.0f;  // the weights of this actor's non-empty rings
+    if (outcome_split_)
+      for (int r = 0; r < 4; ++r) total += rs[size_t(r)].size() > 0 ? p[r] : 0.0f;
+    for (int j = 0; j < m; ++j) {
+      int kind = 0;
+      if (outcome_split_) {
+        const float u = float(rng.next_u64() >> 40) * 0x1.0p-24f * total;
+        float acc = 0.0f;
+        kind = -1;
+        for (int r = 0; r < 4 && kind < 0; ++r) {
+          if (rs[size_t(r)].size() == 0 || p[r] == 0.0f) continue;
+          acc += p[r];
+          if (u < acc) kind = r;
+        }
+        if (kind < 0)  // rounding at the top end, or every weighted ring empty: any with data
+          for (int r = 3; r >= 0 && kind < 0; --r)
+            if (rs[size_t(r)].size() > 0 && (p[r] > 0.0f || total == 0.0f)) kind = r;
+      }
+      const ReplayBuffer& ring = rs[size_t(kind)];
+      const int64_t idx = int64_t((rng.next_u64() >> 11) % uint64_t(ring.size()));
+      ring.copy_to(idx, k * m + j, s_, a_, r_, s2_, d_);
+      kinds_[size_t(k * m + j)] = kind;
+    }
+  }
+  const float inv_b = 1.0f / float(b), inv_m = 1.0f / float(m);
+  const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b), a(a_.data(), 2, b);
+
+  // Critic: y = r + gamma (1 - done) Q'(s', mu'_k(s')) with k the actor that made the
+  // transition; L = mean over the minibatch = eq. 11's mean over actors (equal shares).
+  a2_.resize(2, b);
+  for (int k = 0; k < n; ++k) {
+    const ConstMatrixMap s2k(s2_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
+    a2_.middleCols(k * m, m) = actor_targets_[size_t(k)].forward(ws_actor_t_[size_t(k)], &s2k);
+  }
+  const ConstMatrixMap a2m(a2_.data(), 2, b);
+  const ConstMatrixMap in_t[2] = {s2, a2m};
+  const Matrix& q2 = critic_target_.forward(ws_critic_t_, in_t);
+  y_ = r_.array() + settings_.gamma * (1.0f - d_.array()) * q2.array();
+  const ConstMatrixMap in_c[2] = {s, a};
+  const Matrix& q = critic_.forward(ws_critic_, in_c);
+  dq_ = (2.0f * inv_b) * (q - y_);
+  const double critic_loss = double((q - y_).squaredNorm()) * inv_b;
+  critic_.zero_grad();
+  critic_.backward(ws_critic_, dq_);
+  critic_opt_.step(critic_.params, critic_.grads);
+
+  // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic.
+  double actor_loss = 0.0;
+  for (int k = 0; k < n; ++k) {
+    Network& actor = actors_[size_t(k)];
+    const ConstMatrixMap sk(s_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
+    const Matrix& mu = actor.forward(ws_actor_[size_t(k)], &sk);
+    const ConstMatrixMap mum(mu.data(), 2, m);
+    const ConstMatrixMap in_pi[2] = {sk, mum};
+    const Matrix& qpi = critic_.forward(ws_critic_pi_, in_pi);
+    actor_loss += -double(qpi.sum()) * inv_m;
+    dqa_.setConstant(1, m, -inv_m);
+    critic_.backward(ws_critic_pi_, dqa_, false, true, false);
+    actor.zero_grad();
+    actor.backward(ws_actor_[size_t(k)], ws_critic_pi_.grad(1));
+    actor_opts_[size_t(k)].step(actor.params, actor.grads);
+  }
+
+  soft_update(critic_target_.params, critic_.params, settings_.tau);
+  for (int k = 0; k < n; ++k)
+    soft_update(actor_targets_[size_t(k)].params, actors_[size_t(k)].params, settings_.tau);
+  ++gradient_steps_;
+  UpdateStats u;
+  u.policy_loss = actor_loss / n;
+  u.value_loss = critic_loss;
+  u.noise_scale = sigma_;
+  return u;
+}
+
+UpdateStats Mddpg::update() {
+  UpdateStats sum{0.0, 0.0, NAN, sigma_};
+  for (int k = 0; k < settings_.updates_per_round; ++k) {
+    const UpdateStats u = gradient_step();
+    sum.policy_loss += u.policy_loss;
+    sum.value_loss += u.value_loss;
+  }
+  sum.policy_loss /= std::max(1, settings_.updates_per_round);
+  sum.value_loss /= std::max(1, settings_.updates_per_round);
+  --rounds_due_;
+  ++rounds_;
+  sigma_ = std::max(settings_.noise_min, sigma_ * settings_.noise_decay);
+  return sum;
+}
+
+void Mddpg::save(TensorFile& f) const {
+  for (int k = 0; k < n_actors(); ++k) {
+    const std::string a = "actor" + std::to_string(k);
+    put_network(f, a, actors_[size_t(k)]);
+    put_network(f, a + "_target", actor_targets_[size_t(k)]);
+    put_adam(f, a, actor_opts_[size_t(k)]);
+    for (int r = 0; r < n_rings(); ++r)
+      put_replay(f, "replay." + std::to_string(k) + "." + std::to_string(r),
+                 rings_[size_t(k)][size_t(r)]);
+  }
+  put_network(f, "critic", critic_);
+  put_network(f, "critic_target", critic_target_);
+  put_adam(f, "critic", critic_opt_);
+  put_vector(f, "ou_state", ou_);
+  put_vector(f, "mddpg.segment_return", seg_return_);
+  std::vector<float> has(has_recent_.begin(), has_recent_.end());
+  put_vector(f, "mddpg.recent_return", recent_);
+  put_vector(f, "mddpg.has_recent", has);
+  put_float(f, "ddpg.sigma", sigma_);
+  put_int(f, "ddpg.gradient_steps", gradient_steps_);
+  put_int(f, "ddpg.rounds", rounds_);
+  put_int(f, "ddpg.rounds_due", rounds_due_);
+  put_int(f, "ddpg.steps_since_round", steps_since_round_);
+  put_int(f, "ddpg.env_steps", env_steps_);
+}
+
+void Mddpg::load(const TensorFile& f) {
+  for (int k = 0; k < n_actors(); ++k) {
+    const std::string a = "actor" + std::to_string(k);
+    get_network(f, a, actors_[size_t(k)]);
+    get_network(f, a + "_target", actor_targets_[size_t(k)]);
+    get_adam(f, a, actor_opts_[size_t(k)]);
+    for (int r = 0; r < n_rings(); ++r)
+      get_replay(f, "replay." + std::to_string(k) + "." + std::to_string(r),
+                 rings_[size_t(k)][size_t(r)], "ddpg.buffer / mddpg.actors");
+  }
+  get_network(f, "critic", critic_);
+  get_network(f, "critic_target", critic_target_);
+  get_adam(f, "critic", critic_opt_);
+  get_vector(f, "ou_state", ou_);
+  get_vector(f, "mddpg.segment_return", seg_return_);
+  std::vector<float> has(has_recent_.size());
+  get_vector(f, "mddpg.recent_return", recent_);
+  get_vector(f, "mddpg.has_recent", has);
+  for (size_t k = 0; k < has.size(); ++k) has_recent_[k] = has[k] != 0;
+  sigma_ = float(get_float(f, "ddpg.sigma"));
+  gradient_steps_ = get_int(f, "ddpg.gradient_steps");
+  rounds_ = get_int(f, "ddpg.rounds");
+  rounds_due_ = get_int(f, "ddpg.rounds_due");
+  steps_since_round_ = get_int(f, "ddpg.steps_since_round");
+  env_steps_ = get_int(f, "ddpg.env_steps");
+}
+
+}  // namespace batchnav
