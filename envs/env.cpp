@@ -290,7 +290,7 @@ void BatchEnv::see_target(int i) {
     st.seen_y[i] = st.target_y[i];
     return;
   }
-  CounterRng rng(stream_key(seed_, uint64_t(i), uint64_t(RngPurpose::kDetector)),
+  CounterRng rng(stream_key(seed_, uint64_t(i), uint64_t(RngPurpose::kDetector), st.segment[i]),
                  st.rng_counter[i] * 2u);
   const float u1 = (float(rng.next_u64() >> 40) + 0.5f) * 0x1.0p-24f;
   const float u2 = float(rng.next_u64() >> 40) * 0x1.0p-24f;
@@ -390,6 +390,13 @@ void BatchEnv::check_start_pose() const {
     os << "start.x, start.y = (" << s.start_x << ", " << s.start_y
        << ") puts the robot (robot.radius = " << s.radius << ") inside a collider of world "
        << s.world;
+    throw ConfigError(os.str());
+  }
+  if (zones_ && circle_hits_map(world_.zones, s.start_x, s.start_y, s.radius)) {
+    std::ostringstream os;
+    os << "start.x, start.y = (" << s.start_x << ", " << s.start_y
+       << ") puts the robot (robot.radius = " << s.radius
+       << ") inside an impassable zone of world " << s.world;
     throw ConfigError(os.str());
   }
 }
@@ -632,12 +639,12 @@ void BatchEnv::step() {
 
 void BatchEnv::step_range(int b, int e) {
   float px[kChunk], py[kChunk];
-  uint8_t contact[kChunk];
+  uint8_t contact[kChunk], zone[kChunk];
   move_robots(b, e, px, py);
   move_obstacles(b, e);
-  resolve_contacts(b, e, px, py, contact);
+  resolve_contacts(b, e, px, py, contact, zone);
   sense_range(b, e);
-  evaluate(b, e, contact);
+  evaluate(b, e, contact, zone);
   observe_range(b, e);
   auto_reset(b, e);
 }
@@ -733,7 +740,8 @@ void BatchEnv::move_obstacles(int b, int e) {
 // Exact robot-disc overlap, one collider at a time over the chunk's robots (vectorised). Under
 // the lidar rule a contact does not end the episode: the robot is held at its previous
 // position, as Gazebo's physics blocks a robot whose rays missed the obstacle.
-void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact) {
+void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
+                                uint8_t* zone) {
   BatchState& st = state_;
   const float r = settings_.radius, r2 = r * r;
   const float* x = st.x.data();
@@ -791,6 +799,19 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
       st.y[b + i] = contact[i] ? py[i] : st.y[b + i];
     }
   }
+  // Impassable zones: the robot disc overlapping one at the end of the step, or on the way
+  // there (the same points along a long step as for the colliders).
+  for (int i = 0; i < m; ++i) zone[i] = 0;
+  if (!zones_) return;
+  const int k = step_len > r ? int(std::ceil(step_len / r)) : 1;
+  for (int i = 0; i < m; ++i) {
+    const float ex = st.x[b + i], ey = st.y[b + i];
+    zone[i] = circle_hits_map(world_.zones, ex, ey, r);
+    for (int j = 1; j < k && !zone[i]; ++j) {
+      const float f = float(j) / float(k);
+      zone[i] = circle_hits_map(world_.zones, px[i] + f * (ex - px[i]), py[i] + f * (ey - py[i]), r);
+    }
+  }
 }
 
 float BatchEnv::obstacle_penalty_sum(int i, float gamma) const {
@@ -809,7 +830,7 @@ float BatchEnv::obstacle_penalty_sum(int i, float gamma) const {
 
 // Reward terms (settings.hpp lists them with their sources) and termination, vectorised
 // across the chunk's robots.
-void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
+void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone) {
   BatchState& st = state_;
   const Settings& s = settings_;
   const RewardColumns& rc = rewards_;
@@ -818,8 +839,7 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact) {
   float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk], zone_f[kChunk];
   for (int i = b; i < e; ++i) {
     contact_f[i - b] = contact[i - b] ? 1.0f : 0.0f;
-    zone_f[i - b] =
-        zones_ && circle_hits_map(world_.zones, st.x[i], st.y[i], s.radius) ? 1.0f : 0.0f;
+    zone_f[i - b] = zone[i - b] ? 1.0f : 0.0f;
     // The lidar rule: any reading below c_o. The row's padding reads no_return, which
     // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
     const float* r = st.ranges_of(i);

@@ -90,10 +90,11 @@ class BatchEnv {
   void step_range(int b, int e);
   void move_robots(int b, int e, float* px, float* py);
   void move_obstacles(int b, int e);
-  void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact);
+  void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
+                        uint8_t* zone);
   void sense(int i);
   void sense_range(int b, int e);
-  void evaluate(int b, int e, const uint8_t* contact);
+  void evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone);
   void observe_range(int b, int e);
   void auto_reset(int b, int e);
   void reset_instance(int i, bool full);

@@ -260,7 +260,7 @@ const std::vector<std::string> kCleaningDdpg = {"learner.algo=ddpg",
                                                 "ddpg.lr_actor=1e-4",
                                                 "ddpg.lr_critic=1e-3",
                                                 "ddpg.max_grad_norm=10",
-                                                "train.steps=400000",
+                                                "train.steps=300000",
                                                 "train.select_every=50000",
                                                 "train.select_episodes=50",
                                                 "train.log_every=50"};

@@ -141,8 +141,8 @@ void expect_stage_set(const std::vector<Vec2>& p, const Settings& s, const std::
 // every last arrival (episode end, start pose, K fresh targets).
 TEST(StagesEpisode, ArrivalsAdvanceStagesAndTheLastEndsTheEpisode) {
   const int n = 4, K = 3, episodes = 2;
-  auto env = tst::make_env("tb3_8x8_simple", {"run.n_envs=4", "sensor.noise=0", "target.count=3",
-                                              "target.reject=none"});
+  auto env = tst::make_env(
+      "tb3_8x8_simple", {"run.n_envs=4", "sensor.noise=0", "target.count=3", "target.reject=none"});
   const BatchState& st = env->state();
   const Settings& s = env->settings();
   ASSERT_EQ(st.n_stages, K);
@@ -216,8 +216,8 @@ TEST(StagesEpisode, ArrivalsAdvanceStagesAndTheLastEndsTheEpisode) {
         EXPECT_NEAR(st.x[i], ex, 1e-5) << what << ": the pose must survive the arrival";
         EXPECT_NEAR(st.y[i], ey, 1e-5) << what;
         EXPECT_LT(tst::angle_diff(st.yaw[i], eyaw), 1e-5) << what;
-        const double d_new = std::hypot(double(pts[i][stage[i] + 1].x) - ex,
-                                        double(pts[i][stage[i] + 1].y) - ey);
+        const double d_new =
+            std::hypot(double(pts[i][stage[i] + 1].x) - ex, double(pts[i][stage[i] + 1].y) - ey);
         EXPECT_NEAR(st.prev_dist[i], d_new, 1e-5) << what;
         EXPECT_NEAR(ob[12], d_new / D, 1e-5) << what << ": obs sees the new target";
       } else {
@@ -240,8 +240,8 @@ TEST(StagesEpisode, ArrivalsAdvanceStagesAndTheLastEndsTheEpisode) {
         expect_stage_set(fresh, s, what);
         EXPECT_EQ(st.target_x[i], fresh[0].x) << what;
         EXPECT_EQ(st.target_y[i], fresh[0].y) << what;
-        EXPECT_NEAR(st.prev_dist[i], std::hypot(double(fresh[0].x) - s.start_x,
-                                                double(fresh[0].y) - s.start_y),
+        EXPECT_NEAR(st.prev_dist[i],
+                    std::hypot(double(fresh[0].x) - s.start_x, double(fresh[0].y) - s.start_y),
                     1e-5)
             << what;
         EXPECT_NEAR(ob[12],
@@ -311,10 +311,10 @@ TEST(StagesEpisode, MidEpisodeTimeoutEndsTheEpisode) {
 // "nearest" stores it as the greedy nearest-neighbour chain from the start, recomputed here.
 TEST(StagesOrder, NearestIsTheGreedyChainFromTheStart) {
   const int n = tst::scaled(256, 64), seeds = tst::scaled(4, 2);
-  auto given = tst::make_env("cleaning_park", {"run.n_envs=" + std::to_string(n),
-                                               "target.order=given"});
-  auto nearest = tst::make_env("cleaning_park", {"run.n_envs=" + std::to_string(n),
-                                                 "target.order=nearest"});
+  auto given =
+      tst::make_env("cleaning_park", {"run.n_envs=" + std::to_string(n), "target.order=given"});
+  auto nearest =
+      tst::make_env("cleaning_park", {"run.n_envs=" + std::to_string(n), "target.order=nearest"});
   const Settings& s = nearest->settings();
   const int K = s.target_count;
   ASSERT_EQ(K, 5);
@@ -410,10 +410,10 @@ namespace {
 constexpr float kRiverX = -10.5f, kRiverY = 1.5f;
 
 std::vector<std::string> river_start(std::vector<std::string> ov) {
-  ov.insert(ov.end(), {"start.x=-10.5", "start.y=1.5", "start.yaw=1.5707963267948966",
-                       // targets far away in the south-east: none on the way into the river
-                       "target.x_min=10", "target.x_max=20", "target.y_min=-20",
-                       "target.y_max=-15"});
+  ov.insert(ov.end(),
+            {"start.x=-10.5", "start.y=1.5", "start.yaw=1.5707963267948966",
+             // targets far away in the south-east: none on the way into the river
+             "target.x_min=10", "target.x_max=20", "target.y_min=-20", "target.y_max=-15"});
   return ov;
 }
 
@@ -450,8 +450,7 @@ TEST(StagesZones, LidarIgnoresZonesZoneReadingsSeeThem) {
       const float* ob = st.obs.data() + size_t(i) * st.obs_dim;
       EXPECT_NEAR(st.ranges_of(i)[k], want_lidar, 1e-4) << "ray " << k;
       EXPECT_NEAR(ob[k], want_lidar, 1e-4) << "ray " << k;
-      EXPECT_NEAR(st.zone_ranges[size_t(i) * st.ranges_stride + k], want_zone, 1e-4)
-          << "ray " << k;
+      EXPECT_NEAR(st.zone_ranges[size_t(i) * st.ranges_stride + k], want_zone, 1e-4) << "ray " << k;
       EXPECT_NEAR(ob[n_read + k], want_zone, 1e-4) << "ray " << k;
     }
     if (t_map > s.sensor.range_max && t_zone < s.sensor.range_max) {
@@ -569,8 +568,8 @@ TEST(StagesNoise, NoNoiseObservesTheTrueTarget) {
 TEST(StagesNoise, SeenTargetErrorHasStdSigma) {
   const int n = tst::scaled(4000, 1000);
   const double sigma = 0.5;
-  auto env = tst::make_env("cleaning_park",
-                           {"run.n_envs=" + std::to_string(n), "target.noise=0.5"});
+  auto env =
+      tst::make_env("cleaning_park", {"run.n_envs=" + std::to_string(n), "target.noise=0.5"});
   const BatchState& st = env->state();
   const Settings& s = env->settings();
   const int nf = 2 * st.n_readings;
@@ -611,10 +610,9 @@ TEST(StagesNoise, SeenTargetErrorHasStdSigma) {
 // detector error and compare every step with the true distances.
 TEST(StagesNoise, ArrivalAndRewardUseTheTrueTarget) {
   const int n = 4;
-  auto env = tst::make_env("tb3_8x8_simple",
-                           {"run.n_envs=4", "sensor.noise=0", "target.count=2",
-                            "target.reject=none", "target.noise=1.0", "obs.layout=dra14",
-                            "obs.round_angles=false"});
+  auto env = tst::make_env(
+      "tb3_8x8_simple", {"run.n_envs=4", "sensor.noise=0", "target.count=2", "target.reject=none",
+                         "target.noise=1.0", "obs.layout=dra14", "obs.round_angles=false"});
   const BatchState& st = env->state();
   const Settings& s = env->settings();
   const int nf = st.n_readings;
@@ -640,7 +638,7 @@ TEST(StagesNoise, ArrivalAndRewardUseTheTrueTarget) {
       const float* ob = st.obs.data() + size_t(i) * st.obs_dim;
       ASSERT_TRUE(st.outcome[i] == kNoOutcome || st.outcome[i] == kArrival) << what;
       const double d = std::hypot(tx[i] - ex, ty[i] - ey);  // to the true target
-      if (std::fabs(d - r_arr) < 1e-5) continue;           // a tie in float
+      if (std::fabs(d - r_arr) < 1e-5) continue;            // a tie in float
       const bool arrived = d <= r_arr;
       EXPECT_EQ(st.outcome[i] == kArrival, arrived) << what << ": true distance " << d;
       EXPECT_EQ(st.terminated[i], arrived ? 1 : 0) << what;
@@ -659,9 +657,10 @@ TEST(StagesNoise, ArrivalAndRewardUseTheTrueTarget) {
   }
   EXPECT_GE(arrivals, 8);
   EXPECT_GT(seen_far_at_arrival, arrivals / 2) << "arrivals should not depend on the seen target";
-  std::printf("arrivals %d, seen target beyond the radius at %d of them; %d steps saw the target "
-              "within the radius without arriving\n",
-              arrivals, seen_far_at_arrival, seen_near_no_arrival);
+  std::printf(
+      "arrivals %d, seen target beyond the radius at %d of them; %d steps saw the target "
+      "within the radius without arriving\n",
+      arrivals, seen_far_at_arrival, seen_near_no_arrival);
 }
 
 // --------------------------------------------------------------------------------------------
@@ -681,9 +680,9 @@ ParkRun park_run(int n, int steps, int threads, int seed = 11) {
   // actions then give arrivals, collisions, timeouts and zone entries.
   auto env = tst::make_env(
       "cleaning_park",
-      {"run.n_envs=" + std::to_string(n), "run.seed=" + std::to_string(seed), "start.x=-10.5", "start.y=1.5",
-       "start.yaw=1.5707963267948966", "target.x_min=-13", "target.x_max=-8", "target.y_min=-1",
-       "target.y_max=2.4", "env.max_steps=30", "target.noise=0.2"});
+      {"run.n_envs=" + std::to_string(n), "run.seed=" + std::to_string(seed), "start.x=-10.5",
+       "start.y=1.5", "start.yaw=1.5707963267948966", "target.x_min=-13", "target.x_max=-8",
+       "target.y_min=-1", "target.y_max=2.4", "env.max_steps=30", "target.noise=0.2"});
   ParkRun r{};
   std::vector<float> a(size_t(n) * 2);
   for (int k = 0; k < steps; ++k) {
@@ -715,4 +714,25 @@ TEST(StagesDeterminism, ParkSameHashForOneAndTwoThreads) {
   for (int o = 1; o < 5; ++o) EXPECT_GT(one.outcomes[o], 0) << "no outcome " << o << " in the run";
   std::printf("outcomes: arrival %d, collision %d, timeout %d, impassable %d\n", one.outcomes[1],
               one.outcomes[2], one.outcomes[3], one.outcomes[4]);
+}
+
+TEST(StagesZones, StartPoseInsideAZoneIsRejected) {
+  try {
+    tst::make_env("cleaning_park", {"run.n_envs=1", "start.x=-10.5", "start.y=4.5"});
+    FAIL() << "a start inside the river was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("impassable zone"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("start.x"), std::string::npos) << e.what();
+  }
+}
+
+TEST(StagesZones, AFastRobotCannotJumpAZone) {
+  // 6 m per step from 1.5 m south of the 3 m wide river: the end pose (y = 7.5) is past it,
+  // but the points on the way are tested as for colliders.
+  auto env = tst::make_env("cleaning_park",
+                           river_start({"run.n_envs=1", "sensor.noise=0", "robot.v_max=30"}));
+  ASSERT_GT(tst::dist_box(kRiverX, kRiverY + 6.0, env->world().zones.boxes()[0]), 0.5)
+      << "the end pose is clear of the river";
+  tst::step_all(*env, 1.0f, 0.0f);
+  EXPECT_EQ(env->state().outcome[0], kImpassable);
 }
