@@ -126,7 +126,8 @@ int cmd_eval(const EvalArgs& a) {
     scene.targets = targets;
     for (size_t i = 0; i < paths.size() && i < 64; ++i)  // at most 64 paths stay readable
       scene.paths.push_back(Path{paths[i], int(i)});
-    scene.targets.resize(std::min<size_t>(scene.targets.size(), 64));
+    const size_t per = size_t(std::max(1, s.target_count));  // targets per episode
+    scene.targets.resize(std::min<size_t>(scene.targets.size(), 64 * per));
     render_scene(scene, a.render);
     std::fprintf(stderr, "eval: drew %zu paths -> %s\n", scene.paths.size(), a.render.c_str());
   }

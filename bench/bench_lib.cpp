@@ -123,10 +123,11 @@ std::vector<BenchCase> bench_grid(bool quick) {
           if (n == 1 && t == 2) continue;  // one instance cannot be split across threads
           out.push_back({w, rays, n, t});
         }
-  // A large sparse map, with and without the broad-phase tree.
-  for (int rays : {10, 360})
-    for (const char* bp : {"auto", "off"})
-      out.push_back({"bench_sparse400", rays, quick ? 1024 : 4096, 1, bp});
+  // Large sparse maps, with and without the broad-phase tree: the benchmark scene and seed
+  // 000's park (88 colliders over 50 x 50 m, plus the impassable zones' own rays).
+  for (const char* w : {"bench_sparse400", "cleaning_park"})
+    for (int rays : {10, 360})
+      for (const char* bp : {"auto", "off"}) out.push_back({w, rays, quick ? 1024 : 4096, 1, bp});
   return out;
 }
 

@@ -118,9 +118,15 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
     paths->assign(size_t(episodes), {});
     for (int i = 0; i < episodes; ++i) (*paths)[size_t(i)].push_back({st.x[i], st.y[i]});
   }
-  if (targets) {
+  if (targets) {  // every target of each episode (a multi-stage tour's K, in order)
     targets->clear();
-    for (int i = 0; i < episodes; ++i) targets->push_back({st.target_x[i], st.target_y[i]});
+    for (int i = 0; i < episodes; ++i)
+      if (st.n_stages > 0)
+        for (int k = 0; k < st.n_stages; ++k)
+          targets->push_back({st.stage_x[size_t(i) * st.n_stages + k],
+                              st.stage_y[size_t(i) * st.n_stages + k]});
+      else
+        targets->push_back({st.target_x[i], st.target_y[i]});
   }
   std::vector<float> px(static_cast<size_t>(episodes)), py(static_cast<size_t>(episodes));
   int remaining = episodes;
@@ -145,8 +151,6 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
         if (paths) (*paths)[size_t(i)].push_back({x, y});
       }
       if (end && st.outcome[i] == kArrival) collected += 1;
-      if (stages && end && !last && targets)
-        targets->push_back({st.target_x[i], st.target_y[i]});  // the next leg's target
       if (!last) continue;
       done[size_t(i)] = 1;
       --remaining;
@@ -598,9 +602,10 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
                                 (dir / (use_best ? "best/checkpoint" : "checkpoint")).string()));
     if (!opts.quiet)
       std::printf(
-          "eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  "
-          "path %.2f m  steps %.1f -> %s\n",
+          "eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  impassable %.3f  "
+          "targets %.2f/%d  path %.2f m  steps %.1f -> %s\n",
           sum.eval.episodes, sum.eval.success_rate, sum.eval.collision_rate, sum.eval.timeout_rate,
+          sum.eval.impassable_rate, sum.eval.mean_targets_collected, sum.eval.targets_per_episode,
           sum.eval.mean_path_length_m, sum.eval.mean_steps, (dir / "eval.json").c_str());
   }
   return sum;

@@ -460,6 +460,39 @@ TEST(CheckpointResume, DdpgPerEpisodeScheduleState) {
   expect_resume_exact(ddpg_config(1200, ep), ddpg_config(600, ep), 1200, "ddpg_ep");
 }
 
+// MDDPG on the multi-stage park: 4 actors, the outcome-split replay (rings wrap), the
+// recent-return ranking and the env's stage columns must all come back after a resume.
+RunConfig mddpg_park_config(int64_t steps) {
+  return resolve_run_config("cleaning_park_mddpg", "",
+                            {"train.steps=" + std::to_string(steps), "ddpg.actor_hidden=16",
+                             "ddpg.critic_hidden=16,16", "run.n_envs=8", "ddpg.buffer=1200",
+                             "ddpg.batch=32", "ddpg.update_every=16", "ddpg.updates_per_round=2",
+                             "ddpg.learning_starts=200", "ddpg.random_steps=200",
+                             "env.max_steps=60", "train.select_every=0", "train.log_every=1",
+                             "train.eval_episodes=0", "train.progress_s=0"});
+}
+
+TEST(CheckpointResume, MddpgOnTheParkEqualsUninterrupted) {
+  expect_resume_exact(mddpg_park_config(2048), mddpg_park_config(1024), 2048, "mddpg_park");
+}
+
+TEST(TrainerRun, MultiStageEvalCountsWholeTours) {
+  TempDir d("park_eval");
+  RunConfig c = mddpg_park_config(512);
+  c.train.eval_episodes = 6;
+  const TrainSummary s = run(c, d.path.string());
+  ASSERT_TRUE(s.evaluated);
+  EXPECT_EQ(s.eval.episodes, 6);
+  EXPECT_EQ(s.eval.targets_per_episode, 5);
+  EXPECT_EQ(s.eval.arrivals + s.eval.collisions + s.eval.timeouts + s.eval.impassables, 6);
+  EXPECT_GE(s.eval.mean_targets_collected, double(s.eval.arrivals) * 5 / 6 - 1e-9)
+      << "a successful tour collects all 5";
+  EXPECT_LE(s.eval.mean_targets_collected, 5.0);
+  const std::string json = read_file(d / "eval.json");
+  EXPECT_TRUE(contains(json, "\"targets_per_episode\": 5")) << json;
+  EXPECT_TRUE(contains(json, "\"impassable_rate\"")) << json;
+}
+
 // With learning rates 0 the weights never change: whatever the learning arithmetic does, the
 // env state, the random streams, the replay memory, the counters, the schedule and both logs
 // must come back exactly after a resume.
