@@ -12,9 +12,11 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
   n_stages = stages;
   zone_rows = zones;
   const size_t N = size_t(n);
-  for (Column<float>* c :
-       {&x, &y, &yaw, &cos_yaw, &sin_yaw, &v, &w, &wheel_l, &wheel_r, &prev_a0, &prev_a1, &target_x,
-        &target_y, &prev_dist, &segment_return, &time, &reward, &seen_x, &seen_y, &end_x, &end_y})
+  for (Column<float>* c : {&x,       &y,        &yaw,      &cos_yaw,   &sin_yaw,
+                           &v,       &w,        &wheel_l,  &wheel_r,   &prev_a0,
+                           &prev_a1, &target_x, &target_y, &prev_dist, &segment_return,
+                           &time,    &reward,   &seen_x,   &seen_y,    &end_x,
+                           &end_y})
     c->assign(N, 0.0f);
   stage_x.assign(N * stages, 0.0f);
   stage_y.assign(N * stages, 0.0f);

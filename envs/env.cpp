@@ -395,8 +395,8 @@ void BatchEnv::check_start_pose() const {
   if (zones_ && circle_hits_map(world_.zones, s.start_x, s.start_y, s.radius)) {
     std::ostringstream os;
     os << "start.x, start.y = (" << s.start_x << ", " << s.start_y
-       << ") puts the robot (robot.radius = " << s.radius
-       << ") inside an impassable zone of world " << s.world;
+       << ") puts the robot (robot.radius = " << s.radius << ") inside an impassable zone of world "
+       << s.world;
     throw ConfigError(os.str());
   }
 }
@@ -809,7 +809,8 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
     zone[i] = circle_hits_map(world_.zones, ex, ey, r);
     for (int j = 1; j < k && !zone[i]; ++j) {
       const float f = float(j) / float(k);
-      zone[i] = circle_hits_map(world_.zones, px[i] + f * (ex - px[i]), py[i] + f * (ey - py[i]), r);
+      zone[i] =
+          circle_hits_map(world_.zones, px[i] + f * (ex - px[i]), py[i] + f * (ey - py[i]), r);
     }
   }
 }

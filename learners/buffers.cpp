@@ -27,8 +27,8 @@ void ReplayBuffer::push(const float* s, const float* a, float r, const float* s2
   if (size_ < capacity_) ++size_;
 }
 
-void ReplayBuffer::copy_to(int64_t k, Eigen::Index j, Matrix& s, Matrix& a, Matrix& r,
-                           Matrix& s2, Matrix& d) const {
+void ReplayBuffer::copy_to(int64_t k, Eigen::Index j, Matrix& s, Matrix& a, Matrix& r, Matrix& s2,
+                           Matrix& d) const {
   std::memcpy(s.col(j).data(), obs.data() + k * obs_dim_, sizeof(float) * size_t(obs_dim_));
   std::memcpy(s2.col(j).data(), next_obs.data() + k * obs_dim_, sizeof(float) * size_t(obs_dim_));
   std::memcpy(a.col(j).data(), act.data() + k * act_dim_, sizeof(float) * size_t(act_dim_));

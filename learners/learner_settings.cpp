@@ -151,8 +151,9 @@ void validate_run_config(const RunConfig& c) {
                         " must be -1 or below mddpg.actors = " + std::to_string(m.actors));
     if (m.replay == "outcome" &&
         !(m.p_arrival + m.p_exploration + m.p_collision + m.p_impassable > 0.0f))
-      throw ConfigError("mddpg.p_arrival + p_exploration + p_collision + p_impassable is 0: "
-                        "no buffer would ever be sampled");
+      throw ConfigError(
+          "mddpg.p_arrival + p_exploration + p_collision + p_impassable is 0: "
+          "no buffer would ever be sampled");
   }
   if (t.algo != "ppo" && t.ddpg.critic_join == 1 &&
       parse_widths("ddpg.critic_hidden", t.ddpg.critic_hidden).size() < 2)
@@ -295,15 +296,15 @@ std::vector<TrainPreset> build_presets() {
   }
   const std::string park = "cleaning_park";
   out.push_back({park + "_ddpg", park, "seed 000 baseline: DDPG, one replay ring", kCleaningDdpg});
-  out.push_back({park + "_mddpg", park, "seed 000 MDDPG: 4 actors, one critic, outcome-split replay",
-                 join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=4",
-                                      "mddpg.replay=outcome"})});
-  out.push_back({park + "_mddpg_actors", park, "ablation: MDDPG's 4 actors, one ring per actor",
-                 join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=4",
-                                      "mddpg.replay=single"})});
-  out.push_back({park + "_mddpg_split", park, "ablation: one actor, the outcome-split replay",
-                 join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=1",
-                                      "mddpg.replay=outcome"})});
+  out.push_back(
+      {park + "_mddpg", park, "seed 000 MDDPG: 4 actors, one critic, outcome-split replay",
+       join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=4", "mddpg.replay=outcome"})});
+  out.push_back(
+      {park + "_mddpg_actors", park, "ablation: MDDPG's 4 actors, one ring per actor",
+       join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=4", "mddpg.replay=single"})});
+  out.push_back(
+      {park + "_mddpg_split", park, "ablation: one actor, the outcome-split replay",
+       join(kCleaningDdpg, {"learner.algo=mddpg", "mddpg.actors=1", "mddpg.replay=outcome"})});
   return out;
 }
 

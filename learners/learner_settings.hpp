@@ -73,7 +73,7 @@ struct MddpgSettings {
   // step in 150 on cleaning_park), exploration the bulk. docs/MDDPG.md has the pilot runs:
   // heavier shares for collisions and zones taught the policy to stand still.
   float p_arrival = 0.05f, p_exploration = 0.90f, p_collision = 0.03f, p_impassable = 0.02f;
-  int eval_actor = -1;          // evaluation policy: -1 the best by recent return, else an index
+  int eval_actor = -1;             // evaluation policy: -1 the best by recent return, else an index
   float return_smoothing = 0.01f;  // weight of each new segment return in the recent-return average
 };
 

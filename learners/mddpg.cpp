@@ -39,8 +39,8 @@ Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_
       sigma_(d.noise_sigma) {
   const int n = m.actors;
   if (n < 1 || n > n_envs)
-    throw ConfigError("mddpg.actors = " + std::to_string(n) + " must be in [1, run.n_envs = " +
-                      std::to_string(n_envs) + "]");
+    throw ConfigError("mddpg.actors = " + std::to_string(n) +
+                      " must be in [1, run.n_envs = " + std::to_string(n_envs) + "]");
   if (d.batch % n != 0)
     throw ConfigError("ddpg.batch = " + std::to_string(d.batch) +
                       " must be a multiple of mddpg.actors = " + std::to_string(n));

@@ -30,7 +30,12 @@
 namespace batchnav {
 
 // The outcome replay's rings, in falling priority.
-enum ReplayKind : int { kReplayArrival = 0, kReplayExploration, kReplayCollision, kReplayImpassable };
+enum ReplayKind : int {
+  kReplayArrival = 0,
+  kReplayExploration,
+  kReplayCollision,
+  kReplayImpassable
+};
 int replay_kind(uint8_t outcome);  // the ring a step with this env outcome goes to
 
 class Mddpg : public Agent {
@@ -48,9 +53,7 @@ class Mddpg : public Agent {
 
   UpdateStats gradient_step();
   int n_actors() const { return int(actors_.size()); }
-  int actor_of(int instance) const {
-    return int(int64_t(instance) * n_actors() / n_envs_);
-  }
+  int actor_of(int instance) const { return int(int64_t(instance) * n_actors() / n_envs_); }
   Network& actor(int k) { return actors_[size_t(k)]; }
   Network& critic() { return critic_; }
   ReplayBuffer& ring(int actor, int kind) { return rings_[size_t(actor)][size_t(kind)]; }

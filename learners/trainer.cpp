@@ -123,8 +123,8 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
     for (int i = 0; i < episodes; ++i)
       if (st.n_stages > 0)
         for (int k = 0; k < st.n_stages; ++k)
-          targets->push_back({st.stage_x[size_t(i) * st.n_stages + k],
-                              st.stage_y[size_t(i) * st.n_stages + k]});
+          targets->push_back(
+              {st.stage_x[size_t(i) * st.n_stages + k], st.stage_y[size_t(i) * st.n_stages + k]});
       else
         targets->push_back({st.target_x[i], st.target_y[i]});
   }
@@ -485,8 +485,7 @@ TrainSummary train(const RunConfig& config_in, const TrainOptions& opts) {
       char b[192];
       std::snprintf(b, sizeof b, "%lld,%lld,%d,%d,%s,%s,%s,%d,%d\n", (long long)k.episodes,
                     (long long)k.env_steps, i, int(len), num(ret).c_str(), num(avg).c_str(),
-                    outcome_name(st.outcome[i]), int(st.ended_stage[i]),
-                    int(st.episode_end[i]));
+                    outcome_name(st.outcome[i]), int(st.ended_stage[i]), int(st.episode_end[i]));
       episodes_csv += b;
       ++k.episodes;
       for (Window* w : {&row, &line}) {

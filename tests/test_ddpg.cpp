@@ -115,7 +115,6 @@ std::vector<float> flat_from(const TensorFile& f, const std::string& prefix, con
   return out;
 }
 
-
 }  // namespace
 
 // ---- one gradient step
@@ -425,7 +424,8 @@ TEST(DdpgSchedule, OneRoundPerCollisionOrTimeoutEpisodeEnd) {
   BatchState st = tst::random_obs_state(n, obs, g);
   int64_t step = 0, env = 0;
   EXPECT_EQ(tst::step_with(d, st, g, step, env, {0, 0, 0}), 0);
-  EXPECT_EQ(tst::step_with(d, st, g, step, env, {1, 1, 0}), 0) << "an arrival is not an episode end";
+  EXPECT_EQ(tst::step_with(d, st, g, step, env, {1, 1, 0}), 0)
+      << "an arrival is not an episode end";
   EXPECT_EQ(tst::step_with(d, st, g, step, env, {2, 0, 3}), 2);
   EXPECT_EQ(tst::step_with(d, st, g, step, env, {0, 3, 0}), 1);
   EXPECT_EQ(tst::step_with(d, st, g, step, env, {2, 2, 2}), 3);
@@ -453,7 +453,7 @@ TEST(DdpgSchedule, EveryKEnvSteps) {
   for (int t = 1; t <= 12; ++t) {
     // Episode ends do not add rounds in this mode.
     const int got = tst::step_with(d, st, g, step, env,
-                              t % 3 == 0 ? std::vector<int>{2, 3, 2, 3} : std::vector<int>{});
+                                   t % 3 == 0 ? std::vector<int>{2, 3, 2, 3} : std::vector<int>{});
     total += got;
     EXPECT_EQ(got, (4 * t) / 6 - (4 * (t - 1)) / 6) << "after " << 4 * t << " env steps";
     EXPECT_EQ(total, (4 * t) / 6);

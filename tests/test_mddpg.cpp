@@ -214,7 +214,8 @@ TEST(Mddpg, CriticLossIsTheMeanOverActorsOfTheirShares) {
     Matrix sm(obs, 1), am(2, 1);
     for (int k = 0; k < obs; ++k) sm(k, 0) = s[k];
     am << a[0], a[1];
-    const ConstMatrixMap in[2] = {ConstMatrixMap(sm.data(), obs, 1), ConstMatrixMap(am.data(), 2, 1)};
+    const ConstMatrixMap in[2] = {ConstMatrixMap(sm.data(), obs, 1),
+                                  ConstMatrixMap(am.data(), 2, 1)};
     Workspace ws;
     return double(critic.forward(ws, in)(0, 0));
   };

@@ -463,13 +463,13 @@ TEST(CheckpointResume, DdpgPerEpisodeScheduleState) {
 // MDDPG on the multi-stage park: 4 actors, the outcome-split replay (rings wrap), the
 // recent-return ranking and the env's stage columns must all come back after a resume.
 RunConfig mddpg_park_config(int64_t steps) {
-  return resolve_run_config("cleaning_park_mddpg", "",
-                            {"train.steps=" + std::to_string(steps), "ddpg.actor_hidden=16",
-                             "ddpg.critic_hidden=16,16", "run.n_envs=8", "ddpg.buffer=1200",
-                             "ddpg.batch=32", "ddpg.update_every=16", "ddpg.updates_per_round=2",
-                             "ddpg.learning_starts=200", "ddpg.random_steps=200",
-                             "env.max_steps=60", "train.select_every=0", "train.log_every=1",
-                             "train.eval_episodes=0", "train.progress_s=0"});
+  return resolve_run_config(
+      "cleaning_park_mddpg", "",
+      {"train.steps=" + std::to_string(steps), "ddpg.actor_hidden=16", "ddpg.critic_hidden=16,16",
+       "run.n_envs=8", "ddpg.buffer=1200", "ddpg.batch=32", "ddpg.update_every=16",
+       "ddpg.updates_per_round=2", "ddpg.learning_starts=200", "ddpg.random_steps=200",
+       "env.max_steps=60", "train.select_every=0", "train.log_every=1", "train.eval_episodes=0",
+       "train.progress_s=0"});
 }
 
 TEST(CheckpointResume, MddpgOnTheParkEqualsUninterrupted) {
