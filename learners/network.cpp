@@ -158,6 +158,10 @@ std::vector<Network::TensorView> Network::tensors() const {
 }
 
 void Workspace::prepare(const Network& net, int batch) {
+  // Which ops run fused: recomputed every call (a few dozen comparisons), as another network
+  // of the same buffer shapes may have used this workspace.
+  fused_.resize(net.ops().size());
+  for (size_t k = 0; k < fused_.size(); ++k) fused_[k] = net.fused_with_next(k);
   // Keyed on the shapes, not only the address: another network may live at the same address.
   bool same = net_ == &net && batch_ == batch && int(values_.size()) == net.n_buffers();
   for (int i = 0; same && i < net.n_buffers(); ++i)
@@ -168,6 +172,7 @@ void Workspace::prepare(const Network& net, int batch) {
   int widest = 1;
   for (int i = 0; i < net.n_buffers(); ++i) widest = std::max(widest, net.buffer_dim(i));
   bias_scratch_.resize(widest);
+
   values_.resize(size_t(net.n_buffers()));
   grads_.resize(size_t(net.n_buffers()));
   for (int i = 0; i < net.n_buffers(); ++i) {
@@ -251,6 +256,27 @@ void backward_activation(Activation a, float slope, const Matrix& x, const Matri
 
 }  // namespace
 
+bool Network::fused_with_next(size_t k) const {
+  if (k + 1 >= ops_.size()) return false;
+  const Op& lin = ops_[k];
+  const Op& act = ops_[k + 1];
+  if (lin.kind != Op::Kind::kLinear || act.kind != Op::Kind::kActivation || act.in0 != lin.out)
+    return false;
+  if (!(act.act == Activation::kRelu ||
+        (act.act == Activation::kLeakyRelu && act.slope >= 0.0f && act.slope <= 1.0f)))
+    return false;
+  for (size_t j = 0; j < ops_.size(); ++j)
+    if (j != k + 1 && (ops_[j].in0 == lin.out || ops_[j].in1 == lin.out)) return false;
+  return lin.out != output_buffer();
+}
+
+// A Linear followed by a ReLU / LeakyReLU that is the only reader of its output (the hidden
+// layers of every seed network) runs as one op: forward writes act(W x + b) into the
+// activation's buffer in one pass after the product (the linear's buffer keeps W x), and
+// backward takes the mask from the activation's output (y > 0 exactly where W x + b > 0 for
+// slopes in [0, 1]) and sums the bias gradient in the same pass. The arithmetic is the same as
+// the two ops' apart, so the results are bit-identical; the passes over the batch-wide
+// buffers (tens of megabytes for 8000 samples) are fewer.
 const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) const {
   const int batch = int(inputs[0].cols());
   ws.prepare(*this, batch);
@@ -262,7 +288,8 @@ const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) cons
                                   std::to_string(dims_[k]) + " x " + std::to_string(batch));
     ws.values_[size_t(k)] = inputs[k];
   }
-  for (const Op& op : ops_) {
+  for (size_t k = 0; k < ops_.size(); ++k) {
+    const Op& op = ops_[k];
     Matrix& y = ws.values_[size_t(op.out)];
     const Matrix& x = ws.values_[size_t(op.in0)];
     switch (op.kind) {
@@ -271,6 +298,16 @@ const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) cons
         Eigen::Map<const Eigen::VectorXf> b(params.data() + op.b, op.rows);
         gemm(false, false, op.rows, batch, op.cols, params.data() + op.w, op.rows, x.data(),
              op.cols, false, y.data(), op.rows);
+        if (ws.fused_[k]) {
+          const Op& act = ops_[k + 1];
+          Matrix& ya = ws.values_[size_t(act.out)];
+          if (act.act == Activation::kRelu)
+            ya = (y.colwise() + b).cwiseMax(0.0f);
+          else
+            ya = (y.colwise() + b).cwiseMax(act.slope * (y.colwise() + b));
+          ++k;  // the activation is done
+          break;
+        }
         y.colwise() += b;
         break;
       }
@@ -312,8 +349,9 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
     has[size_t(buf)] = 1;
     return f;
   };
-  for (auto it = ops_.rbegin(); it != ops_.rend(); ++it) {
-    const Op& op = *it;
+  bool bias_ready = false;  // a fused activation has summed the next Linear's bias gradient
+  for (size_t k = ops_.size(); k-- > 0;) {
+    const Op& op = ops_[k];
     if (!has[size_t(op.out)]) continue;  // nothing flows back through this op
     const Matrix& dy = ws.grads_[size_t(op.out)];
     const Matrix& x = ws.values_[size_t(op.in0)];
@@ -329,10 +367,13 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
           // rowwise().sum() into a Map at an arbitrary offset picks its reduction order by the
           // destination's alignment, which would make runs differ in the last bits.)
           auto acc = ws.bias_scratch_.head(op.rows);
-          acc = dy.col(0);
-          for (Eigen::Index j = 1; j < dy.cols(); ++j) acc += dy.col(j);
+          if (!bias_ready) {
+            acc = dy.col(0);
+            for (Eigen::Index j = 1; j < dy.cols(); ++j) acc += dy.col(j);
+          }
           db += acc;
         }
+        bias_ready = false;
         if (needed(op.in0)) {
           gemm(true, false, op.cols, ws.batch_, op.rows, params.data() + op.w, op.rows, dy.data(),
                op.rows, !first(op.in0), dx.data(), op.cols);
@@ -340,6 +381,33 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
         break;
       }
       case Op::Kind::kActivation:
+        if (k > 0 && ws.fused_[k - 1]) {
+          // The Linear's output has this op as its only reader: assign, masked by the output,
+          // and sum the columns for the Linear's bias gradient while each is in cache.
+          first(op.in0);
+          const Matrix& y = ws.values_[size_t(op.out)];
+          auto acc = ws.bias_scratch_.head(dx.rows());
+          const bool relu = op.act == Activation::kRelu;
+          const float slope = op.slope;
+          for (Eigen::Index j = 0; j < dy.cols(); ++j) {
+            const float* py = y.col(j).data();
+            const float* pd = dy.col(j).data();
+            float* po = dx.col(j).data();
+            if (relu)
+              for (Eigen::Index i = 0; i < dy.rows(); ++i) po[i] = py[i] > 0.0f ? pd[i] : 0.0f;
+            else
+              for (Eigen::Index i = 0; i < dy.rows(); ++i)
+                po[i] = py[i] > 0.0f ? pd[i] : slope * pd[i];
+            if (param_grads) {
+              if (j == 0)
+                acc = dx.col(0);
+              else
+                acc += dx.col(j);
+            }
+          }
+          bias_ready = param_grads;
+          break;
+        }
         if (needed(op.in0))
           backward_activation(op.act, op.slope, x, ws.values_[size_t(op.out)], dy, dx,
                               first(op.in0));

@@ -66,6 +66,9 @@ class Network {
   int buffer_dim(int id) const { return dims_[id]; }
   const std::vector<Op>& ops() const { return ops_; }
   int64_t n_params() const { return int64_t(params.size()); }
+  // Op k is a Linear whose output only the ReLU / LeakyReLU op k + 1 reads: the two run as
+  // one (network.cpp, forward()).
+  bool fused_with_next(size_t k) const;
 
   // Forward on a batch: inputs[k] is (input_dim(k) x batch). Returns the output buffer.
   const Matrix& forward(Workspace& ws, const ConstMatrixMap* inputs) const;
@@ -102,6 +105,8 @@ class Workspace {
  public:
   void prepare(const Network& net, int batch);  // allocates only when the shape changes
   int batch() const { return batch_; }
+  // The buffers after forward(). A Linear fused with its activation (Network::fused_with_next)
+  // leaves W x without the bias in its own buffer; the activation's buffer is exact.
   Matrix& value(int id) { return values_[id]; }
   Matrix& grad(int id) { return grads_[id]; }
   const Matrix& value(int id) const { return values_[id]; }
@@ -112,6 +117,7 @@ class Workspace {
   const Network* net_ = nullptr;
   std::vector<Matrix> values_, grads_;
   std::vector<uint8_t> has_grad_;  // backward: which gradient buffers hold a value yet
+  std::vector<uint8_t> fused_;     // per op: Network::fused_with_next, computed in prepare()
   Eigen::VectorXf bias_scratch_;
 };
 

@@ -57,8 +57,10 @@ double loss_of(const Network& net, Workspace& ws, const std::vector<Matrix>& in,
     for (const Op& op : net.ops()) {
       if (op.kind != Op::Kind::kActivation) continue;
       if (op.act != Activation::kRelu && op.act != Activation::kLeakyRelu) continue;
-      const Matrix& x = ws.value(op.in0);
-      for (Eigen::Index i = 0; i < x.size(); ++i) kinks->push_back(x.data()[i] > 0.0f);
+      // The sign of the output is the sign of the input for slopes in [0, 1] (and a fused
+      // Linear's own buffer holds W x without the bias: network.cpp).
+      const Matrix& y = ws.value(op.out);
+      for (Eigen::Index i = 0; i < y.size(); ++i) kinks->push_back(y.data()[i] > 0.0f);
     }
   }
   return l;
