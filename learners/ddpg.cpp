@@ -8,12 +8,12 @@
 namespace batchnav {
 
 namespace {
-constexpr uint64_t kNoise = 0x444E4F49ull;   // "DNOI"
 constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
 }  // namespace
 
 Ddpg::Ddpg(const DdpgSettings& s, int n_envs, int obs_dim, uint64_t seed)
-    : settings_(s), seed_(seed), n_envs_(n_envs), obs_dim_(obs_dim), sigma_(s.noise_sigma) {
+    : settings_(s), seed_(seed), n_envs_(n_envs), obs_dim_(obs_dim) {
+  sched_.sigma = s.noise_sigma;
   MlpSpec a, c;
   a.hidden = parse_widths("ddpg.actor_hidden", s.actor_hidden);
   c.hidden = parse_widths("ddpg.critic_hidden", s.critic_hidden);
@@ -38,32 +38,11 @@ void Ddpg::act(const BatchState& st, float* actions, int64_t step) {
   const int n = st.n;
   ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
   pending_obs_ = obs;
-  const bool random = env_steps_ < settings_.random_steps;
+  const bool random = sched_.random_phase(settings_);
   const Matrix* mean = random ? nullptr : &actor_.forward(act_ws_, &obs);
-  const bool ou = settings_.noise == "ou";
-  for (int i = 0; i < n; ++i) {
-    CounterRng rng(stream_key(seed_, kNoise, uint64_t(i)), uint64_t(step) * 4u);
-    float a0, a1;
-    if (random) {
-      a0 = rng.uniform(0.0f, 1.0f);
-      a1 = rng.uniform(-1.0f, 1.0f);
-    } else {
-      float n0 = normal01(rng), n1 = normal01(rng);
-      if (ou) {  // x += theta (0 - x) + sigma N(0, 1)
-        float& x0 = ou_[size_t(2 * i)];
-        float& x1 = ou_[size_t(2 * i + 1)];
-        x0 += -settings_.ou_theta * x0 + sigma_ * n0;
-        x1 += -settings_.ou_theta * x1 + sigma_ * n1;
-        n0 = x0, n1 = x1;
-      } else {
-        n0 *= sigma_, n1 *= sigma_;
-      }
-      a0 = clamp_a0((*mean)(0, i) + n0);
-      a1 = clamp_a1((*mean)(1, i) + n1);
-    }
-    actions[2 * i] = a0;
-    actions[2 * i + 1] = a1;
-  }
+  for (int i = 0; i < n; ++i)
+    explore_action(settings_, seed_, i, step, random, sched_.sigma, random ? 0.0f : (*mean)(0, i),
+                   random ? 0.0f : (*mean)(1, i), ou_.data() + 2 * i, actions + 2 * i);
   std::memcpy(pending_act_.data(), actions, sizeof(float) * size_t(2 * n));
 }
 
@@ -81,27 +60,19 @@ void Ddpg::observe(const BatchState& st, int64_t env_steps) {
     if (ended) ou_[size_t(2 * i)] = ou_[size_t(2 * i + 1)] = 0.0f;
     // An episode ends when the robot goes back to the start (collision, timeout, impassable
     // zone, or the last target of a multi-stage episode).
-    if (settings_.update_every == 0 && st.episode_end[i]) ++rounds_due_;
+    if (st.episode_end[i]) sched_.episode_end(settings_);
   }
-  env_steps_ = env_steps;
-  if (settings_.update_every > 0) {
-    steps_since_round_ += n;
-    while (steps_since_round_ >= settings_.update_every) {
-      steps_since_round_ -= settings_.update_every;
-      ++rounds_due_;
-    }
-  }
-  if (replay_.size() < std::max<int64_t>(settings_.learning_starts, 1)) rounds_due_ = 0;
+  sched_.after_observe(settings_, n, env_steps, replay_.size());
 }
 
 bool Ddpg::update_due() const {
-  return rounds_due_ > 0 && settings_.updates_per_round > 0;
+  return sched_.due(settings_);
 }
 
 UpdateStats Ddpg::gradient_step() {
   const int b = settings_.batch;
   idx_.resize(size_t(b));
-  CounterRng rng(stream_key(seed_, kSample), uint64_t(gradient_steps_) * uint64_t(b));
+  CounterRng rng(stream_key(seed_, kSample), uint64_t(sched_.gradient_steps) * uint64_t(b));
   const int64_t size = replay_.size();
   for (int j = 0; j < b; ++j)  // uniform, with replacement (the buffer may hold fewer than b)
     idx_[size_t(j)] = int64_t((rng.next_u64() >> 11) % uint64_t(size));
@@ -138,27 +109,16 @@ UpdateStats Ddpg::gradient_step() {
 
   soft_update(critic_target_.params, critic_.params, settings_.tau);
   soft_update(actor_target_.params, actor_.params, settings_.tau);
-  ++gradient_steps_;
+  ++sched_.gradient_steps;
   UpdateStats u;
   u.policy_loss = actor_loss;
   u.value_loss = critic_loss;
-  u.noise_scale = sigma_;
+  u.noise_scale = sched_.sigma;
   return u;
 }
 
 UpdateStats Ddpg::update() {
-  UpdateStats sum{0.0, 0.0, NAN, sigma_};
-  for (int k = 0; k < settings_.updates_per_round; ++k) {
-    const UpdateStats u = gradient_step();
-    sum.policy_loss += u.policy_loss;
-    sum.value_loss += u.value_loss;
-  }
-  sum.policy_loss /= std::max(1, settings_.updates_per_round);
-  sum.value_loss /= std::max(1, settings_.updates_per_round);
-  --rounds_due_;
-  ++rounds_;
-  sigma_ = std::max(settings_.noise_min, sigma_ * settings_.noise_decay);
-  return sum;
+  return sched_.round(settings_, [this] { return gradient_step(); });
 }
 
 void Ddpg::save(TensorFile& f) const {
@@ -169,12 +129,7 @@ void Ddpg::save(TensorFile& f) const {
   put_adam(f, "actor", actor_opt_);
   put_adam(f, "critic", critic_opt_);
   put_vector(f, "ou_state", ou_);
-  put_float(f, "ddpg.sigma", sigma_);
-  put_int(f, "ddpg.gradient_steps", gradient_steps_);
-  put_int(f, "ddpg.rounds", rounds_);
-  put_int(f, "ddpg.rounds_due", rounds_due_);
-  put_int(f, "ddpg.steps_since_round", steps_since_round_);
-  put_int(f, "ddpg.env_steps", env_steps_);
+  sched_.save(f);
   put_replay(f, "replay", replay_);
 }
 
@@ -186,12 +141,7 @@ void Ddpg::load(const TensorFile& f) {
   get_adam(f, "actor", actor_opt_);
   get_adam(f, "critic", critic_opt_);
   get_vector(f, "ou_state", ou_);
-  sigma_ = float(get_float(f, "ddpg.sigma"));
-  gradient_steps_ = get_int(f, "ddpg.gradient_steps");
-  rounds_ = get_int(f, "ddpg.rounds");
-  rounds_due_ = get_int(f, "ddpg.rounds_due");
-  steps_since_round_ = get_int(f, "ddpg.steps_since_round");
-  env_steps_ = get_int(f, "ddpg.env_steps");
+  sched_.load(f);
   get_replay(f, "replay", replay_, "ddpg.buffer");
 }
 

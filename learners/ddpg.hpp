@@ -15,6 +15,7 @@
 #include "learners/adam.hpp"
 #include "learners/agent.hpp"
 #include "learners/buffers.hpp"
+#include "learners/ddpg_common.hpp"
 #include "learners/learner_settings.hpp"
 #include "learners/network.hpp"
 
@@ -29,7 +30,7 @@ class Ddpg : public Agent {
   void observe(const BatchState& st, int64_t env_steps) override;
   bool update_due() const override;
   UpdateStats update() override;  // one round of updates_per_round gradient steps
-  int64_t updates() const override { return rounds_; }
+  int64_t updates() const override { return sched_.rounds; }
   void save(TensorFile& f) const override;
   void load(const TensorFile& f) override;
 
@@ -38,7 +39,7 @@ class Ddpg : public Agent {
   Network& actor() { return actor_; }
   Network& critic() { return critic_; }
   ReplayBuffer& replay() { return replay_; }
-  float noise_sigma() const { return sigma_; }
+  float noise_sigma() const { return sched_.sigma; }
 
  private:
   DdpgSettings settings_;
@@ -47,12 +48,10 @@ class Ddpg : public Agent {
   Network actor_, critic_, actor_target_, critic_target_;
   Adam actor_opt_, critic_opt_;
   ReplayBuffer replay_;
-  float sigma_;
+  DdpgSchedule sched_;
   std::vector<float> ou_;  // OU state (n x 2)
   Matrix pending_obs_;     // (obs_dim x n): s of the step in flight
   std::vector<float> pending_act_;
-  int64_t gradient_steps_ = 0, rounds_ = 0, rounds_due_ = 0, steps_since_round_ = 0;
-  int64_t env_steps_ = 0;
   Workspace act_ws_, ws_actor_, ws_critic_, ws_actor_t_, ws_critic_t_, ws_critic_pi_;
   Matrix s_, a_, r_, s2_, d_, y_, dq_, dqa_;
   std::vector<int64_t> idx_;

@@ -11,7 +11,6 @@ namespace batchnav {
 
 namespace {
 // The same stream names as Ddpg's, so that N = 1 with one ring reproduces it.
-constexpr uint64_t kNoise = 0x444E4F49ull;   // "DNOI"
 constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
 constexpr uint64_t kInit = 0x444450ull;      // "DDP"
 }  // namespace
@@ -35,8 +34,8 @@ Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_
       seed_(seed),
       n_envs_(n_envs),
       obs_dim_(obs_dim),
-      outcome_split_(m.replay == "outcome"),
-      sigma_(d.noise_sigma) {
+      outcome_split_(m.replay == "outcome") {
+  sched_.sigma = d.noise_sigma;
   const int n = m.actors;
   if (n < 1 || n > n_envs)
     throw ConfigError("mddpg.actors = " + std::to_string(n) +
@@ -87,8 +86,7 @@ void Mddpg::act(const BatchState& st, float* actions, int64_t step) {
   const int n = st.n;
   ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
   pending_obs_ = obs;
-  const bool random = env_steps_ < settings_.random_steps;
-  const bool ou = settings_.noise == "ou";
+  const bool random = sched_.random_phase(settings_);
   for (int k = 0; k < n_actors(); ++k) {
     // Actor k's instances are the contiguous block [b, e).
     const int b = int((int64_t(k) * n_envs_ + n_actors() - 1) / n_actors());
@@ -96,29 +94,10 @@ void Mddpg::act(const BatchState& st, float* actions, int64_t step) {
     const Matrix* mean = nullptr;
     ConstMatrixMap block(st.obs.data() + size_t(b) * obs_dim_, obs_dim_, e - b);
     if (!random && e > b) mean = &actors_[size_t(k)].forward(act_ws_[size_t(k)], &block);
-    for (int i = b; i < e; ++i) {
-      CounterRng rng(stream_key(seed_, kNoise, uint64_t(i)), uint64_t(step) * 4u);
-      float a0, a1;
-      if (random) {
-        a0 = rng.uniform(0.0f, 1.0f);
-        a1 = rng.uniform(-1.0f, 1.0f);
-      } else {
-        float n0 = normal01(rng), n1 = normal01(rng);
-        if (ou) {
-          float& x0 = ou_[size_t(2 * i)];
-          float& x1 = ou_[size_t(2 * i + 1)];
-          x0 += -settings_.ou_theta * x0 + sigma_ * n0;
-          x1 += -settings_.ou_theta * x1 + sigma_ * n1;
-          n0 = x0, n1 = x1;
-        } else {
-          n0 *= sigma_, n1 *= sigma_;
-        }
-        a0 = clamp_a0((*mean)(0, i - b) + n0);
-        a1 = clamp_a1((*mean)(1, i - b) + n1);
-      }
-      actions[2 * i] = a0;
-      actions[2 * i + 1] = a1;
-    }
+    for (int i = b; i < e; ++i)
+      explore_action(settings_, seed_, i, step, random, sched_.sigma,
+                     random ? 0.0f : (*mean)(0, i - b), random ? 0.0f : (*mean)(1, i - b),
+                     ou_.data() + 2 * i, actions + 2 * i);
   }
   std::memcpy(pending_act_.data(), actions, sizeof(float) * size_t(2 * n));
 }
@@ -158,21 +137,13 @@ void Mddpg::observe(const BatchState& st, int64_t env_steps) {
       has_recent_[size_t(k)] = 1;
       seg_return_[size_t(i)] = 0.0f;
     }
-    if (settings_.update_every == 0 && st.episode_end[i]) ++rounds_due_;
+    if (st.episode_end[i]) sched_.episode_end(settings_);
   }
-  env_steps_ = env_steps;
-  if (settings_.update_every > 0) {
-    steps_since_round_ += n;
-    while (steps_since_round_ >= settings_.update_every) {
-      steps_since_round_ -= settings_.update_every;
-      ++rounds_due_;
-    }
-  }
-  if (stored() < std::max<int64_t>(settings_.learning_starts, 1)) rounds_due_ = 0;
+  sched_.after_observe(settings_, n, env_steps, stored());
 }
 
 bool Mddpg::update_due() const {
-  return rounds_due_ > 0 && settings_.updates_per_round > 0;
+  return sched_.due(settings_);
 }
 
 UpdateStats Mddpg::gradient_step() {
@@ -180,7 +151,7 @@ UpdateStats Mddpg::gradient_step() {
   s_.resize(obs_dim_, b), s2_.resize(obs_dim_, b), a_.resize(2, b);
   r_.resize(1, b), d_.resize(1, b);
   kinds_.resize(size_t(b));
-  CounterRng rng(stream_key(seed_, kSample), uint64_t(gradient_steps_) * uint64_t(b));
+  CounterRng rng(stream_key(seed_, kSample), uint64_t(sched_.gradient_steps) * uint64_t(b));
   const float p[4] = {m_.p_arrival, m_.p_exploration, m_.p_collision, m_.p_impassable};
   for (int k = 0; k < n; ++k) {
     const auto& rs = rings_[size_t(k)];
@@ -250,27 +221,16 @@ UpdateStats Mddpg::gradient_step() {
   soft_update(critic_target_.params, critic_.params, settings_.tau);
   for (int k = 0; k < n; ++k)
     soft_update(actor_targets_[size_t(k)].params, actors_[size_t(k)].params, settings_.tau);
-  ++gradient_steps_;
+  ++sched_.gradient_steps;
   UpdateStats u;
   u.policy_loss = actor_loss / n;
   u.value_loss = critic_loss;
-  u.noise_scale = sigma_;
+  u.noise_scale = sched_.sigma;
   return u;
 }
 
 UpdateStats Mddpg::update() {
-  UpdateStats sum{0.0, 0.0, NAN, sigma_};
-  for (int k = 0; k < settings_.updates_per_round; ++k) {
-    const UpdateStats u = gradient_step();
-    sum.policy_loss += u.policy_loss;
-    sum.value_loss += u.value_loss;
-  }
-  sum.policy_loss /= std::max(1, settings_.updates_per_round);
-  sum.value_loss /= std::max(1, settings_.updates_per_round);
-  --rounds_due_;
-  ++rounds_;
-  sigma_ = std::max(settings_.noise_min, sigma_ * settings_.noise_decay);
-  return sum;
+  return sched_.round(settings_, [this] { return gradient_step(); });
 }
 
 void Mddpg::save(TensorFile& f) const {
@@ -291,12 +251,7 @@ void Mddpg::save(TensorFile& f) const {
   std::vector<float> has(has_recent_.begin(), has_recent_.end());
   put_vector(f, "mddpg.recent_return", recent_);
   put_vector(f, "mddpg.has_recent", has);
-  put_float(f, "ddpg.sigma", sigma_);
-  put_int(f, "ddpg.gradient_steps", gradient_steps_);
-  put_int(f, "ddpg.rounds", rounds_);
-  put_int(f, "ddpg.rounds_due", rounds_due_);
-  put_int(f, "ddpg.steps_since_round", steps_since_round_);
-  put_int(f, "ddpg.env_steps", env_steps_);
+  sched_.save(f);
 }
 
 void Mddpg::load(const TensorFile& f) {
@@ -318,12 +273,7 @@ void Mddpg::load(const TensorFile& f) {
   get_vector(f, "mddpg.recent_return", recent_);
   get_vector(f, "mddpg.has_recent", has);
   for (size_t k = 0; k < has.size(); ++k) has_recent_[k] = has[k] != 0;
-  sigma_ = float(get_float(f, "ddpg.sigma"));
-  gradient_steps_ = get_int(f, "ddpg.gradient_steps");
-  rounds_ = get_int(f, "ddpg.rounds");
-  rounds_due_ = get_int(f, "ddpg.rounds_due");
-  steps_since_round_ = get_int(f, "ddpg.steps_since_round");
-  env_steps_ = get_int(f, "ddpg.env_steps");
+  sched_.load(f);
 }
 
 }  // namespace batchnav

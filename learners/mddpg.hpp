@@ -24,6 +24,7 @@
 #include "learners/adam.hpp"
 #include "learners/agent.hpp"
 #include "learners/buffers.hpp"
+#include "learners/ddpg_common.hpp"
 #include "learners/learner_settings.hpp"
 #include "learners/network.hpp"
 
@@ -47,7 +48,7 @@ class Mddpg : public Agent {
   void observe(const BatchState& st, int64_t env_steps) override;
   bool update_due() const override;
   UpdateStats update() override;
-  int64_t updates() const override { return rounds_; }
+  int64_t updates() const override { return sched_.rounds; }
   void save(TensorFile& f) const override;
   void load(const TensorFile& f) override;
 
@@ -61,7 +62,7 @@ class Mddpg : public Agent {
   // The actor act_deterministic uses: mddpg.eval_actor, or the best by recent return.
   int eval_actor() const;
   double recent_return(int k) const { return recent_[size_t(k)]; }
-  float noise_sigma() const { return sigma_; }
+  float noise_sigma() const { return sched_.sigma; }
   // Which ring each of the last minibatch's samples came from (tests).
   const std::vector<int>& last_kinds() const { return kinds_; }
 
@@ -81,12 +82,10 @@ class Mddpg : public Agent {
   std::vector<float> recent_;        // per actor: smoothed segment return
   std::vector<uint8_t> has_recent_;  // per actor: a segment has ended
   std::vector<float> seg_return_;    // per instance: return of the segment in progress
-  float sigma_;
+  DdpgSchedule sched_;
   std::vector<float> ou_;
   Matrix pending_obs_;
   std::vector<float> pending_act_;
-  int64_t gradient_steps_ = 0, rounds_ = 0, rounds_due_ = 0, steps_since_round_ = 0;
-  int64_t env_steps_ = 0;
   std::vector<Workspace> act_ws_, ws_actor_, ws_actor_t_;
   Workspace ws_critic_, ws_critic_t_, ws_critic_pi_;
   Matrix s_, a_, r_, s2_, d_, y_, dq_, dqa_, a2_;

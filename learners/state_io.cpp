@@ -3,6 +3,8 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "learners/ddpg_common.hpp"
+
 namespace batchnav {
 
 namespace {
@@ -130,6 +132,24 @@ void get_replay(const TensorFile& f, const std::string& prefix, ReplayBuffer& rb
   take(".next_obs", rb.next_obs, rb.obs_dim());
   take(".done", rb.done, 1);
   rb.restore(m, next);
+}
+
+void DdpgSchedule::save(TensorFile& f) const {
+  put_float(f, "ddpg.sigma", sigma);
+  put_int(f, "ddpg.gradient_steps", gradient_steps);
+  put_int(f, "ddpg.rounds", rounds);
+  put_int(f, "ddpg.rounds_due", rounds_due);
+  put_int(f, "ddpg.steps_since_round", steps_since_round);
+  put_int(f, "ddpg.env_steps", env_steps);
+}
+
+void DdpgSchedule::load(const TensorFile& f) {
+  sigma = float(get_float(f, "ddpg.sigma"));
+  gradient_steps = get_int(f, "ddpg.gradient_steps");
+  rounds = get_int(f, "ddpg.rounds");
+  rounds_due = get_int(f, "ddpg.rounds_due");
+  steps_since_round = get_int(f, "ddpg.steps_since_round");
+  env_steps = get_int(f, "ddpg.env_steps");
 }
 
 }  // namespace batchnav

@@ -23,19 +23,6 @@ namespace {
 
 const double kDeg = kPiD / 180.0;
 
-// Exact unicycle arc in double.
-void arc(double& x, double& y, double& yaw, double v, double w, double dt) {
-  if (w == 0.0) {
-    x += v * dt * std::cos(yaw);
-    y += v * dt * std::sin(yaw);
-    return;
-  }
-  const double y1 = yaw + w * dt;
-  x += v / w * (std::sin(y1) - std::sin(yaw));
-  y -= v / w * (std::cos(y1) - std::cos(yaw));
-  yaw = tst::wrap_rad(y1);
-}
-
 // Readings of the default 10-ray, 180-degree LiDAR (sensor 0.032 m behind the centre, noise 0)
 // inside the closed square room |x|, |y| <= half.
 std::vector<double> room_readings(double x, double y, double yaw, double half, double no_return,
@@ -188,7 +175,7 @@ TEST(EnvStep, ArcsMatchClosedFormAndActionsClamp) {
     for (int i = 0; i < 4; ++i) a.insert(a.end(), {raw[i][0], raw[i][1]});
     env->step(a);
     for (int i = 0; i < 4; ++i) {
-      arc(x[i], y[i], yaw[i], 0.25 * clamped[i][0], 1.0 * clamped[i][1], 0.2);
+      tst::arc(x[i], y[i], yaw[i], 0.25 * clamped[i][0], 1.0 * clamped[i][1], 0.2);
       ASSERT_EQ(st.outcome[i], 0);
       EXPECT_NEAR(st.x[i], x[i], 1e-5) << "instance " << i << " step " << k;
       EXPECT_NEAR(st.y[i], y[i], 1e-5) << "instance " << i << " step " << k;
@@ -285,7 +272,7 @@ TEST(EnvReward, ProgressRewardFromSampledTarget) {
     EXPECT_NEAR(st.segment_return[0], 500.0 * (d0 - d1), 2e-3);
     // A second step along an arc.
     double x = 0.05, y = 0.0, yaw = 0.0;
-    arc(x, y, yaw, 0.25 * 0.5, -0.8, 0.2);
+    tst::arc(x, y, yaw, 0.25 * 0.5, -0.8, 0.2);
     tst::step_all(*env, 0.5f, -0.8f);
     const double d2 = std::hypot(tx - x, ty - y);
     EXPECT_NEAR(st.reward[0], 500.0 * (d1 - d2), 2e-3);
@@ -588,7 +575,7 @@ TEST(EnvObs, Ref16RoundedByHand) {
   const float acts[3][2] = {{0.6f, -0.4f}, {1.0f, 1.0f}, {0.2f, 0.9f}};
   for (const auto& a : acts) {
     tst::step_all(*env, a[0], a[1]);
-    arc(x, y, yaw, 0.25 * a[0], a[1], 0.2);
+    tst::arc(x, y, yaw, 0.25 * a[0], a[1], 0.2);
     ASSERT_NEAR(st.x[0], x, 1e-5);
     ASSERT_NEAR(st.y[0], y, 1e-5);
     expect_obs(obs_row(*env, 0),
@@ -608,7 +595,7 @@ TEST(EnvObs, Ref16UnroundedByHand) {
   EXPECT_NEAR(o[13], (360.0 - 2.2 / kDeg) / 360.0, 1e-6);  // 233.95 deg, unrounded
   for (int k = 0; k < 4; ++k) {
     tst::step_all(*env, 0.9f, 0.8f);
-    arc(x, y, yaw, 0.225, 0.8, 0.2);
+    tst::arc(x, y, yaw, 0.225, 0.8, 0.2);
   }
   const BatchState& st = env->state();
   ASSERT_NEAR(st.x[0], x, 1e-5);
@@ -678,7 +665,7 @@ TEST(EnvObs, Dra14ByHand) {
                dra14(room_readings(x, y, yaw, 1.95, 1.8), 0, 0, x, y, yaw, 1.37, -0.61, round),
                2e-5, "reset");
     tst::step_all(*env, 0.6f, -0.4f);
-    arc(x, y, yaw, 0.15, -0.4, 0.2);
+    tst::arc(x, y, yaw, 0.15, -0.4, 0.2);
     expect_obs(
         obs_row(*env, 0),
         dra14(room_readings(x, y, yaw, 1.95, 1.8), 0.15, -0.4, x, y, yaw, 1.37, -0.61, round), 2e-5,
@@ -707,7 +694,7 @@ TEST(EnvObs, FinalObsOnTimeoutHoldsEndState) {
     }
     tst::step_all(*env, 1.0f, 0.5f);
     double x = 0, y = 0, yaw = 0;
-    arc(x, y, yaw, 0.25, 0.5, 0.2);
+    tst::arc(x, y, yaw, 0.25, 0.5, 0.2);
     for (int i = 0; i < 3; ++i) {
       ASSERT_EQ(st.outcome[i], kTimeout);
       EXPECT_NE(st.target_x[i], float(old_tx[i])) << "a new target";

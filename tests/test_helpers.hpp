@@ -114,6 +114,19 @@ inline double wrap_rad(double a) {
   if (a < 0.0) a += 2.0 * kPiD;
   return a - kPiD;
 }
+
+// Exact unicycle arc in double: (v, w) held for dt.
+inline void arc(double& x, double& y, double& yaw, double v, double w, double dt) {
+  if (w == 0.0) {
+    x += v * dt * std::cos(yaw);
+    y += v * dt * std::sin(yaw);
+    return;
+  }
+  const double y1 = yaw + w * dt;
+  x += v / w * (std::sin(y1) - std::sin(yaw));
+  y -= v / w * (std::cos(y1) - std::cos(yaw));
+  yaw = wrap_rad(y1);
+}
 // Smallest absolute difference between two angles (rad).
 inline double angle_diff(double a, double b) {
   return std::fabs(wrap_rad(a - b));

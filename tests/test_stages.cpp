@@ -21,19 +21,6 @@ namespace {
 
 const double kDeg = kPiD / 180.0;
 
-// Exact unicycle arc in double.
-void arc(double& x, double& y, double& yaw, double v, double w, double dt) {
-  if (w == 0.0) {
-    x += v * dt * std::cos(yaw);
-    y += v * dt * std::sin(yaw);
-    return;
-  }
-  const double y1 = yaw + w * dt;
-  x += v / w * (std::sin(y1) - std::sin(yaw));
-  y -= v / w * (std::cos(y1) - std::cos(yaw));
-  yaw = tst::wrap_rad(y1);
-}
-
 // Distance along the unit ray (dx, dy) from (ox, oy) to an oriented box's solid: 0 from inside,
 // +inf on a miss (slab test in the box's frame).
 double ray_box(double ox, double oy, double dx, double dy, const Box& b) {
@@ -176,7 +163,7 @@ TEST(StagesEpisode, ArrivalsAdvanceStagesAndTheLastEndsTheEpisode) {
     for (int i = 0; i < n; ++i) {
       const std::string what = "instance " + std::to_string(i) + " step " + std::to_string(step);
       double ex = x[i], ey = y[i], eyaw = yaw[i];
-      arc(ex, ey, eyaw, s.v_max * a[2 * i], s.w_max * a[2 * i + 1], s.dt);
+      tst::arc(ex, ey, eyaw, s.v_max * a[2 * i], s.w_max * a[2 * i + 1], s.dt);
       const int out = st.outcome[i];
       ASSERT_TRUE(out == kNoOutcome || out == kArrival) << what << ": outcome " << out;
       if (out == kNoOutcome) {
@@ -633,7 +620,7 @@ TEST(StagesNoise, ArrivalAndRewardUseTheTrueTarget) {
       const std::string what = "instance " + std::to_string(i) + " step " + std::to_string(step);
       // The end-of-step pose, by the exact arc (the last arrival resets the pose).
       double ex = x[i], ey = y[i], eyaw = yaw[i];
-      arc(ex, ey, eyaw, s.v_max * a[2 * i], s.w_max * a[2 * i + 1], s.dt);
+      tst::arc(ex, ey, eyaw, s.v_max * a[2 * i], s.w_max * a[2 * i + 1], s.dt);
       const float* fo = st.final_obs.data() + size_t(i) * st.obs_dim;
       const float* ob = st.obs.data() + size_t(i) * st.obs_dim;
       ASSERT_TRUE(st.outcome[i] == kNoOutcome || st.outcome[i] == kArrival) << what;
