@@ -54,12 +54,12 @@ void fnv(uint64_t& h, const C& c) {
 
 uint64_t BatchState::hash() const {
   uint64_t h = 0xcbf29ce484222325ull;
-  for (const Column<float>* c : {&x,       &y,         &yaw,        &cos_yaw,   &sin_yaw,
-                                 &v,       &w,         &wheel_l,    &wheel_r,   &prev_a0,
-                                 &prev_a1, &target_x,  &target_y,   &prev_dist, &segment_return,
-                                 &time,    &moving_x,  &moving_y,   &moving_a,  &ranges,
-                                 &obs,     &final_obs, &reward,     &stage_x,   &stage_y,
-                                 &seen_x,  &seen_y,    &zone_ranges})
+  for (const Column<float>* c : {&x,       &y,         &yaw,         &cos_yaw,   &sin_yaw,
+                                 &v,       &w,         &wheel_l,     &wheel_r,   &prev_a0,
+                                 &prev_a1, &target_x,  &target_y,    &prev_dist, &segment_return,
+                                 &time,    &moving_x,  &moving_y,    &moving_a,  &ranges,
+                                 &obs,     &final_obs, &reward,      &stage_x,   &stage_y,
+                                 &seen_x,  &seen_y,    &zone_ranges, &end_x,     &end_y})
     fnv(h, *c);
   fnv(h, stage);
   fnv(h, ended_stage);

@@ -236,29 +236,42 @@ void BatchEnv::reset_instance(int i, bool full) {
   observe(i, st.obs.data() + size_t(i) * st.obs_dim);
 }
 
-// A multi-stage episode's K targets, each drawn by the target rules, at least two arrival
-// radii from the start and from each other; "nearest" orders them greedily from the start.
+// K targets by the target rules, each at least two arrival radii from the start and from the
+// earlier ones. Returns false when one found no such point in kMaxTargetAttempts tries; it is
+// then the last candidate the rules accept (closer than that to another), or, if none, the last
+// one drawn.
+bool BatchEnv::draw_stage_set(CounterRng& rng, Vec2* pts) const {
+  const float sep2 = 4.0f * settings_.arrival_radius * settings_.arrival_radius;
+  const Vec2 start{settings_.start_x, settings_.start_y};
+  Vec2 prev{1e9f, 1e9f};
+  bool all = true;
+  for (int k = 0; k < n_stages_; ++k) {
+    Vec2 p{}, fallback{};
+    bool acceptable = false, found = false;
+    for (int attempt = 0; attempt < kMaxTargetAttempts && !found; ++attempt) {
+      p = target_candidate(rng);
+      if (!target_acceptable(p, false, prev)) continue;
+      fallback = p, acceptable = true;
+      found = (p.x - start.x) * (p.x - start.x) + (p.y - start.y) * (p.y - start.y) >= sep2;
+      for (int j = 0; j < k && found; ++j)
+        found = (p.x - pts[j].x) * (p.x - pts[j].x) + (p.y - pts[j].y) * (p.y - pts[j].y) >= sep2;
+    }
+    pts[k] = prev = found ? p : (acceptable ? fallback : p);
+    all = all && found;
+  }
+  return all;
+}
+
+// A multi-stage episode's K targets (draw_stage_set); "nearest" orders them greedily from the
+// start.
 void BatchEnv::draw_stages(int i) {
   BatchState& st = state_;
   const int K = n_stages_;
   CounterRng rng(stream_key(seed_, uint64_t(i), uint64_t(RngPurpose::kTarget),
                             (uint64_t(1) << 40) + st.episode[i]));
-  const float sep2 = 4.0f * settings_.arrival_radius * settings_.arrival_radius;
-  Vec2 pts[64];
-  Vec2 prev{1e9f, 1e9f};
+  Vec2 pts[kMaxStages];
+  draw_stage_set(rng, pts);  // the constructor checked that the rules leave room
   const Vec2 start{settings_.start_x, settings_.start_y};
-  for (int k = 0; k < K; ++k) {
-    Vec2 p{};
-    for (int attempt = 0; attempt < kMaxTargetAttempts; ++attempt) {
-      p = target_candidate(rng);
-      if (!target_acceptable(p, false, prev)) continue;
-      bool apart = (p.x - start.x) * (p.x - start.x) + (p.y - start.y) * (p.y - start.y) >= sep2;
-      for (int j = 0; j < k && apart; ++j)
-        apart = (p.x - pts[j].x) * (p.x - pts[j].x) + (p.y - pts[j].y) * (p.y - pts[j].y) >= sep2;
-      if (apart) break;
-    }
-    pts[k] = prev = p;
-  }
   if (settings_.target_order == "nearest") {
     Vec2 at = start;
     for (int k = 0; k < K; ++k) {
@@ -361,6 +374,23 @@ bool BatchEnv::target_acceptable(Vec2 p, bool respawn, Vec2 prev) const {
 // Fails early, with the keys to change, when the target rules leave (almost) nowhere to go.
 void BatchEnv::check_target_region() const {
   if (target_mode_ == TargetMode::kList) return;
+  if (n_stages_ > 0) {  // K separated targets, for a few episodes' worth of draws
+    CounterRng rng(stream_key(seed_, uint64_t(RngPurpose::kTarget), 0x57a6e5));
+    Vec2 pts[kMaxStages];
+    for (int e = 0; e < 8; ++e)
+      if (!draw_stage_set(rng, pts)) {
+        const Settings& s = settings_;
+        std::ostringstream os;
+        os << "target.count = " << s.target_count << " targets, each at least 2 x "
+           << "env.arrival_radius = " << 2.0f * s.arrival_radius
+           << " m from the start and from each other, do not fit in the region target.x_min..x_max "
+           << "= " << s.target_x_min << ".." << s.target_x_max
+           << ", target.y_min..y_max = " << s.target_y_min << ".." << s.target_y_max
+           << " (with target.reject = " << s.target_reject
+           << ", target.clearance = " << s.target_clearance << " and the impassable zones)";
+        throw ConfigError(os.str());
+      }
+  }
   // Draw a chain of targets as the episodes will (each after the previous, first and respawn
   // rules alternating); fail if one cannot be found in as many tries as a real draw gets.
   CounterRng rng(stream_key(seed_, uint64_t(RngPurpose::kTarget), 0xc0ffee));

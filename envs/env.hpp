@@ -52,6 +52,7 @@ int observation_dim(const Settings& s);
 
 class BatchEnv {
  public:
+  static constexpr int kMaxStages = 64;  // target.count
   static constexpr int kActDim = BatchState::kActDim;
 
   explicit BatchEnv(const Settings& s);  // throws ConfigError / std::invalid_argument
@@ -100,6 +101,7 @@ class BatchEnv {
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);
   void draw_stages(int i);
+  bool draw_stage_set(CounterRng& rng, Vec2* pts) const;
   void sense_zones(int i);
   void see_target(int i);
   Vec2 target_candidate(CounterRng& rng) const;

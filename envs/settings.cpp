@@ -111,6 +111,8 @@ void validate_settings(const Settings& s) {
          " must divide sensor.n_rays = " + std::to_string(s.sensor.n_rays));
   if (!(s.sensor.range_min < s.sensor.range_max))
     fail("sensor.range_min must be below sensor.range_max");
+  if (s.target_count < 0 || s.target_count > 64)
+    fail("target.count = " + std::to_string(s.target_count) + " is outside [0, 64]");
   if (s.target_count > 0 && s.target_mode == "list")
     fail("target.count = " + std::to_string(s.target_count) +
          " (multi-stage episodes) needs target.mode = uniform or grid, not list");

@@ -151,7 +151,10 @@ UpdateStats Mddpg::gradient_step() {
   s_.resize(obs_dim_, b), s2_.resize(obs_dim_, b), a_.resize(2, b);
   r_.resize(1, b), d_.resize(1, b);
   kinds_.resize(size_t(b));
-  CounterRng rng(stream_key(seed_, kSample), uint64_t(sched_.gradient_steps) * uint64_t(b));
+  // One draw per sample (the index), two with the outcome rings (ring, index): the counter
+  // block of each gradient step is that many draws long, so no two steps share a draw.
+  const uint64_t draws = outcome_split_ ? 2u : 1u;
+  CounterRng rng(stream_key(seed_, kSample), uint64_t(sched_.gradient_steps) * uint64_t(b) * draws);
   const float p[4] = {m_.p_arrival, m_.p_exploration, m_.p_collision, m_.p_impassable};
   for (int k = 0; k < n; ++k) {
     const auto& rs = rings_[size_t(k)];

@@ -284,3 +284,28 @@ TEST(Mddpg, EvalActorIsTheBestByRecentReturnOrTheGivenIndex) {
   Mddpg fixed(d, ms, n, obs, 14);
   EXPECT_EQ(fixed.eval_actor(), 0);
 }
+
+TEST(Mddpg, ConsecutiveOutcomeMinibatchesDrawFreshNumbers) {
+  // Two draws per sample (ring, index): a gradient step's counter block must not overlap the
+  // next one's, or step g + 1 would repeat the second half of step g's samples.
+  DdpgSettings d = small_ddpg();
+  d.batch = 64;
+  d.updates_per_round = 0;
+  MddpgSettings ms;
+  ms.actors = 1;
+  ms.replay = "outcome";
+  ms.p_arrival = ms.p_exploration = ms.p_collision = ms.p_impassable = 0.25f;
+  const int n = 4, obs = 3;
+  Mddpg m(d, ms, n, obs, 15);
+  tst::Rng g(9);
+  BatchState st = tst::random_obs_state(n, obs, g);
+  int64_t step = 0, env = 0;
+  for (int t = 0; t < 10; ++t) tst::step_with(m, st, g, step, env, {1, 2, 0, 4});
+  m.gradient_step();
+  const std::vector<int> first = m.last_kinds();
+  m.gradient_step();
+  const std::vector<int> second = m.last_kinds();
+  int same = 0;
+  for (int j = 0; j < 32; ++j) same += second[size_t(j)] == first[size_t(32 + j)];
+  EXPECT_LT(same, 20) << "chance: 8 of 32 with four equally likely rings";
+}

@@ -723,3 +723,25 @@ TEST(StagesZones, AFastRobotCannotJumpAZone) {
   tst::step_all(*env, 1.0f, 0.0f);
   EXPECT_EQ(env->state().outcome[0], kImpassable);
 }
+
+TEST(StagesTargets, TargetsThatCannotBeSeparatedAreAConfigError) {
+  // Five targets two arrival radii (0.4 m) apart cannot fit in a 0.1 m square.
+  try {
+    tst::make_env("tb3_8x8_simple",
+                  {"run.n_envs=1", "target.count=5", "target.x_min=0", "target.x_max=0.1",
+                   "target.y_min=1", "target.y_max=1.1", "target.reject=none"});
+    FAIL() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("target.count = 5"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("env.arrival_radius"), std::string::npos) << e.what();
+  }
+  // A region that is mostly pond: whatever is drawn is outside the pond.
+  auto env = tst::make_env(
+      "cleaning_park", {"run.n_envs=50", "target.x_min=-13", "target.x_max=-5", "target.y_min=-17",
+                        "target.y_max=-11", "target.order=given"});
+  const BatchState& st = env->state();
+  const Circle pond = env->world().zones.circles()[0];
+  for (int k = 0; k < 50 * 5; ++k)
+    EXPECT_GT(std::hypot(st.stage_x[size_t(k)] - pond.cx, st.stage_y[size_t(k)] - pond.cy),
+              pond.r + 0.2f);
+}
