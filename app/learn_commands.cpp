@@ -109,6 +109,27 @@ int cmd_eval(const EvalArgs& a) {
           "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
           "-wide observations; the checkpoint's policy takes " + std::to_string(want));
   }
+  {  // same width, but scaled or laid out differently: allowed (another world), said aloud
+    const Settings& t = ck.config.env;
+    std::string diff;
+    auto cmp = [&](const char* key, double trained, double now) {
+      if (trained != now)
+        diff += std::string(" ") + key + " " + std::to_string(trained) + " -> " +
+                std::to_string(now) + ";";
+    };
+    cmp("obs.range_norm", t.range_norm, s.range_norm);
+    cmp("obs.distance_norm", t.distance_norm, s.distance_norm);
+    cmp("obs.dra_distance_norm", t.dra_distance_norm, s.dra_distance_norm);
+    cmp("obs.round_angles", t.round_angles, s.round_angles);
+    cmp("sensor.fov_deg", t.sensor.fov_deg, s.sensor.fov_deg);
+    cmp("sensor.range_max", t.sensor.range_max, s.sensor.range_max);
+    cmp("sensor.no_return", t.sensor.no_return, s.sensor.no_return);
+    if (t.obs_layout != s.obs_layout)
+      diff += " obs.layout " + t.obs_layout + " -> " + s.obs_layout + ";";
+    if (!diff.empty())
+      std::fprintf(stderr, "eval: warning: the observation differs from training's:%s\n",
+                   diff.c_str());
+  }
   std::vector<std::vector<Vec2>> paths;
   std::vector<Vec2> targets;
   const bool draw = !a.render.empty();

@@ -109,6 +109,9 @@ BatchEnv::BatchEnv(const Settings& s)
   ref16_ = s.obs_layout == "ref16";
   nonfinite_zero_ = s.nonfinite_action == "zero";
   zones_ = world_.zones.n_colliders() > 0;
+  if (s.zone_readings && !zones_)
+    throw ConfigError("obs.zone_readings = true, but world " + s.world +
+                      " has no impassable zones: every zone reading would be sensor.no_return");
   n_stages_ = s.target_count;
   target_mode_ = s.target_mode == "list"   ? TargetMode::kList
                  : s.target_mode == "grid" ? TargetMode::kGrid
@@ -193,7 +196,9 @@ void BatchEnv::restore_state(uint64_t seed,
         if (!bytes.empty()) std::memcpy(c.data(), bytes.data(), bytes.size());
         return;
       }
-    throw std::invalid_argument(std::string("env state column '") + name + "' is missing");
+    throw std::invalid_argument(std::string("env state column '") + name +
+                                "' is missing (a checkpoint written by an older batchnav can be "
+                                "evaluated but not resumed)");
   });
 }
 

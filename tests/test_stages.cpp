@@ -745,3 +745,12 @@ TEST(StagesTargets, TargetsThatCannotBeSeparatedAreAConfigError) {
     EXPECT_GT(std::hypot(st.stage_x[size_t(k)] - pond.cx, st.stage_y[size_t(k)] - pond.cy),
               pond.r + 0.2f);
 }
+
+TEST(StagesZones, ZoneReadingsNeedAWorldWithZones) {
+  try {
+    tst::make_env("tb3_8x8_simple", {"run.n_envs=1", "obs.zone_readings=true"});
+    FAIL() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("obs.zone_readings"), std::string::npos) << e.what();
+  }
+}
