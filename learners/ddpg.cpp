@@ -69,6 +69,24 @@ bool Ddpg::update_due() const {
   return sched_.due(settings_);
 }
 
+double critic_td_step(Network& critic, Adam& opt, const Network& critic_target, Workspace& ws,
+                      Workspace& ws_target, const ConstMatrixMap& s, const ConstMatrixMap& a,
+                      const ConstMatrixMap& s2, const ConstMatrixMap& a2, const Matrix& r,
+                      const Matrix& done, float gamma, Matrix& y, Matrix& dq) {
+  const float inv_b = 1.0f / float(s.cols());
+  const ConstMatrixMap in_t[2] = {s2, a2};
+  const Matrix& q2 = critic_target.forward(ws_target, in_t);
+  y = r.array() + gamma * (1.0f - done.array()) * q2.array();
+  const ConstMatrixMap in_c[2] = {s, a};
+  const Matrix& q = critic.forward(ws, in_c);
+  dq = (2.0f * inv_b) * (q - y);
+  const double loss = double((q - y).squaredNorm()) * inv_b;
+  critic.zero_grad();
+  critic.backward(ws, dq);
+  opt.step(critic.params, critic.grads);
+  return loss;
+}
+
 UpdateStats Ddpg::gradient_step() {
   const int b = settings_.batch;
   idx_.resize(size_t(b));
@@ -83,16 +101,9 @@ UpdateStats Ddpg::gradient_step() {
   // Critic: y = r + gamma (1 - done) Q'(s', mu'(s')),  L = mean((Q(s, a) - y)^2).
   const Matrix& a2 = actor_target_.forward(ws_actor_t_, &s2);
   const ConstMatrixMap a2m(a2.data(), 2, b);
-  const ConstMatrixMap in_t[2] = {s2, a2m};
-  const Matrix& q2 = critic_target_.forward(ws_critic_t_, in_t);
-  y_ = r_.array() + settings_.gamma * (1.0f - d_.array()) * q2.array();
-  const ConstMatrixMap in_c[2] = {s, a};
-  const Matrix& q = critic_.forward(ws_critic_, in_c);
-  dq_ = (2.0f * inv_b) * (q - y_);
-  const double critic_loss = double((q - y_).squaredNorm()) * inv_b;
-  critic_.zero_grad();
-  critic_.backward(ws_critic_, dq_);
-  critic_opt_.step(critic_.params, critic_.grads);
+  const double critic_loss =
+      critic_td_step(critic_, critic_opt_, critic_target_, ws_critic_, ws_critic_t_, s, a, s2, a2m,
+                     r_, d_, settings_.gamma, y_, dq_);
 
   // Actor: L = -mean Q(s, mu(s)), through the updated critic; the critic's own parameter
   // gradients are not needed here, only d(Q)/d(a).

@@ -9,6 +9,7 @@
 #include <cstdint>
 
 #include "core/rng.hpp"
+#include "learners/adam.hpp"
 #include "learners/agent.hpp"
 #include "learners/learner_settings.hpp"
 #include "learners/safetensors.hpp"
@@ -38,6 +39,13 @@ inline void explore_action(const DdpgSettings& s, uint64_t seed, int i, int64_t 
   out[0] = clamp_a0(mean0 + n0);
   out[1] = clamp_a1(mean1 + n1);
 }
+
+// The critic's TD step: y = r + gamma (1 - done) Q'(s', a2), L = mean over the batch of
+// (Q(s, a) - y)^2, one Adam step on the critic. Returns L. y and dq are scratch.
+double critic_td_step(Network& critic, Adam& opt, const Network& critic_target, Workspace& ws,
+                      Workspace& ws_target, const ConstMatrixMap& s, const ConstMatrixMap& a,
+                      const ConstMatrixMap& s2, const ConstMatrixMap& a2, const Matrix& r,
+                      const Matrix& done, float gamma, Matrix& y, Matrix& dq);
 
 struct DdpgSchedule {
   float sigma = 0.0f;

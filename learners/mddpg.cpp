@@ -182,7 +182,7 @@ UpdateStats Mddpg::gradient_step() {
       kinds_[size_t(k * m + j)] = kind;
     }
   }
-  const float inv_b = 1.0f / float(b), inv_m = 1.0f / float(m);
+  const float inv_m = 1.0f / float(m);
   const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b), a(a_.data(), 2, b);
 
   // Critic: y = r + gamma (1 - done) Q'(s', mu'_k(s')) with k the actor that made the
@@ -193,16 +193,9 @@ UpdateStats Mddpg::gradient_step() {
     a2_.middleCols(k * m, m) = actor_targets_[size_t(k)].forward(ws_actor_t_[size_t(k)], &s2k);
   }
   const ConstMatrixMap a2m(a2_.data(), 2, b);
-  const ConstMatrixMap in_t[2] = {s2, a2m};
-  const Matrix& q2 = critic_target_.forward(ws_critic_t_, in_t);
-  y_ = r_.array() + settings_.gamma * (1.0f - d_.array()) * q2.array();
-  const ConstMatrixMap in_c[2] = {s, a};
-  const Matrix& q = critic_.forward(ws_critic_, in_c);
-  dq_ = (2.0f * inv_b) * (q - y_);
-  const double critic_loss = double((q - y_).squaredNorm()) * inv_b;
-  critic_.zero_grad();
-  critic_.backward(ws_critic_, dq_);
-  critic_opt_.step(critic_.params, critic_.grads);
+  const double critic_loss =
+      critic_td_step(critic_, critic_opt_, critic_target_, ws_critic_, ws_critic_t_, s, a, s2, a2m,
+                     r_, d_, settings_.gamma, y_, dq_);
 
   // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic.
   double actor_loss = 0.0;
