@@ -145,6 +145,15 @@ inline void slab(float x0, float x1, float y0, float y1, const V16* ix, const V1
   }
 }
 
+// Distance to the boundary of the room (x0, x1) x (y0, y1) (relative to the origin, which is
+// inside) along a ray with reciprocal direction (ix, iy). The same products the slab test of
+// the wall that the ray meets first computes, so the result has the same bits.
+inline V16 room_exit(V16 x0, V16 x1, V16 y0, V16 y1, V16 ix, V16 iy) {
+  const V16 zero = splat(0.0f);
+  const V16 tx = (ix > zero ? x1 : x0) * ix, ty = (iy > zero ? y1 : y0) * iy;
+  return vmin(tx, ty);
+}
+
 template <int NV>
 inline void circle_hits(float px, float py, float r, const V16* dx, const V16* dy, V16* dist) {
   const float cc = px * px + py * py - r * r;
@@ -200,11 +209,19 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
     dist[j] = splat(kInf);
   }
 
+  // Inside the room (Map::enclosure), its four walls are one exit test.
+  const Map::Enclosure* room = map.enclosure();
+  const bool in_room = !sub && !cull && room && room->contains(ox, oy);
+  if (in_room)
+    for (int j = 0; j < NV; ++j)
+      dist[j] = room_exit(splat(room->x0 - ox), splat(room->x1 - ox), splat(room->y0 - oy),
+                          splat(room->y1 - oy), ix[j], iy[j]);
+
   // Two running minima, alternating between boxes, halve the dependency chain through dist.
   {
     V16 other[NV];
     for (int j = 0; j < NV; ++j) other[j] = splat(kInf);
-    const auto& all = map.aabbs();
+    const auto& all = in_room ? map.inner_aabbs() : map.aabbs();
     const size_t nb = sub ? sub->aabb.size() : all.size();
     auto box_at = [&](size_t q) -> const Aabb& { return all[sub ? size_t(sub->aabb[q]) : q]; };
     size_t k = 0;
@@ -288,8 +305,10 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
 // robot's distances are bit-identical to a cast() of its own. Small static maps only (no culling,
 // no moving obstacles, no broad-phase).
 template <int NV>
-void cast_lanes(const Map& map, V16 rox, V16 roy, V16 rcos, V16 rsin, const int32_t* robot_of_lane,
-                const float* rc, const float* rs, float rmax, float* out) {
+[[gnu::always_inline]] inline void cast_lanes(const Map& map, const Map::Enclosure* room, V16 rox,
+                                              V16 roy, V16 rcos, V16 rsin,
+                                              const int32_t* robot_of_lane, const float* rc,
+                                              const float* rs, float rmax, float* out) {
   V16 OX[NV], OY[NV], dx[NV], dy[NV], ix[NV], iy[NV], dist[NV], other[NV];
   for (int j = 0; j < NV; ++j) {
     // Each lane takes its robot's origin and heading: one permute per vector.
@@ -317,8 +336,13 @@ void cast_lanes(const Map& map, V16 rox, V16 roy, V16 rcos, V16 rsin, const int3
       acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
     }
   };
+  // Every lane's origin inside the room (room != null): its walls are one exit test.
+  if (room)
+    for (int j = 0; j < NV; ++j)
+      dist[j] = room_exit(room->x0 - OX[j], room->x1 - OX[j], room->y0 - OY[j], room->y1 - OY[j],
+                          ix[j], iy[j]);
   int parity = 0;
-  for (const Aabb& b : map.aabbs()) {
+  for (const Aabb& b : room ? map.inner_aabbs() : map.aabbs()) {
     V16 x0[NV], x1[NV], y0[NV], y1[NV];
     for (int j = 0; j < NV; ++j) {
       x0[j] = b.min_x - OX[j], x1[j] = b.max_x - OX[j];
@@ -425,21 +449,27 @@ bool Lidar::packs(const Map& map, const MovingSpan& moving) const {
 void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const float* c,
                        const float* s, int count, float* __restrict dist) const {
   const int lanes = int(lane_c_.size());
-  V16 rox, roy, rc, rs;  // robot values, a short group repeating its last robot
-  for (int g = 0; g < 16; ++g) {
-    const int k = std::min(g, count - 1);
-    rox[g] = ox[k], roy[g] = oy[k], rc[g] = c[k], rs[g] = s[k];
+  // Robot values; a short group repeats its last robot. Lanes past group_ are never read
+  // (lane_robot_ < group_). Plain copies: a gather here costs more than the copies.
+  alignas(64) float buf[4][16] = {};
+  for (int g = 0; g < group_; ++g) {
+    const int k = g < count ? g : count - 1;
+    buf[0][g] = ox[k], buf[1][g] = oy[k], buf[2][g] = c[k], buf[3][g] = s[k];
   }
+  const V16 rox = load16(buf[0]), roy = load16(buf[1]), rc = load16(buf[2]), rs = load16(buf[3]);
   const float rmax = spec_.range_max;
+  const Map::Enclosure* room = map.enclosure();
+  for (int g = 0; g < count && room; ++g)
+    if (!room->contains(ox[g], oy[g])) room = nullptr;
   // Blocks of at most 2 vectors: with per-lane origins, more would spill registers.
   for (int k = 0; k < lanes;) {
     const int nv = std::min(2, (lanes - k) / 16);
     const int32_t* lr = lane_robot_.data() + k;
     if (nv == 2)
-      cast_lanes<2>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
+      cast_lanes<2>(map, room, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
                     dist + k);
     else
-      cast_lanes<1>(map, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
+      cast_lanes<1>(map, room, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
                     dist + k);
     k += 16 * nv;
   }

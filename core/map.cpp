@@ -19,6 +19,7 @@ bool finite_all(std::initializer_list<float> v) {
 
 void Map::add_segment(const Segment& s) {
   tree_.reset();
+  has_enclosure_ = false;
   if (!finite_all({s.x0, s.y0, s.x1, s.y1}))
     throw std::invalid_argument("map: segment with a non-finite coordinate");
   if (s.x0 == s.x1 && s.y0 == s.y1) throw std::invalid_argument("map: segment of zero length");
@@ -29,6 +30,7 @@ void Map::add_segment(const Segment& s) {
 
 void Map::add_box(const Box& b) {
   tree_.reset();
+  has_enclosure_ = false;
   if (!finite_all({b.cx, b.cy, b.hx, b.hy, b.angle}))
     throw std::invalid_argument("map: box with a non-finite value");
   if (!(b.hx > 0.0f && b.hy > 0.0f))
@@ -52,6 +54,7 @@ void Map::add_box(const Box& b) {
 
 void Map::add_circle(const Circle& c) {
   tree_.reset();
+  has_enclosure_ = false;
   if (!finite_all({c.cx, c.cy, c.r}))
     throw std::invalid_argument("map: circle with a non-finite value");
   if (!(c.r > 0.0f)) throw std::invalid_argument("map: circle radius must be > 0");
@@ -60,6 +63,7 @@ void Map::add_circle(const Circle& c) {
 
 void Map::finalize(Broadphase mode, float reach) {
   tree_.reset();
+  find_enclosure();
   const Aabb b = bounds();
   const float area = (b.max_x - b.min_x) * (b.max_y - b.min_y);
   const bool large =
@@ -79,6 +83,43 @@ void Map::finalize(Broadphase mode, float reach) {
     add({c.cx - c.r, c.cy - c.r, c.cx + c.r, c.cy + c.r}, 3, i);
   }
   tree_ = std::make_shared<const Box2DTree>(boxes, tags);
+}
+
+void Map::find_enclosure() {
+  has_enclosure_ = false;
+  inner_aabbs_.clear();
+  const int n = int(aabbs_.size());
+  if (n < 4 || n > kEnclosureSearch) return;
+  const std::vector<Aabb>& a = aabbs_;
+  float best_area = 0.0f;
+  int walls[4] = {};
+  // l, r: the left and right walls; the room's x range is (l.max_x, r.min_x) and its y range
+  // (b.max_y, t.min_y) must lie within both walls' y ranges; b and t span the x range.
+  for (int l = 0; l < n; ++l)
+    for (int r = 0; r < n; ++r) {
+      const float x0 = a[l].max_x, x1 = a[r].min_x;
+      if (r == l || !(x0 < x1)) continue;
+      const float lo = std::max(a[l].min_y, a[r].min_y), hi = std::min(a[l].max_y, a[r].max_y);
+      for (int b = 0; b < n; ++b) {
+        const float y0 = a[b].max_y;
+        if (b == l || b == r || a[b].min_x > x0 || a[b].max_x < x1 || y0 < lo) continue;
+        for (int t = 0; t < n; ++t) {
+          const float y1 = a[t].min_y;
+          if (t == l || t == r || t == b || a[t].min_x > x0 || a[t].max_x < x1 || y1 > hi ||
+              !(y0 < y1))
+            continue;
+          const float area = (x1 - x0) * (y1 - y0);
+          if (area <= best_area) continue;
+          best_area = area;
+          enclosure_ = {x0, y0, x1, y1};
+          walls[0] = l, walls[1] = r, walls[2] = b, walls[3] = t;
+        }
+      }
+    }
+  if (best_area <= 0.0f) return;
+  has_enclosure_ = true;
+  for (int k = 0; k < n; ++k)
+    if (std::find(walls, walls + 4, k) == walls + 4) inner_aabbs_.push_back(a[k]);
 }
 
 Aabb Map::bounds() const {

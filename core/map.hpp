@@ -42,6 +42,19 @@ class Map {
   // Segment bounding boxes, parallel to segments().
   const std::vector<Aabb>& segment_bounds() const { return segment_bounds_; }
 
+  // The room: four axis-aligned boxes (left, right, bottom, top walls) that close off the
+  // rectangle (x0, x1) x (y0, y1), found by finalize() among at most kEnclosureSearch boxes (the
+  // largest such rectangle when there are several). A ray from a point strictly inside meets
+  // those walls first at the rectangle's boundary, so the LiDAR replaces their four slab tests
+  // by one exit test; inner_aabbs() are the boxes that remain. Null when there is none.
+  struct Enclosure {
+    float x0, y0, x1, y1;
+    bool contains(float x, float y) const { return x > x0 && x < x1 && y > y0 && y < y1; }
+  };
+  static constexpr int kEnclosureSearch = 32;
+  const Enclosure* enclosure() const { return has_enclosure_ ? &enclosure_ : nullptr; }
+  const std::vector<Aabb>& inner_aabbs() const { return inner_aabbs_; }
+
   // Bounding box of every collider; empty map gives {0,0,0,0}.
   Aabb bounds() const;
 
@@ -57,6 +70,7 @@ class Map {
   static constexpr int kBroadphaseAbove = 64;
   static constexpr float kBroadphaseArea = 4.0f;
   enum class Broadphase { kAuto, kOn, kOff };
+  // Also looks for the enclosure (above).
   void finalize(Broadphase mode = Broadphase::kAuto, float reach = 3.5f);
   const Box2DTree* broadphase() const { return tree_.get(); }
   static constexpr int kTagShift = 28;
@@ -69,6 +83,10 @@ class Map {
   std::vector<OrientedBox> oriented_;
   std::vector<Aabb> segment_bounds_;
   std::shared_ptr<const Box2DTree> tree_;
+  bool has_enclosure_ = false;
+  Enclosure enclosure_{};
+  std::vector<Aabb> inner_aabbs_;
+  void find_enclosure();
 };
 
 // Squared distances from a point to a collider's solid (0 inside). Inline and branch-free:

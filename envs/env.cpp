@@ -12,6 +12,9 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
 
 #include "core/collision.hpp"
 #include "core/fastmath.hpp"
@@ -48,6 +51,27 @@ inline float round_even(float v) {
 
 // NAV's rejection boxes around the four bars (spec 1.4): (lo, hi, half-width) differ between
 // the first target of an episode and a respawn after arrival.
+// Whether any of the n floats of r (n a multiple of 16, r 64-byte aligned) is below c: the
+// lidar collision rule on one padded readings row.
+inline bool any_below(const float* r, int n, float c) {
+#if defined(__AVX512F__)
+  const __m512 vc = _mm512_set1_ps(c);
+  __mmask16 m = 0;
+  for (int k = 0; k < n; k += 16) m |= _mm512_cmp_ps_mask(_mm512_load_ps(r + k), vc, _CMP_LT_OQ);
+  return m != 0;
+#elif defined(__AVX__)
+  const __m256 vc = _mm256_set1_ps(c);
+  __m256 m = _mm256_setzero_ps();
+  for (int k = 0; k < n; k += 8)
+    m = _mm256_or_ps(m, _mm256_cmp_ps(_mm256_load_ps(r + k), vc, _CMP_LT_OQ));
+  return _mm256_movemask_ps(m) != 0;
+#else
+  int hit = 0;
+  for (int k = 0; k < n; ++k) hit |= r[k] < c;
+  return hit != 0;
+#endif
+}
+
 bool in_nav_bar_box(float x, float y, bool respawn) {
   const float lo = respawn ? 1.6f : 1.7f, hi = respawn ? 2.4f : 2.3f, c = respawn ? 1.4f : 1.2f;
   const auto band = [&](float v) { return std::fabs(v) >= lo && std::fabs(v) <= hi; };
@@ -878,11 +902,7 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
     zone_f[i - b] = zone[i - b] ? 1.0f : 0.0f;
     // The lidar rule: any reading below c_o. The row's padding reads no_return, which
     // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
-    const float* r = st.ranges_of(i);
-    int hit = 0;
-#pragma omp simd reduction(| : hit)
-    for (int k = 0; k < stride; ++k) hit |= r[k] < c_o;
-    lidar_hit_f[i - b] = hit ? 1.0f : 0.0f;
+    lidar_hit_f[i - b] = any_below(st.ranges_of(i), stride, c_o) ? 1.0f : 0.0f;
     obstacle_sum[i - b] =
         rc.obstacle[i] != 0.0f ? obstacle_penalty_sum(i, rc.obstacle_gamma[i]) : 0.0f;
   }
@@ -940,11 +960,14 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
                   : in_zone  ? int32_t(kImpassable)
                              : (steps >= max_steps ? int32_t(kTimeout) : 0);
   }
+  uint8_t* __restrict outcome = st.outcome.data();
+  uint8_t* __restrict terminated = st.terminated.data();
+  uint8_t* __restrict truncated = st.truncated.data();
   for (int i = b; i < e; ++i) {
     const int32_t c = code[i - b];
-    st.outcome[i] = uint8_t(c);
-    st.terminated[i] = c == kArrival || c == kCollision || c == kImpassable;
-    st.truncated[i] = c == kTimeout;
+    outcome[i] = uint8_t(c);
+    terminated[i] = c == kArrival || c == kCollision || c == kImpassable;
+    truncated[i] = c == kTimeout;
   }
 }
 

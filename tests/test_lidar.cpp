@@ -675,3 +675,85 @@ TEST(LidarVsBox2D, MovingBoxesAndCircles) {
   EXPECT_GT(compared, 10000);
   EXPECT_GT(hits, 2000);
 }
+
+// --------------------------------------------------------------------------------------------
+// The room's walls as one exit test (Map::enclosure): the same bits as the four slab tests.
+
+TEST(LidarRoom, ExitTestBitIdenticalToTheWallsSlabTests) {
+  tst::Rng g(stream_key(0x4f0f, 1));
+  int inside = 0, outside = 0, on_walls = 0, agree = 0;
+  for (int scene = 0; scene < 40; ++scene) {
+    const float x0 = float(g.u(-4, -1)), x1 = float(g.u(1, 4)), y0 = float(g.u(-4, -1)),
+                y1 = float(g.u(1, 4)), t = float(g.u(0.01, 0.3)), over = float(g.u(0, 0.5));
+    Map flat;  // the same colliders, finalized (room found) or not
+    const float cx = 0.5f * (x0 + x1), cy = 0.5f * (y0 + y1);
+    const float hx = 0.5f * (x1 - x0) + over, hy = 0.5f * (y1 - y0) + over;
+    const Box walls[4] = {{x0 - 0.5f * t, cy, 0.5f * t, hy},
+                          {x1 + 0.5f * t, cy, 0.5f * t, hy},
+                          {cx, y0 - 0.5f * t, hx, 0.5f * t},
+                          {cx, y1 + 0.5f * t, hx, 0.5f * t}};
+    const Map inner = tst::random_scene(g, int(g.below(8)), 2.0);
+    for (const Box& b : inner.boxes()) flat.add_box(b);
+    for (const Box& w : walls) flat.add_box(w);  // after the others: any order is found
+    for (const Segment& s : inner.segments()) flat.add_segment(s);
+    for (const Circle& c : inner.circles()) flat.add_circle(c);
+    Map room = flat;
+    room.finalize(Map::Broadphase::kOff);
+    ASSERT_NE(room.enclosure(), nullptr) << scene;
+    ASSERT_NEAR(room.enclosure()->x0, x0, 1e-5);  // the walls' faces, rounded
+    ASSERT_EQ(flat.enclosure(), nullptr);
+    const Box2DScene b2(room);
+    for (int n_rays : {10, 30, 360, 17}) {
+      LidarSpec spec;
+      spec.n_rays = n_rays;
+      spec.fov_deg = n_rays == 360 ? 360.0f : 180.0f;
+      spec.range_max = 8.0f;  // long enough to reach the walls from anywhere in the room
+      const Lidar lidar(spec);
+      alignas(64) float a[kMaxRays], b[kMaxRays], ga[kMaxRays], gb[kMaxRays];
+      const int G = lidar.group();
+      std::vector<float> ox(G), oy(G), c(G), s(G);
+      for (int trial = 0; trial < 8; ++trial) {
+        for (int k = 0; k < G; ++k) {
+          // Mostly inside the room; now and then just outside it (the test must fall back).
+          const bool out = g.below(10) == 0;
+          ox[k] = out ? x1 + float(g.u(0, 0.4)) : float(g.u(x0, x1));
+          oy[k] = float(g.u(y0, y1));
+          const float yaw = float(g.u(-kPiD, kPiD));
+          c[k] = std::cos(yaw), s[k] = std::sin(yaw);
+          (room.enclosure()->contains(ox[k], oy[k]) ? inside : outside) += 1;
+        }
+        for (int k = 0; k < G; ++k) {
+          lidar.cast(room, {}, ox[k], oy[k], c[k], s[k], a);
+          lidar.cast(flat, {}, ox[k], oy[k], c[k], s[k], b);
+          for (int r = 0; r < n_rays; ++r) {
+            ASSERT_TRUE(a[r] == b[r] || (std::isinf(a[r]) && std::isinf(b[r])))
+                << n_rays << " rays, scene " << scene << " ray " << r << ": " << a[r] << " vs "
+                << b[r];
+            // And against Box2D where the ray ends on a wall (the path the room replaces).
+            float dx, dy;
+            ray_dir(lidar, r, c[k], s[k], dx, dy);
+            if (!room.enclosure()->contains(ox[k], oy[k]) || !std::isfinite(a[r])) continue;
+            const float hx_ = ox[k] + a[r] * dx, hy_ = oy[k] + a[r] * dy;
+            if (std::fabs(hx_ - x0) > 1e-3f && std::fabs(hx_ - x1) > 1e-3f &&
+                std::fabs(hy_ - y0) > 1e-3f && std::fabs(hy_ - y1) > 1e-3f)
+              continue;
+            ++on_walls;
+            agree += std::fabs(b2.ray_cast_shapes(ox[k], oy[k], dx, dy, 100.0f) - a[r]) < 1e-4f;
+          }
+        }
+        if (G > 1 && lidar.packs(room, {})) {
+          lidar.cast_group(room, ox.data(), oy.data(), c.data(), s.data(), G, ga);
+          lidar.cast_group(flat, ox.data(), oy.data(), c.data(), s.data(), G, gb);
+          for (int l = 0; l < G * n_rays; ++l)
+            ASSERT_TRUE(ga[l] == gb[l] || (std::isinf(ga[l]) && std::isinf(gb[l])))
+                << n_rays << " rays, packed lane " << l << ": " << ga[l] << " vs " << gb[l];
+        }
+      }
+    }
+  }
+  EXPECT_GT(inside, 1000);
+  EXPECT_GT(outside, 50);
+  // Rays that end on the room's walls, against Box2D (a grazing corner may differ).
+  EXPECT_GT(on_walls, 10000);
+  EXPECT_GE(agree, on_walls - on_walls / 1000) << on_walls;
+}

@@ -211,3 +211,95 @@ TEST(Map, BroadphaseQueriesFindEveryOverlap) {
     EXPECT_GE(int(got_scene.size()), must_count);
   }
 }
+
+// --------------------------------------------------------------------------------------------
+// The room (Map::enclosure): four axis-aligned walls that close off a rectangle.
+
+namespace {
+
+// Walls of a room (x0, x1) x (y0, y1) of the given thickness, each running `overhang` past the
+// room's corners, added in the order left, top, right, bottom.
+void add_room(Map& m, float x0, float y0, float x1, float y1, float t, float overhang) {
+  const float cx = 0.5f * (x0 + x1), cy = 0.5f * (y0 + y1);
+  const float hx = 0.5f * (x1 - x0) + overhang, hy = 0.5f * (y1 - y0) + overhang;
+  m.add_box({x0 - 0.5f * t, cy, 0.5f * t, hy, 0.0f});
+  m.add_box({cx, y1 + 0.5f * t, hx, 0.5f * t, 0.0f});
+  m.add_box({x1 + 0.5f * t, cy, 0.5f * t, hy, 0.0f});
+  m.add_box({cx, y0 - 0.5f * t, hx, 0.5f * t, 0.0f});
+}
+
+}  // namespace
+
+TEST(MapEnclosure, FindsTheRoomAndLeavesTheOtherBoxes) {
+  Map m;
+  m.add_box({0.5f, 0.5f, 0.2f, 0.3f, 0.0f});  // an obstacle inside, before the walls
+  add_room(m, -2.0f, -1.5f, 3.0f, 2.5f, 0.1f, 0.1f);
+  m.add_circle({1.0f, 1.0f, 0.2f});
+  EXPECT_EQ(m.enclosure(), nullptr) << "found by finalize()";
+  m.finalize();
+  const Map::Enclosure* e = m.enclosure();
+  ASSERT_NE(e, nullptr);
+  EXPECT_EQ(e->x0, -2.0f);
+  EXPECT_EQ(e->x1, 3.0f);
+  EXPECT_EQ(e->y0, -1.5f);
+  EXPECT_EQ(e->y1, 2.5f);
+  ASSERT_EQ(m.inner_aabbs().size(), 1u);
+  EXPECT_EQ(m.inner_aabbs()[0].min_x, 0.3f);
+  EXPECT_TRUE(e->contains(0.0f, 0.0f));
+  EXPECT_FALSE(e->contains(-2.0f, 0.0f)) << "the boundary is not inside";
+  EXPECT_FALSE(e->contains(0.0f, 2.6f));
+  m.add_circle({0.0f, 0.0f, 0.1f});
+  EXPECT_EQ(m.enclosure(), nullptr) << "adding a collider drops it until finalize()";
+}
+
+TEST(MapEnclosure, WallsThatDoNotCloseTheRoomAreNone) {
+  {
+    Map m;  // three walls
+    m.add_box({-2.05f, 0, 0.05f, 2.1f, 0});
+    m.add_box({2.05f, 0, 0.05f, 2.1f, 0});
+    m.add_box({0, 2.05f, 2.1f, 0.05f, 0});
+    m.finalize();
+    EXPECT_EQ(m.enclosure(), nullptr);
+  }
+  {
+    Map m;  // the top wall stops short of the right wall: a gap at the corner
+    m.add_box({-2.05f, 0, 0.05f, 2.1f, 0});
+    m.add_box({2.05f, 0, 0.05f, 2.1f, 0});
+    m.add_box({-0.2f, 2.05f, 1.8f, 0.05f, 0});
+    m.add_box({0, -2.05f, 2.1f, 0.05f, 0});
+    m.finalize();
+    EXPECT_EQ(m.enclosure(), nullptr);
+  }
+  {
+    Map m;  // the side walls are too short for the room the top and bottom walls make
+    m.add_box({-2.05f, 0, 0.05f, 1.5f, 0});
+    m.add_box({2.05f, 0, 0.05f, 1.5f, 0});
+    m.add_box({0, 2.05f, 2.1f, 0.05f, 0});
+    m.add_box({0, -2.05f, 2.1f, 0.05f, 0});
+    m.finalize();
+    EXPECT_EQ(m.enclosure(), nullptr);
+  }
+  {
+    Map m;  // a rotated wall is not an axis-aligned one
+    m.add_box({-2.05f, 0, 0.05f, 2.1f, 0.3f});
+    m.add_box({2.05f, 0, 0.05f, 2.1f, 0});
+    m.add_box({0, 2.05f, 2.1f, 0.05f, 0});
+    m.add_box({0, -2.05f, 2.1f, 0.05f, 0});
+    m.finalize();
+    EXPECT_EQ(m.enclosure(), nullptr);
+  }
+}
+
+TEST(MapEnclosure, TheLargestOfNestedRoomsAndNoneAboveTheSearchLimit) {
+  Map m;
+  add_room(m, -1.0f, -1.0f, 1.0f, 1.0f, 0.1f, 0.0f);
+  add_room(m, -3.0f, -3.0f, 3.0f, 3.0f, 0.2f, 0.2f);
+  m.finalize();
+  ASSERT_NE(m.enclosure(), nullptr);
+  EXPECT_EQ(m.enclosure()->x1, 3.0f);
+  EXPECT_EQ(m.inner_aabbs().size(), 4u);
+  for (int k = 0; k < Map::kEnclosureSearch; ++k)
+    m.add_box({float(k % 5) * 0.3f - 0.6f, 1.5f, 0.05f, 0.05f, 0});
+  m.finalize();
+  EXPECT_EQ(m.enclosure(), nullptr) << "more boxes than the search covers";
+}

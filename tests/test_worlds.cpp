@@ -473,3 +473,21 @@ TEST(Worlds, EnvScansSeeMovingObstaclesWhereTheyAre) {
     EXPECT_GT(compared, 3 * 36 * tst::scaled(40, 15) * 9 / 10) << name;
   }
 }
+
+// The rooms the LiDAR's exit test (Map::enclosure) replaces four wall tests in.
+TEST(Worlds, RoomsAreFoundWithTheirInnerFaces) {
+  const std::pair<const char*, float> rooms[] = {
+      {"tb3_8x8_simple", 3.95f}, {"tb3_8x8_complex", 3.9f}, {"tb3_4x4_simple", 1.95f},
+      {"tb3_4x4_complex", 1.95f}, {"robotis_stage1", 1.85f}, {"robotis_stage2", 1.85f},
+      {"robotis_stage3", 1.85f}, {"robotis_stage4", 2.35f}};
+  for (const auto& [name, inner] : rooms) {
+    const World w = world_of(name);
+    const Map::Enclosure* e = w.map.enclosure();
+    ASSERT_NE(e, nullptr) << name;
+    EXPECT_NEAR(e->x0, -inner, 1e-5) << name;
+    EXPECT_NEAR(e->x1, inner, 1e-5) << name;
+    EXPECT_NEAR(e->y0, -inner, 1e-5) << name;
+    EXPECT_NEAR(e->y1, inner, 1e-5) << name;
+    EXPECT_EQ(w.map.inner_aabbs().size() + 4, w.map.aabbs().size()) << name;
+  }
+}
