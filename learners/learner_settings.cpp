@@ -48,6 +48,9 @@ ConfigSchema bind_run_config(RunConfig& c) {
   k.add("ppo.var_min", &p.var_min, 0.0, 100.0, "fixed std: decay only while var >= this");
   k.add("ppo.var_decay_after", &p.var_decay_after, 0, int64_t(1) << 50,
         "fixed std: env steps before the decay starts");
+  k.add("ppo.var_decay_every", &p.var_decay_every, 0, int64_t(1) << 50,
+        "fixed std: 0 decays at each segment end (spec 5.1), E once every E env steps "
+        "(NAV-early: 50)");
   k.add("ppo.log_std_init", &p.log_std_init, -20.0, 5.0, "learned std: initial log sigma");
   k.add("ppo.bootstrap", &p.bootstrap, "bootstrap timeouts and the rollout end from V");
   k.add("ppo.reset_each_rollout", &p.reset_each_rollout,
@@ -294,6 +297,16 @@ std::vector<TrainPreset> build_presets() {
                                 : (small ? "train.steps=300000" : "train.steps=600000"));
     out.push_back(f);
   }
+  // The proposed PPO with NAV-early's exploration schedule (the code that wrote the published
+  // demo log; spec 5.1 "NAV-early"): variance 0.5, x0.95 once every 50 env steps after 30 000.
+  // The networks stay the final code's (NAV-early's 128-wide blocks with projected skips are
+  // not built); docs/LEARNERS.md compares it with the final schedule.
+  for (const std::string world : {"tb3_8x8_simple", "tb3_8x8_complex"})
+    out.push_back(
+        {world + "_ppo_res_early", world,
+         "proposed PPO (residual) with NAV-early's variance schedule, spec 5.1",
+         join(join(kPpoNav, kRes), {"ppo.var_init=0.5", "ppo.var_decay=0.95",
+                                    "ppo.var_decay_every=50", "ppo.var_decay_after=30000"})});
   const std::string park = "cleaning_park";
   out.push_back({park + "_ddpg", park, "seed 000 baseline: DDPG, one replay ring", kCleaningDdpg});
   out.push_back(

@@ -33,6 +33,7 @@ struct PpoSettings {
   float var_decay = 0.995f;         // multiplied at each segment end once past var_decay_after
   float var_min = 0.1f;             // decay only while var >= var_min (reference)
   int64_t var_decay_after = 50000;  // env steps
+  int64_t var_decay_every = 0;      // 0: decay at each segment end; E: once every E env steps
   float log_std_init = -0.11f;      // learned std: initial log sigma (sqrt(0.8) -> -0.11)
   bool bootstrap = true;            // bootstrap timeouts and the rollout end from V
   bool reset_each_rollout = false;  // the reference resets the env at every rollout start

@@ -99,10 +99,16 @@ void Ppo::observe(const BatchState& st, int64_t env_steps) {
     if (rollout_.truncated[k]) trunc_idx_.push_back(i);
     // Spec 5.1: the variance decays by var_decay at each new segment once past
     // var_decay_after env steps, while it is still >= var_min.
-    if ((st.terminated[i] || st.truncated[i]) && !settings_.learned_std &&
-        env_steps > settings_.var_decay_after && var_ >= settings_.var_min)
+    if (settings_.var_decay_every == 0 && (st.terminated[i] || st.truncated[i]) &&
+        !settings_.learned_std && env_steps > settings_.var_decay_after &&
+        var_ >= settings_.var_min)
       var_ *= settings_.var_decay;
   }
+  // NAV-early (spec 5.1): once every var_decay_every env steps instead, whatever the segments.
+  if (const int64_t every = settings_.var_decay_every;
+      every > 0 && !settings_.learned_std && env_steps > settings_.var_decay_after &&
+      var_ >= settings_.var_min && env_steps / every > (env_steps - n) / every)
+    var_ *= settings_.var_decay;
   if (settings_.bootstrap && !trunc_idx_.empty()) {  // V(final_obs) of the timeouts
     final_obs_.resize(obs_dim_, Eigen::Index(trunc_idx_.size()));
     for (size_t j = 0; j < trunc_idx_.size(); ++j)

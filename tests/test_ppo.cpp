@@ -462,6 +462,27 @@ TEST(PpoVariance, DecayRule) {
   EXPECT_NEAR(observe(160, true, true), 0.05, 1e-7) << "below var_min: no more decay";
   EXPECT_NEAR(ppo.sigma()[1], std::sqrt(0.05), 1e-7);
 
+  {
+    // NAV-early: once every var_decay_every env steps, segment ends or not (n = 2 per step).
+    PpoSettings e = s;
+    e.var_decay_every = 50;
+    Ppo every(e, n, obs, 83);
+    int64_t t = 0;
+    auto var_after = [&](int64_t env_steps, bool end) {
+      every.act(st, a.data(), t++);
+      st.terminated[0] = st.terminated[1] = end;
+      st.truncated[0] = st.truncated[1] = 0;
+      every.observe(st, env_steps);
+      return double(every.sigma()[0]) * every.sigma()[0];
+    };
+    EXPECT_NEAR(var_after(100, true), 0.8, 1e-7) << "not after 100 steps: only past them";
+    EXPECT_NEAR(var_after(102, true), 0.8, 1e-7) << "a segment end does not decay it";
+    EXPECT_NEAR(var_after(150, false), 0.4, 1e-7) << "steps 149, 150 cross 150";
+    EXPECT_NEAR(var_after(152, false), 0.4, 1e-7);
+    EXPECT_NEAR(var_after(201, false), 0.2, 1e-7) << "steps 200, 201 cross 200";
+    EXPECT_NEAR(var_after(203, false), 0.2, 1e-7);
+  }
+
   PpoSettings l = s;  // a learned std does not decay
   l.learned_std = true;
   l.log_std_init = -0.3f;
