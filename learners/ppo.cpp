@@ -153,32 +153,46 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   }
   const Eigen::Index b = obs->cols();
   const float inv_b = 1.0f / float(b);
-  ConstMatrixMap o(obs->data(), obs_dim_, b);
+  // The batch goes through the networks in equal column chunks of at most kTrainChunk samples
+  // (the last may be shorter), each chunk's gradient added to the others' before one optimiser
+  // step: the full-batch gradient, with activations small enough to stay in cache.
+  const Eigen::Index n_chunks = (b + kTrainChunk - 1) / kTrainChunk;
+  const Eigen::Index chunk = (b + n_chunks - 1) / n_chunks;
+  auto chunk_cols = [&](Eigen::Index c) { return std::min(chunk, b - c * chunk); };
+  auto ws_for = [&](Workspace* pair, Eigen::Index cols) -> Workspace& {
+    return cols == chunk ? pair[0] : pair[1];  // one workspace per chunk width: no reallocation
+  };
 
   // Actor: L = -mean(min(r A, clip(r, 1-eps, 1+eps) A)) - ent_coef * H.
-  const Matrix& mean = actor_.forward(train_actor_ws_, &o);
   const std::vector<float> sig = sigma();
   const float inv_var[2] = {1.0f / (sig[0] * sig[0]), 1.0f / (sig[1] * sig[1])};
   const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
-  d_mean_.resize(2, b);
   double policy_loss = 0.0;
   float dlogstd[2] = {0.0f, 0.0f};
   const float lo = 1.0f - settings_.clip, hi = 1.0f + settings_.clip;
-  for (Eigen::Index j = 0; j < b; ++j) {
-    const float e0 = (*act)(0, j) - mean(0, j), e1 = (*act)(1, j) - mean(1, j);
-    const float logp =
-        -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) - log_sig_sum - 2.0f * kHalfLog2Pi;
-    const float r = std::exp(logp - logp_old[j]);
-    const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
-    policy_loss -= double(std::min(s1, s2));
-    const float dlogp = s1 <= s2 ? -inv_b * s1 : 0.0f;  // the clipped branch has no gradient
-    d_mean_(0, j) = dlogp * e0 * inv_var[0];
-    d_mean_(1, j) = dlogp * e1 * inv_var[1];
-    dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
-    dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
-  }
   actor_.zero_grad();
-  actor_.backward(train_actor_ws_, d_mean_);
+  for (Eigen::Index c = 0; c < n_chunks; ++c) {
+    const Eigen::Index c0 = c * chunk, cols = chunk_cols(c);
+    ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
+    Workspace& ws = ws_for(train_actor_ws_, cols);
+    const Matrix& mean = actor_.forward(ws, &o);
+    d_mean_.resize(2, cols);
+    for (Eigen::Index q = 0; q < cols; ++q) {
+      const Eigen::Index j = c0 + q;
+      const float e0 = (*act)(0, j) - mean(0, q), e1 = (*act)(1, j) - mean(1, q);
+      const float logp =
+          -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) - log_sig_sum - 2.0f * kHalfLog2Pi;
+      const float r = std::exp(logp - logp_old[j]);
+      const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
+      policy_loss -= double(std::min(s1, s2));
+      const float dlogp = s1 <= s2 ? -inv_b * s1 : 0.0f;  // the clipped branch has no gradient
+      d_mean_(0, q) = dlogp * e0 * inv_var[0];
+      d_mean_(1, q) = dlogp * e1 * inv_var[1];
+      dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
+      dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
+    }
+    actor_.backward(ws, d_mean_);
+  }
   actor_opt_.step(actor_.params, actor_.grads);
   const float entropy = 2.0f * (0.5f + kHalfLog2Pi) + log_sig_sum;
   if (settings_.learned_std) {
@@ -187,16 +201,21 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   }
 
   // Critic: L_v = vf_coef * mean((V - R)^2).
-  const Matrix& v = critic_.forward(train_critic_ws_, &o);
-  d_value_.resize(1, b);
   double value_loss = 0.0;
-  for (Eigen::Index j = 0; j < b; ++j) {
-    const float e = v(0, j) - ret[j];
-    value_loss += double(e) * double(e);
-    d_value_(0, j) = 2.0f * settings_.vf_coef * inv_b * e;
-  }
   critic_.zero_grad();
-  critic_.backward(train_critic_ws_, d_value_);
+  for (Eigen::Index c = 0; c < n_chunks; ++c) {
+    const Eigen::Index c0 = c * chunk, cols = chunk_cols(c);
+    ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
+    Workspace& ws = ws_for(train_critic_ws_, cols);
+    const Matrix& v = critic_.forward(ws, &o);
+    d_value_.resize(1, cols);
+    for (Eigen::Index q = 0; q < cols; ++q) {
+      const float e = v(0, q) - ret[c0 + q];
+      value_loss += double(e) * double(e);
+      d_value_(0, q) = 2.0f * settings_.vf_coef * inv_b * e;
+    }
+    critic_.backward(ws, d_value_);
+  }
   critic_opt_.step(critic_.params, critic_.grads);
 
   UpdateStats u;

@@ -41,6 +41,9 @@ class Ppo : public Agent {
   UpdateStats gradient_step(const std::vector<int64_t>& idx);
   std::vector<float> sigma() const;  // current action standard deviations
 
+  // Gradient steps run the batch in chunks of at most this many samples (ppo.cpp).
+  static constexpr Eigen::Index kTrainChunk = 1024;
+
  private:
   PpoSettings settings_;
   uint64_t seed_;
@@ -49,7 +52,8 @@ class Ppo : public Agent {
   Adam actor_opt_, critic_opt_, log_std_opt_;
   std::vector<float> log_std_, log_std_grad_;  // learned std (2)
   float var_;                                  // fixed std: current variance
-  Workspace act_ws_, value_ws_, final_ws_, train_actor_ws_, train_critic_ws_;
+  Workspace act_ws_, value_ws_, final_ws_;
+  Workspace train_actor_ws_[2], train_critic_ws_[2];  // full chunks, the shorter last chunk
   RolloutBuffer rollout_;
   int t_ = 0;  // steps stored in the current rollout
   int64_t updates_ = 0;

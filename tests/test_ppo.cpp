@@ -286,6 +286,37 @@ TEST(PpoGradient, PolicyAndValueGradientsMatchFiniteDifferences) {
   EXPECT_LT(V1, V0);
 }
 
+// A batch larger than Ppo::kTrainChunk runs through the networks in chunks: the gradient is
+// still the whole batch's.
+TEST(PpoGradient, ChunkedBatchGradientMatchesFiniteDifferences) {
+  PpoSettings s = small_settings();
+  s.steps_per_env = 900;
+  s.vf_coef = 0.5f;
+  const int n = 3, obs = 4;
+  Ppo ppo(s, n, obs, 81);  // batch 2700: three chunks of 900
+  ASSERT_GT(ppo.rollout().size(), 2 * Ppo::kTrainChunk);
+  tst::Rng g(12);
+  fill_rollout(ppo, g, {1.0, 0.9, 1.35, 0.7, 1.1, 1.3, 0.65, 0.95});
+  const Network actor0 = ppo.actor(), critic0 = ppo.critic();
+  const std::vector<float> sig = ppo.sigma();
+  const std::vector<int64_t> idx = all_of(ppo.rollout());
+  const double L0 = surrogate(actor0, ppo.rollout(), idx, sig[0], sig[1], s.clip);
+  const double V0 = value_loss(critic0, ppo.rollout(), idx);
+  const UpdateStats u = ppo.gradient_step({});
+  EXPECT_NEAR(u.policy_loss, L0, 1e-5 * (1 + std::fabs(L0)));
+  EXPECT_NEAR(u.value_loss, V0, 1e-5 * (1 + V0));
+  Network a = actor0;
+  EXPECT_LT(max_fd_error(a.params, ppo.actor().grads,
+                         [&] { return surrogate(a, ppo.rollout(), idx, sig[0], sig[1], s.clip); }),
+            2e-2)
+      << "policy gradient";
+  Network c = critic0;
+  EXPECT_LT(max_fd_error(c.params, ppo.critic().grads,
+                         [&] { return 0.5 * value_loss(c, ppo.rollout(), idx); }),
+            2e-2)
+      << "value gradient";
+}
+
 TEST(PpoGradient, ClippedSamplesGiveNoGradient) {
   PpoSettings s = small_settings();
   const int n = 2, obs = 3;
