@@ -42,7 +42,7 @@ class Ppo : public Agent {
   std::vector<float> sigma() const;  // current action standard deviations
 
   // Gradient steps run the batch in chunks of at most this many samples (ppo.cpp).
-  static constexpr Eigen::Index kTrainChunk = 1024;
+  static constexpr Eigen::Index kTrainChunk = 512;
 
  private:
   PpoSettings settings_;
