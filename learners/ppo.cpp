@@ -104,11 +104,12 @@ void Ppo::observe(const BatchState& st, int64_t env_steps) {
         var_ >= settings_.var_min)
       var_ *= settings_.var_decay;
   }
-  // NAV-early (spec 5.1): once every var_decay_every env steps instead, whatever the segments.
-  if (const int64_t every = settings_.var_decay_every;
-      every > 0 && !settings_.learned_std && env_steps > settings_.var_decay_after &&
-      var_ >= settings_.var_min && env_steps / every > (env_steps - n) / every)
-    var_ *= settings_.var_decay;
+  // NAV-early (spec 5.1): once every var_decay_every env steps instead, whatever the segments
+  // (as many times as this batch step of n env steps crossed a multiple of it).
+  if (const int64_t every = settings_.var_decay_every; every > 0 && !settings_.learned_std)
+    for (int64_t k = env_steps / every - (env_steps - n) / every; k > 0; --k)
+      if (env_steps > settings_.var_decay_after && var_ >= settings_.var_min)
+        var_ *= settings_.var_decay;
   if (settings_.bootstrap && !trunc_idx_.empty()) {  // V(final_obs) of the timeouts
     final_obs_.resize(obs_dim_, Eigen::Index(trunc_idx_.size()));
     for (size_t j = 0; j < trunc_idx_.size(); ++j)
@@ -176,7 +177,8 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
     ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
     Workspace& ws = ws_for(train_actor_ws_, cols);
     const Matrix& mean = actor_.forward(ws, &o);
-    d_mean_.resize(2, cols);
+    Matrix& d_mean = d_mean_[cols == chunk ? 0 : 1];
+    d_mean.resize(2, cols);
     for (Eigen::Index q = 0; q < cols; ++q) {
       const Eigen::Index j = c0 + q;
       const float e0 = (*act)(0, j) - mean(0, q), e1 = (*act)(1, j) - mean(1, q);
@@ -186,12 +188,12 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
       const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
       policy_loss -= double(std::min(s1, s2));
       const float dlogp = s1 <= s2 ? -inv_b * s1 : 0.0f;  // the clipped branch has no gradient
-      d_mean_(0, q) = dlogp * e0 * inv_var[0];
-      d_mean_(1, q) = dlogp * e1 * inv_var[1];
+      d_mean(0, q) = dlogp * e0 * inv_var[0];
+      d_mean(1, q) = dlogp * e1 * inv_var[1];
       dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
       dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
     }
-    actor_.backward(ws, d_mean_);
+    actor_.backward(ws, d_mean);
   }
   actor_opt_.step(actor_.params, actor_.grads);
   const float entropy = 2.0f * (0.5f + kHalfLog2Pi) + log_sig_sum;
@@ -208,13 +210,14 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
     ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
     Workspace& ws = ws_for(train_critic_ws_, cols);
     const Matrix& v = critic_.forward(ws, &o);
-    d_value_.resize(1, cols);
+    Matrix& d_value = d_value_[cols == chunk ? 0 : 1];
+    d_value.resize(1, cols);
     for (Eigen::Index q = 0; q < cols; ++q) {
       const float e = v(0, q) - ret[c0 + q];
       value_loss += double(e) * double(e);
-      d_value_(0, q) = 2.0f * settings_.vf_coef * inv_b * e;
+      d_value(0, q) = 2.0f * settings_.vf_coef * inv_b * e;
     }
-    critic_.backward(ws, d_value_);
+    critic_.backward(ws, d_value);
   }
   critic_opt_.step(critic_.params, critic_.grads);
 

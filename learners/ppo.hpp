@@ -40,6 +40,8 @@ class Ppo : public Agent {
   // advantages must already be computed. Returns (policy loss, value loss, entropy).
   UpdateStats gradient_step(const std::vector<int64_t>& idx);
   std::vector<float> sigma() const;  // current action standard deviations
+  // Learned std: d(loss)/d(log sigma) of the last gradient step.
+  const std::vector<float>& log_std_grad() const { return log_std_grad_; }
 
   // Gradient steps run the batch in chunks of at most this many samples (ppo.cpp).
   static constexpr Eigen::Index kTrainChunk = 512;
@@ -57,7 +59,7 @@ class Ppo : public Agent {
   RolloutBuffer rollout_;
   int t_ = 0;  // steps stored in the current rollout
   int64_t updates_ = 0;
-  Matrix mb_obs_, mb_act_, d_mean_, d_value_;
+  Matrix mb_obs_, mb_act_, d_mean_[2], d_value_[2];  // loss gradients: full, last chunk
   std::vector<float> mb_logp_, mb_adv_, mb_ret_;
   Matrix final_obs_;
   std::vector<int> trunc_idx_;

@@ -712,14 +712,27 @@ TEST(LidarRoom, ExitTestBitIdenticalToTheWallsSlabTests) {
       alignas(64) float a[kMaxRays], b[kMaxRays], ga[kMaxRays], gb[kMaxRays];
       const int G = lidar.group();
       std::vector<float> ox(G), oy(G), c(G), s(G);
+      std::vector<bool> special(static_cast<size_t>(G));
       for (int trial = 0; trial < 8; ++trial) {
         for (int k = 0; k < G; ++k) {
           // Mostly inside the room; now and then just outside it (the test must fall back).
           const bool out = g.below(10) == 0;
           ox[k] = out ? x1 + float(g.u(0, 0.4)) : float(g.u(x0, x1));
           oy[k] = float(g.u(y0, y1));
+          special[k] = false;
+          if (g.below(8) == 0) {  // one float step inside an edge
+            special[k] = true;
+            const Map::Enclosure& e = *room.enclosure();
+            ox[k] = g.below(2) ? std::nextafter(e.x0, 0.0f) : std::nextafter(e.x1, 0.0f);
+          }
           const float yaw = float(g.u(-kPiD, kPiD));
           c[k] = std::cos(yaw), s[k] = std::sin(yaw);
+          if (g.below(6) == 0) {  // exactly along an axis: a reciprocal of +-1e20
+            special[k] = true;
+            const int q = int(g.below(4));
+            c[k] = q == 0 ? 1.0f : q == 2 ? -1.0f : 0.0f;
+            s[k] = q == 1 ? 1.0f : q == 3 ? -1.0f : 0.0f;
+          }
           (room.enclosure()->contains(ox[k], oy[k]) ? inside : outside) += 1;
         }
         for (int k = 0; k < G; ++k) {
@@ -732,7 +745,10 @@ TEST(LidarRoom, ExitTestBitIdenticalToTheWallsSlabTests) {
             // And against Box2D where the ray ends on a wall (the path the room replaces).
             float dx, dy;
             ray_dir(lidar, r, c[k], s[k], dx, dy);
-            if (!room.enclosure()->contains(ox[k], oy[k]) || !std::isfinite(a[r])) continue;
+            // (Box2D is compared away from the boundary and off the axes; the bit identity
+            // above covers those cases.)
+            if (special[k] || !room.enclosure()->contains(ox[k], oy[k]) || !std::isfinite(a[r]))
+              continue;
             const float hx_ = ox[k] + a[r] * dx, hy_ = oy[k] + a[r] * dy;
             if (std::fabs(hx_ - x0) > 1e-3f && std::fabs(hx_ - x1) > 1e-3f &&
                 std::fabs(hy_ - y0) > 1e-3f && std::fabs(hy_ - y1) > 1e-3f)

@@ -270,14 +270,33 @@ TEST(MapEnclosure, WallsThatDoNotCloseTheRoomAreNone) {
     m.finalize();
     EXPECT_EQ(m.enclosure(), nullptr);
   }
-  {
-    Map m;  // the side walls are too short for the room the top and bottom walls make
-    m.add_box({-2.05f, 0, 0.05f, 1.5f, 0});
-    m.add_box({2.05f, 0, 0.05f, 1.5f, 0});
-    m.add_box({0, 2.05f, 2.1f, 0.05f, 0});
-    m.add_box({0, -2.05f, 2.1f, 0.05f, 0});
+  // One gap at a time, at each end of each wall: every rejection rule on its own. The room
+  // would be (-2, 2) x (-2, 2); walls 0.1 thick; a full wall spans [-2.1, 2.1].
+  struct Span {
+    float lo, hi;
+  };
+  const Span full{-2.1f, 2.1f}, short_lo{-1.5f, 2.1f}, short_hi{-2.1f, 1.5f};
+  auto room_with = [](Span left, Span right, Span bottom, Span top) {
+    Map m;
+    auto vertical = [&](float x, Span y) {
+      m.add_box({x, 0.5f * (y.lo + y.hi), 0.05f, 0.5f * (y.hi - y.lo), 0});
+    };
+    auto horizontal = [&](float y, Span x) {
+      m.add_box({0.5f * (x.lo + x.hi), y, 0.5f * (x.hi - x.lo), 0.05f, 0});
+    };
+    vertical(-2.05f, left), vertical(2.05f, right), horizontal(-2.05f, bottom);
+    horizontal(2.05f, top);
     m.finalize();
-    EXPECT_EQ(m.enclosure(), nullptr);
+    return m.enclosure() != nullptr;
+  };
+  EXPECT_TRUE(room_with(full, full, full, full)) << "the closed room, for reference";
+  for (const Span& gap : {short_lo, short_hi}) {
+    const bool lo = gap.lo > full.lo;
+    EXPECT_FALSE(room_with(gap, full, full, full)) << "left wall short, low end " << lo;
+    EXPECT_FALSE(room_with(full, gap, full, full)) << "right wall short, low end " << lo;
+    EXPECT_FALSE(room_with(gap, gap, full, full)) << "both side walls short, low end " << lo;
+    EXPECT_FALSE(room_with(full, full, gap, full)) << "bottom wall short, low end " << lo;
+    EXPECT_FALSE(room_with(full, full, full, gap)) << "top wall short, low end " << lo;
   }
   {
     Map m;  // a rotated wall is not an axis-aligned one

@@ -289,32 +289,56 @@ TEST(PpoGradient, PolicyAndValueGradientsMatchFiniteDifferences) {
 // A batch larger than Ppo::kTrainChunk runs through the networks in chunks: the gradient is
 // still the whole batch's.
 TEST(PpoGradient, ChunkedBatchGradientMatchesFiniteDifferences) {
-  PpoSettings s = small_settings();
-  s.steps_per_env = 900;
-  s.vf_coef = 0.5f;
-  const int n = 3, obs = 4;
-  Ppo ppo(s, n, obs, 81);  // batch 2700: three chunks of 900
-  ASSERT_GT(ppo.rollout().size(), 2 * Ppo::kTrainChunk);
-  tst::Rng g(12);
-  fill_rollout(ppo, g, {1.0, 0.9, 1.35, 0.7, 1.1, 1.3, 0.65, 0.95});
-  const Network actor0 = ppo.actor(), critic0 = ppo.critic();
-  const std::vector<float> sig = ppo.sigma();
-  const std::vector<int64_t> idx = all_of(ppo.rollout());
-  const double L0 = surrogate(actor0, ppo.rollout(), idx, sig[0], sig[1], s.clip);
-  const double V0 = value_loss(critic0, ppo.rollout(), idx);
-  const UpdateStats u = ppo.gradient_step({});
-  EXPECT_NEAR(u.policy_loss, L0, 1e-5 * (1 + std::fabs(L0)));
-  EXPECT_NEAR(u.value_loss, V0, 1e-5 * (1 + V0));
-  Network a = actor0;
-  EXPECT_LT(max_fd_error(a.params, ppo.actor().grads,
-                         [&] { return surrogate(a, ppo.rollout(), idx, sig[0], sig[1], s.clip); }),
-            2e-2)
-      << "policy gradient";
-  Network c = critic0;
-  EXPECT_LT(max_fd_error(c.params, ppo.critic().grads,
-                         [&] { return 0.5 * value_loss(c, ppo.rollout(), idx); }),
-            2e-2)
-      << "value gradient";
+  for (const bool learned : {false, true}) {
+    SCOPED_TRACE(learned ? "learned std" : "fixed variance");
+    PpoSettings s = small_settings();
+    s.steps_per_env = 2701;  // 2701 samples: 5 chunks of 541 and a last one of 537
+    s.vf_coef = 0.5f;
+    s.learned_std = learned;
+    s.log_std_init = -0.6f;
+    s.lr_actor = 1e-3f;
+    const int n = 1, obs = 4;
+    Ppo ppo(s, n, obs, 81);
+    ASSERT_GT(ppo.rollout().size(), 2 * Ppo::kTrainChunk);
+    ASSERT_NE(ppo.rollout().size() % Ppo::kTrainChunk, 0);
+    tst::Rng g(12);
+    fill_rollout(ppo, g, {1.0, 0.9, 1.35, 0.7, 1.1, 1.3, 0.65, 0.95});
+    const Network actor0 = ppo.actor(), critic0 = ppo.critic();
+    const std::vector<float> sig = ppo.sigma();
+    const std::vector<int64_t> idx = all_of(ppo.rollout());
+    const double L0 = surrogate(actor0, ppo.rollout(), idx, sig[0], sig[1], s.clip);
+    const double V0 = value_loss(critic0, ppo.rollout(), idx);
+    const UpdateStats u = ppo.gradient_step({});
+    EXPECT_NEAR(u.policy_loss, L0, 1e-5 * (1 + std::fabs(L0)));
+    EXPECT_NEAR(u.value_loss, V0, 1e-5 * (1 + V0));
+    Network a = actor0;
+    EXPECT_LT(
+        max_fd_error(a.params, ppo.actor().grads,
+                     [&] { return surrogate(a, ppo.rollout(), idx, sig[0], sig[1], s.clip); }),
+        2e-2)
+        << "policy gradient";
+    Network c = critic0;
+    EXPECT_LT(max_fd_error(c.params, ppo.critic().grads,
+                           [&] { return 0.5 * value_loss(c, ppo.rollout(), idx); }),
+              2e-2)
+        << "value gradient";
+    if (learned) {
+      // The log-std gradient is the whole batch's (finite differences on log sigma), and Adam's
+      // first step moves each log sigma by lr against its sign.
+      const double h = 1e-3;
+      for (int k = 0; k < 2; ++k) {
+        double sp[2] = {sig[0], sig[1]}, sm[2] = {sig[0], sig[1]};
+        sp[k] *= std::exp(h), sm[k] *= std::exp(-h);
+        const double d = (surrogate(actor0, ppo.rollout(), idx, sp[0], sp[1], s.clip) -
+                          surrogate(actor0, ppo.rollout(), idx, sm[0], sm[1], s.clip)) /
+                         (2 * h);
+        ASSERT_GT(std::fabs(d), 1e-3) << k;
+        EXPECT_NEAR(ppo.log_std_grad()[size_t(k)], d, 2e-2 * std::fabs(d)) << k;
+        const double moved = std::log(double(ppo.sigma()[size_t(k)])) - std::log(double(sig[k]));
+        EXPECT_NEAR(moved, d > 0 ? -s.lr_actor : s.lr_actor, 1e-5) << k;
+      }
+    }
+  }
 }
 
 TEST(PpoGradient, ClippedSamplesGiveNoGradient) {
@@ -512,6 +536,12 @@ TEST(PpoVariance, DecayRule) {
     EXPECT_NEAR(var_after(152, false), 0.4, 1e-7);
     EXPECT_NEAR(var_after(201, false), 0.2, 1e-7) << "steps 200, 201 cross 200";
     EXPECT_NEAR(var_after(203, false), 0.2, 1e-7);
+    // More env steps per batch step than var_decay_every: one decay per multiple crossed.
+    e.var_decay_every = 1;
+    Ppo fast(e, n, obs, 83);
+    fast.act(st, a.data(), 0);
+    fast.observe(st, 102);  // steps 101 and 102
+    EXPECT_NEAR(double(fast.sigma()[0]) * fast.sigma()[0], 0.2, 1e-7);
   }
 
   PpoSettings l = s;  // a learned std does not decay

@@ -735,3 +735,30 @@ TEST(TrainerLearning, PpoReachesTargetsInTheEmptyRoom) {
   EXPECT_GE(et.success_rate, 0.5);
   EXPECT_GT(et.success_rate, baseline + 0.3);
 }
+
+// The reference proposed-PPO presets: the final code's variance schedule (spec 5.1) and
+// NAV-early's, otherwise the same run.
+TEST(TrainPresets, ProposedPpoFinalAndNavEarlySchedules) {
+  for (const std::string world : {"tb3_8x8_simple", "tb3_8x8_complex"}) {
+    const RunConfig f = resolve_run_config(world + "_ppo_res", "", {});
+    const RunConfig e = resolve_run_config(world + "_ppo_res_early", "", {});
+    for (const RunConfig* c : {&f, &e}) {
+      EXPECT_EQ(c->env.world, world);
+      EXPECT_EQ(c->env.n_envs, 1);
+      EXPECT_EQ(c->train.ppo.network, "residual");
+      EXPECT_EQ(c->train.ppo.steps_per_env, 8000);
+      EXPECT_EQ(c->train.ppo.epochs, 50);
+      EXPECT_FLOAT_EQ(c->train.ppo.lr_actor, 3e-4f);
+      EXPECT_FALSE(c->train.ppo.learned_std);
+      EXPECT_FLOAT_EQ(c->train.ppo.var_min, 0.1f);
+    }
+    EXPECT_FLOAT_EQ(f.train.ppo.var_init, 0.8f);
+    EXPECT_FLOAT_EQ(f.train.ppo.var_decay, 0.995f);
+    EXPECT_EQ(f.train.ppo.var_decay_every, 0) << "per segment end";
+    EXPECT_EQ(f.train.ppo.var_decay_after, 50000);
+    EXPECT_FLOAT_EQ(e.train.ppo.var_init, 0.5f);
+    EXPECT_FLOAT_EQ(e.train.ppo.var_decay, 0.95f);
+    EXPECT_EQ(e.train.ppo.var_decay_every, 50);
+    EXPECT_EQ(e.train.ppo.var_decay_after, 30000);
+  }
+}
