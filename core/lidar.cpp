@@ -341,15 +341,23 @@ template <int NV>
     for (int j = 0; j < NV; ++j)
       dist[j] = room_exit(room->x0 - OX[j], room->x1 - OX[j], room->y0 - OY[j], room->y1 - OY[j],
                           ix[j], iy[j]);
-  int parity = 0;
-  for (const Aabb& b : room ? map.inner_aabbs() : map.aabbs()) {
+  // Boxes in pairs, the second into the other running minimum: a fixed choice of array keeps
+  // both minima in registers (a choice made at run time would send them through memory).
+  auto aabb = [&](const Aabb& b, V16* acc) {
     V16 x0[NV], x1[NV], y0[NV], y1[NV];
     for (int j = 0; j < NV; ++j) {
       x0[j] = b.min_x - OX[j], x1[j] = b.max_x - OX[j];
       y0[j] = b.min_y - OY[j], y1[j] = b.max_y - OY[j];
     }
-    slab_lanes(x0, x1, y0, y1, ix, iy, (parity ^= 1) ? dist : other);
+    slab_lanes(x0, x1, y0, y1, ix, iy, acc);
+  };
+  const std::vector<Aabb>& boxes = room ? map.inner_aabbs() : map.aabbs();
+  size_t k = 0;
+  for (; k + 1 < boxes.size(); k += 2) {
+    aabb(boxes[k], dist);
+    aabb(boxes[k + 1], other);
   }
+  if (k < boxes.size()) aabb(boxes[k], dist);
   for (const Map::OrientedBox& b : map.oriented_boxes()) {
     V16 x0[NV], x1[NV], y0[NV], y1[NV], lix[NV], liy[NV];
     for (int j = 0; j < NV; ++j) {
@@ -359,7 +367,7 @@ template <int NV>
       lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
       liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
     }
-    slab_lanes(x0, x1, y0, y1, lix, liy, (parity ^= 1) ? dist : other);
+    slab_lanes(x0, x1, y0, y1, lix, liy, other);
   }
   for (const Segment& g : map.segments()) {
     const float ex = g.x1 - g.x0, ey = g.y1 - g.y0;
