@@ -159,9 +159,20 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   // step: the full-batch gradient, with activations small enough to stay in cache.
   const Eigen::Index n_chunks = (b + kTrainChunk - 1) / kTrainChunk;
   const Eigen::Index chunk = (b + n_chunks - 1) / n_chunks;
-  auto chunk_cols = [&](Eigen::Index c) { return std::min(chunk, b - c * chunk); };
-  auto ws_for = [&](Workspace* pair, Eigen::Index cols) -> Workspace& {
-    return cols == chunk ? pair[0] : pair[1];  // one workspace per chunk width: no reallocation
+  // For each chunk: net's forward on it, loss(out, first sample, width, d_out) fills the
+  // loss gradient d_out (out_dim x width), then the backward adds the chunk's gradient. One
+  // workspace and gradient buffer per chunk width (full, last): nothing reallocates.
+  auto chunked = [&](Network& net, Workspace* ws, Matrix* d_out, auto&& loss) {
+    net.zero_grad();
+    for (Eigen::Index c = 0; c < n_chunks; ++c) {
+      const Eigen::Index c0 = c * chunk, cols = std::min(chunk, b - c0);
+      const int w = cols == chunk ? 0 : 1;
+      ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
+      const Matrix& out = net.forward(ws[w], &o);
+      d_out[w].resize(out.rows(), cols);
+      loss(out, c0, cols, d_out[w]);
+      net.backward(ws[w], d_out[w]);
+    }
   };
 
   // Actor: L = -mean(min(r A, clip(r, 1-eps, 1+eps) A)) - ent_coef * H.
@@ -171,30 +182,23 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   double policy_loss = 0.0;
   float dlogstd[2] = {0.0f, 0.0f};
   const float lo = 1.0f - settings_.clip, hi = 1.0f + settings_.clip;
-  actor_.zero_grad();
-  for (Eigen::Index c = 0; c < n_chunks; ++c) {
-    const Eigen::Index c0 = c * chunk, cols = chunk_cols(c);
-    ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
-    Workspace& ws = ws_for(train_actor_ws_, cols);
-    const Matrix& mean = actor_.forward(ws, &o);
-    Matrix& d_mean = d_mean_[cols == chunk ? 0 : 1];
-    d_mean.resize(2, cols);
-    for (Eigen::Index q = 0; q < cols; ++q) {
-      const Eigen::Index j = c0 + q;
-      const float e0 = (*act)(0, j) - mean(0, q), e1 = (*act)(1, j) - mean(1, q);
-      const float logp =
-          -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) - log_sig_sum - 2.0f * kHalfLog2Pi;
-      const float r = std::exp(logp - logp_old[j]);
-      const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
-      policy_loss -= double(std::min(s1, s2));
-      const float dlogp = s1 <= s2 ? -inv_b * s1 : 0.0f;  // the clipped branch has no gradient
-      d_mean(0, q) = dlogp * e0 * inv_var[0];
-      d_mean(1, q) = dlogp * e1 * inv_var[1];
-      dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
-      dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
-    }
-    actor_.backward(ws, d_mean);
-  }
+  chunked(actor_, train_actor_ws_, d_mean_,
+          [&](const Matrix& mean, Eigen::Index c0, Eigen::Index cols, Matrix& d_mean) {
+            for (Eigen::Index q = 0; q < cols; ++q) {
+              const Eigen::Index j = c0 + q;
+              const float e0 = (*act)(0, j) - mean(0, q), e1 = (*act)(1, j) - mean(1, q);
+              const float logp = -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) -
+                                 log_sig_sum - 2.0f * kHalfLog2Pi;
+              const float r = std::exp(logp - logp_old[j]);
+              const float s1 = r * adv[j], s2 = std::clamp(r, lo, hi) * adv[j];
+              policy_loss -= double(std::min(s1, s2));
+              const float dlogp = s1 <= s2 ? -inv_b * s1 : 0.0f;  // clipped branch: no gradient
+              d_mean(0, q) = dlogp * e0 * inv_var[0];
+              d_mean(1, q) = dlogp * e1 * inv_var[1];
+              dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
+              dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
+            }
+          });
   actor_opt_.step(actor_.params, actor_.grads);
   const float entropy = 2.0f * (0.5f + kHalfLog2Pi) + log_sig_sum;
   if (settings_.learned_std) {
@@ -204,21 +208,14 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
 
   // Critic: L_v = vf_coef * mean((V - R)^2).
   double value_loss = 0.0;
-  critic_.zero_grad();
-  for (Eigen::Index c = 0; c < n_chunks; ++c) {
-    const Eigen::Index c0 = c * chunk, cols = chunk_cols(c);
-    ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
-    Workspace& ws = ws_for(train_critic_ws_, cols);
-    const Matrix& v = critic_.forward(ws, &o);
-    Matrix& d_value = d_value_[cols == chunk ? 0 : 1];
-    d_value.resize(1, cols);
-    for (Eigen::Index q = 0; q < cols; ++q) {
-      const float e = v(0, q) - ret[c0 + q];
-      value_loss += double(e) * double(e);
-      d_value(0, q) = 2.0f * settings_.vf_coef * inv_b * e;
-    }
-    critic_.backward(ws, d_value);
-  }
+  chunked(critic_, train_critic_ws_, d_value_,
+          [&](const Matrix& v, Eigen::Index c0, Eigen::Index cols, Matrix& d_value) {
+            for (Eigen::Index q = 0; q < cols; ++q) {
+              const float e = v(0, q) - ret[c0 + q];
+              value_loss += double(e) * double(e);
+              d_value(0, q) = 2.0f * settings_.vf_coef * inv_b * e;
+            }
+          });
   critic_opt_.step(critic_.params, critic_.grads);
 
   UpdateStats u;
