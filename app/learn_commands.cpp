@@ -25,6 +25,8 @@ void add_train_options(CLI::App* cmd, TrainArgs& a) {
   cmd->add_option("--resume", a.resume, "continue the run in this folder from its checkpoint");
   cmd->add_flag("--quiet", a.quiet, "no progress lines");
   cmd->add_flag("--print-config", a.print_config, "print the resolved config and exit");
+  cmd->add_flag("--describe", a.describe,
+                "with --print-config: add each key's help and allowed range");
   cmd->add_flag("--list", a.list, "list the training presets and exit");
   cmd->add_option("overrides", a.overrides, "config overrides, key=value");
 }
@@ -69,8 +71,10 @@ int cmd_train(const TrainArgs& a) {
   if (a.steps >= 0) ov.push_back("train.steps=" + std::to_string(a.steps));
   if (a.seed >= 0) ov.push_back("run.seed=" + std::to_string(a.seed));
   RunConfig c = resolve_run_config(a.preset, a.config_file, ov);
+  if (a.describe && !a.print_config)
+    throw std::runtime_error("--describe goes with --print-config");
   if (a.print_config) {
-    std::cout << bind_run_config(c).to_yaml();
+    std::cout << bind_run_config(c).to_yaml(a.describe);
     return 0;
   }
   opts.out_dir = a.out;

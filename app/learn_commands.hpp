@@ -12,7 +12,7 @@ struct TrainArgs {
   std::vector<std::string> overrides;
   int envs = -1, threads = -1;
   long long steps = -1, seed = -1;
-  bool quiet = false, print_config = false, list = false;
+  bool quiet = false, print_config = false, describe = false, list = false;
 };
 
 struct EvalArgs {

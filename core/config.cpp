@@ -112,7 +112,9 @@ void ConfigSchema::set(const std::string& name, const std::string& value,
     }
     std::string msg = where + ": unknown config key '" + name + "'";
     if (best_d <= 3) msg += " (did you mean '" + best + "'?)";
-    msg += "; `batchnav config` lists every key";
+    msg +=
+        "; `batchnav config --describe` lists the simulator's keys, `batchnav train "
+        "--print-config --describe` the training keys as well";
     throw ConfigError(msg);
   }
   auto bad = [&] {
