@@ -19,7 +19,7 @@ bool finite_all(std::initializer_list<float> v) {
 
 void Map::add_segment(const Segment& s) {
   tree_.reset();
-  has_enclosure_ = false;
+  enclosure_.reset();
   if (!finite_all({s.x0, s.y0, s.x1, s.y1}))
     throw std::invalid_argument("map: segment with a non-finite coordinate");
   if (s.x0 == s.x1 && s.y0 == s.y1) throw std::invalid_argument("map: segment of zero length");
@@ -30,7 +30,7 @@ void Map::add_segment(const Segment& s) {
 
 void Map::add_box(const Box& b) {
   tree_.reset();
-  has_enclosure_ = false;
+  enclosure_.reset();
   if (!finite_all({b.cx, b.cy, b.hx, b.hy, b.angle}))
     throw std::invalid_argument("map: box with a non-finite value");
   if (!(b.hx > 0.0f && b.hy > 0.0f))
@@ -54,7 +54,7 @@ void Map::add_box(const Box& b) {
 
 void Map::add_circle(const Circle& c) {
   tree_.reset();
-  has_enclosure_ = false;
+  enclosure_.reset();
   if (!finite_all({c.cx, c.cy, c.r}))
     throw std::invalid_argument("map: circle with a non-finite value");
   if (!(c.r > 0.0f)) throw std::invalid_argument("map: circle radius must be > 0");
@@ -86,7 +86,7 @@ void Map::finalize(Broadphase mode, float reach) {
 }
 
 void Map::find_enclosure() {
-  has_enclosure_ = false;
+  enclosure_.reset();
   inner_aabbs_.clear();
   const int n = int(aabbs_.size());
   if (n < 4 || n > kEnclosureSearch) return;
@@ -111,13 +111,12 @@ void Map::find_enclosure() {
           const float area = (x1 - x0) * (y1 - y0);
           if (area <= best_area) continue;
           best_area = area;
-          enclosure_ = {x0, y0, x1, y1};
+          enclosure_ = Enclosure{x0, y0, x1, y1};
           walls[0] = l, walls[1] = r, walls[2] = b, walls[3] = t;
         }
       }
     }
-  if (best_area <= 0.0f) return;
-  has_enclosure_ = true;
+  if (!enclosure_) return;
   for (int k = 0; k < n; ++k)
     if (std::find(walls, walls + 4, k) == walls + 4) inner_aabbs_.push_back(a[k]);
 }

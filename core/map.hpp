@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -52,7 +53,7 @@ class Map {
     bool contains(float x, float y) const { return x > x0 && x < x1 && y > y0 && y < y1; }
   };
   static constexpr int kEnclosureSearch = 32;
-  const Enclosure* enclosure() const { return has_enclosure_ ? &enclosure_ : nullptr; }
+  const Enclosure* enclosure() const { return enclosure_ ? &*enclosure_ : nullptr; }
   const std::vector<Aabb>& inner_aabbs() const { return inner_aabbs_; }
 
   // Bounding box of every collider; empty map gives {0,0,0,0}.
@@ -83,8 +84,7 @@ class Map {
   std::vector<OrientedBox> oriented_;
   std::vector<Aabb> segment_bounds_;
   std::shared_ptr<const Box2DTree> tree_;
-  bool has_enclosure_ = false;
-  Enclosure enclosure_{};
+  std::optional<Enclosure> enclosure_;
   std::vector<Aabb> inner_aabbs_;
   void find_enclosure();
 };

@@ -49,8 +49,6 @@ inline float round_even(float v) {
   return std::nearbyint(v);
 }
 
-// NAV's rejection boxes around the four bars (spec 1.4): (lo, hi, half-width) differ between
-// the first target of an episode and a respawn after arrival.
 // Whether any of the n floats of r (n a multiple of 16, r 64-byte aligned) is below c: the
 // lidar collision rule on one padded readings row.
 inline bool any_below(const float* r, int n, float c) {
@@ -72,6 +70,8 @@ inline bool any_below(const float* r, int n, float c) {
 #endif
 }
 
+// NAV's rejection boxes around the four bars (spec 1.4): (lo, hi, half-width) differ between
+// the first target of an episode and a respawn after arrival.
 bool in_nav_bar_box(float x, float y, bool respawn) {
   const float lo = respawn ? 1.6f : 1.7f, hi = respawn ? 2.4f : 2.3f, c = respawn ? 1.4f : 1.2f;
   const auto band = [&](float v) { return std::fabs(v) >= lo && std::fabs(v) <= hi; };

@@ -89,6 +89,13 @@ void Ppo::act_deterministic(const float* obs, int n, float* actions) {
 
 void Ppo::observe(const BatchState& st, int64_t env_steps) {
   const int n = st.n;
+  // One decay of the fixed variance, once past var_decay_after env steps and while it is still
+  // >= var_min (spec 5.1); a learned std does not decay.
+  auto decay_variance = [&] {
+    if (!settings_.learned_std && env_steps > settings_.var_decay_after &&
+        var_ >= settings_.var_min)
+      var_ *= settings_.var_decay;
+  };
   const size_t base = size_t(t_) * size_t(n);
   trunc_idx_.clear();
   for (int i = 0; i < n; ++i) {
@@ -97,19 +104,13 @@ void Ppo::observe(const BatchState& st, int64_t env_steps) {
     rollout_.terminated[k] = st.terminated[i];
     rollout_.truncated[k] = st.truncated[i] && !st.terminated[i];
     if (rollout_.truncated[k]) trunc_idx_.push_back(i);
-    // Spec 5.1: the variance decays by var_decay at each new segment once past
-    // var_decay_after env steps, while it is still >= var_min.
-    if (settings_.var_decay_every == 0 && (st.terminated[i] || st.truncated[i]) &&
-        !settings_.learned_std && env_steps > settings_.var_decay_after &&
-        var_ >= settings_.var_min)
-      var_ *= settings_.var_decay;
+    // Spec 5.1: the variance decays by var_decay at each new segment end.
+    if (settings_.var_decay_every == 0 && (st.terminated[i] || st.truncated[i])) decay_variance();
   }
   // NAV-early (spec 5.1): once every var_decay_every env steps instead, whatever the segments
   // (as many times as this batch step of n env steps crossed a multiple of it).
-  if (const int64_t every = settings_.var_decay_every; every > 0 && !settings_.learned_std)
-    for (int64_t k = env_steps / every - (env_steps - n) / every; k > 0; --k)
-      if (env_steps > settings_.var_decay_after && var_ >= settings_.var_min)
-        var_ *= settings_.var_decay;
+  if (const int64_t every = settings_.var_decay_every; every > 0)
+    for (int64_t k = env_steps / every - (env_steps - n) / every; k > 0; --k) decay_variance();
   if (settings_.bootstrap && !trunc_idx_.empty()) {  // V(final_obs) of the timeouts
     final_obs_.resize(obs_dim_, Eigen::Index(trunc_idx_.size()));
     for (size_t j = 0; j < trunc_idx_.size(); ++j)
