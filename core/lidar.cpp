@@ -7,6 +7,9 @@
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#if defined(__AVX512VNNI__)
+#include <immintrin.h>
+#endif
 
 #include "core/box2d_bridge.hpp"
 #include "core/fastmath.hpp"
@@ -98,11 +101,15 @@ inline V16 noise_normal16(V16U x) {
   x ^= x >> 15;
   x *= 0x846ca68bu;
   x ^= x >> 16;
-  const V16 b0 = __builtin_convertvector(x & 0xFFu, V16),
-            b1 = __builtin_convertvector((x >> 8) & 0xFFu, V16);
-  const V16 b2 = __builtin_convertvector((x >> 16) & 0xFFu, V16),
-            b3 = __builtin_convertvector(x >> 24, V16);
-  const V16 sum = b0 + b1 + b2 + b3;
+#if defined(__AVX512VNNI__)
+  // The four bytes' sum in one instruction: a dot product of the bytes with 1, 1, 1, 1.
+  const __m512i bytes_sum =
+      _mm512_dpbusd_epi32(_mm512_setzero_si512(), __m512i(x), _mm512_set1_epi8(1));
+  const V16 sum = __builtin_convertvector(V16U(bytes_sum), V16);
+#else
+  const V16U pairs = (x & 0x00FF00FFu) + ((x >> 8) & 0x00FF00FFu);
+  const V16 sum = __builtin_convertvector((pairs & 0xFFFFu) + (pairs >> 16), V16);
+#endif
   return (sum - 510.0f) * 0.006765875086793228f;
 }
 

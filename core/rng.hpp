@@ -72,8 +72,9 @@ inline constexpr uint32_t hash32(uint32_t x) {
 // 4 (256^2 - 1) / 12, rescaled to 0 and 1. The result takes 1021 values 0.0068 apart.
 inline float noise_normal(uint32_t seed_word) {
   const uint32_t h = hash32(seed_word);
-  const float sum =
-      float(h & 0xFFu) + float((h >> 8) & 0xFFu) + float((h >> 16) & 0xFFu) + float(h >> 24);
+  // The byte sum in integers (pairs of bytes side by side), then one conversion: exact.
+  const uint32_t pairs = (h & 0x00FF00FFu) + ((h >> 8) & 0x00FF00FFu);
+  const float sum = float((pairs & 0xFFFFu) + (pairs >> 16));
   constexpr float kInvStd = 0.006765875086793228f;  // 1 / sqrt(4 * (256^2 - 1) / 12)
   return (sum - 510.0f) * kInvStd;
 }

@@ -897,15 +897,29 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
   const int stride = st.ranges_stride;
   const float c_o = s.collision_range, c_d = s.arrival_radius;
   float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk], zone_f[kChunk];
-  for (int i = b; i < e; ++i) {
-    contact_f[i - b] = contact[i - b] ? 1.0f : 0.0f;
-    zone_f[i - b] = zone[i - b] ? 1.0f : 0.0f;
-    // The lidar rule: any reading below c_o. The row's padding reads no_return, which
-    // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
-    lidar_hit_f[i - b] = any_below(st.ranges_of(i), stride, c_o) ? 1.0f : 0.0f;
-    obstacle_sum[i - b] =
-        rc.obstacle[i] != 0.0f ? obstacle_penalty_sum(i, rc.obstacle_gamma[i]) : 0.0f;
+  const int m = e - b;
+#pragma omp simd
+  for (int k = 0; k < m; ++k) {
+    contact_f[k] = contact[k] ? 1.0f : 0.0f;
+    zone_f[k] = zone[k] ? 1.0f : 0.0f;
   }
+  // The lidar rule: any reading below c_o. The row's padding reads no_return, which
+  // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
+  const float* rows = st.ranges_of(b);
+  if (stride == 16)  // up to 16 readings: one vector per row
+    for (int k = 0; k < m; ++k) lidar_hit_f[k] = any_below(rows + 16 * k, 16, c_o) ? 1.0f : 0.0f;
+  else
+    for (int k = 0; k < m; ++k)
+      lidar_hit_f[k] = any_below(rows + size_t(k) * stride, stride, c_o) ? 1.0f : 0.0f;
+  // The obstacle term (seed 003) only where its weight is set: a sum over every collider.
+  int any_obstacle = 0;
+#pragma omp simd reduction(| : any_obstacle)
+  for (int i = b; i < e; ++i) any_obstacle |= rc.obstacle[i] != 0.0f;
+  for (int k = 0; k < m; ++k) obstacle_sum[k] = 0.0f;
+  if (any_obstacle)
+    for (int i = b; i < e; ++i)
+      if (rc.obstacle[i] != 0.0f)
+        obstacle_sum[i - b] = obstacle_penalty_sum(i, rc.obstacle_gamma[i]);
   const int rule = collision_rule_, max_steps = s.max_steps;
   const bool exclusive = s.reward_exclusive;
   const float* __restrict tx = st.target_x.data();
