@@ -912,9 +912,10 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
     for (int k = 0; k < m; ++k)
       lidar_hit_f[k] = any_below(rows + size_t(k) * stride, stride, c_o) ? 1.0f : 0.0f;
   // The obstacle term (seed 003) only where its weight is set: a sum over every collider.
+  const float* w_obs = rc.obstacle.data() + b;
   int any_obstacle = 0;
 #pragma omp simd reduction(| : any_obstacle)
-  for (int i = b; i < e; ++i) any_obstacle |= rc.obstacle[i] != 0.0f;
+  for (int k = 0; k < m; ++k) any_obstacle |= w_obs[k] != 0.0f;
   for (int k = 0; k < m; ++k) obstacle_sum[k] = 0.0f;
   if (any_obstacle)
     for (int i = b; i < e; ++i)
