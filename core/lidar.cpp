@@ -306,12 +306,33 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
 
 }  // namespace
 
+// The slab test with per-lane box bounds (relative to each lane's origin).
+template <int NV>
+[[gnu::always_inline]] inline void slab_lanes(const V16* x0, const V16* x1, const V16* y0,
+                                              const V16* y1, const V16* lix, const V16* liy,
+                                              V16* acc) {
+  const V16 zero = splat(0.0f), inf = splat(kInf);
+  for (int j = 0; j < NV; ++j) {
+    const V16 tx0 = x0[j] * lix[j], tx1 = x1[j] * lix[j], ty0 = y0[j] * liy[j],
+              ty1 = y1[j] * liy[j];
+    const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
+    const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
+    const V16 hit = vmax(tmin, zero);
+    acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
+  }
+}
+
+template <int NV>
+[[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
+                                                   const V16* dx, const V16* dy, V16* dist,
+                                                   V16* other);
+
 // Packed lanes: the rays of several robots share the vectors (robot g's ray k in lane
 // g * n_rays + k), so 10-ray scans fill whole vectors. Every lane has its own origin. The
 // arithmetic per lane is exactly that of cast_block (same operations on the same values), so a
 // robot's distances are bit-identical to a cast() of its own. Small static maps only (no culling,
 // no moving obstacles, no broad-phase).
-template <int NV>
+template <int NV, bool kBoxesOnly>
 [[gnu::always_inline]] inline void cast_lanes(const Map& map, const Map::Enclosure* room, V16 rox,
                                               V16 roy, V16 rcos, V16 rsin,
                                               const int32_t* robot_of_lane, const float* rc,
@@ -331,18 +352,7 @@ template <int NV>
     iy[j] = safe_reciprocal16(dy[j]);
     dist[j] = other[j] = splat(kInf);
   }
-  const V16 zero = splat(0.0f), inf = splat(kInf);
-  auto slab_lanes = [&](const V16* x0, const V16* x1, const V16* y0, const V16* y1, const V16* lix,
-                        const V16* liy, V16* acc) {
-    for (int j = 0; j < NV; ++j) {
-      const V16 tx0 = x0[j] * lix[j], tx1 = x1[j] * lix[j], ty0 = y0[j] * liy[j],
-                ty1 = y1[j] * liy[j];
-      const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
-      const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
-      const V16 hit = vmax(tmin, zero);
-      acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
-    }
-  };
+  const V16 inf = splat(kInf);
   // Every lane's origin inside the room (room != null): its walls are one exit test.
   if (room)
     for (int j = 0; j < NV; ++j)
@@ -356,7 +366,7 @@ template <int NV>
       x0[j] = b.min_x - OX[j], x1[j] = b.max_x - OX[j];
       y0[j] = b.min_y - OY[j], y1[j] = b.max_y - OY[j];
     }
-    slab_lanes(x0, x1, y0, y1, ix, iy, acc);
+    slab_lanes<NV>(x0, x1, y0, y1, ix, iy, acc);
   };
   const std::vector<Aabb>& boxes = room ? map.inner_aabbs() : map.aabbs();
   size_t k = 0;
@@ -365,6 +375,23 @@ template <int NV>
     aabb(boxes[k + 1], other);
   }
   if (k < boxes.size()) aabb(boxes[k], dist);
+  // A map of axis-aligned boxes only (every TB3 world): the directions are dead from here on,
+  // which frees their registers for the running minima.
+  if constexpr (!kBoxesOnly) cast_lanes_rest<NV>(map, OX, OY, dx, dy, dist, other);
+  const V16 vrmax = splat(rmax);
+  for (int j = 0; j < NV; ++j) {
+    const V16 d = vmin(dist[j], other[j]);
+    const V16 v = d <= vrmax ? d : inf;
+    std::memcpy(out + 16 * j, &v, sizeof(V16));
+  }
+}
+
+// cast_lanes' rotated boxes, segments and circles.
+template <int NV>
+[[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
+                                                   const V16* dx, const V16* dy, V16* dist,
+                                                   V16* other) {
+  const V16 zero = splat(0.0f), inf = splat(kInf);
   for (const Map::OrientedBox& b : map.oriented_boxes()) {
     V16 x0[NV], x1[NV], y0[NV], y1[NV], lix[NV], liy[NV];
     for (int j = 0; j < NV; ++j) {
@@ -374,7 +401,7 @@ template <int NV>
       lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
       liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
     }
-    slab_lanes(x0, x1, y0, y1, lix, liy, other);
+    slab_lanes<NV>(x0, x1, y0, y1, lix, liy, other);
   }
   for (const Segment& g : map.segments()) {
     const float ex = g.x1 - g.x0, ey = g.y1 - g.y0;
@@ -401,12 +428,6 @@ template <int NV>
       const V16 hit = vmax(-b - root, zero);
       dist[j] = vmin(dist[j], ((disc >= 0.0f) & (far >= 0.0f)) ? hit : inf);
     }
-  }
-  const V16 vrmax = splat(rmax);
-  for (int j = 0; j < NV; ++j) {
-    const V16 d = vmin(dist[j], other[j]);
-    const V16 v = d <= vrmax ? d : inf;
-    std::memcpy(out + 16 * j, &v, sizeof(V16));
   }
 }
 
@@ -476,16 +497,19 @@ void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const f
   const Map::Enclosure* room = map.enclosure();
   for (int g = 0; g < count && room; ++g)
     if (!room->contains(ox[g], oy[g])) room = nullptr;
+  const bool boxes_only =
+      map.oriented_boxes().empty() && map.segments().empty() && map.circles().empty();
   // Blocks of at most 2 vectors: with per-lane origins, more would spill registers.
   for (int k = 0; k < lanes;) {
     const int nv = std::min(2, (lanes - k) / 16);
     const int32_t* lr = lane_robot_.data() + k;
-    if (nv == 2)
-      cast_lanes<2>(map, room, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
-                    dist + k);
+    const float *lc = lane_c_.data() + k, *ls = lane_s_.data() + k;
+    if (boxes_only)
+      nv == 2 ? cast_lanes<2, true>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k)
+              : cast_lanes<1, true>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k);
     else
-      cast_lanes<1>(map, room, rox, roy, rc, rs, lr, lane_c_.data() + k, lane_s_.data() + k, rmax,
-                    dist + k);
+      nv == 2 ? cast_lanes<2, false>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k)
+              : cast_lanes<1, false>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k);
     k += 16 * nv;
   }
   // The last robot's padded row reaches past the lanes: give those floats a defined value.
