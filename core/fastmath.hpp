@@ -1,6 +1,8 @@
 // Branch-free float math that the compiler vectorises across robots (no libm calls, no
 // branches), and that gives bit-identical results in scalar and vector code because the build
-// uses -ffp-contract=off. Accuracy: sincos within 2 ulp on [-pi, pi]; atan2 within 2e-7 rad.
+// uses -ffp-contract=off. Accuracy (tests/test_fastmath.cpp): sincos within 2 ulp on [-pi, pi];
+// atan2 within 4e-7 rad (3.3e-7 the worst of 2e7 random points: float rounding near +-pi is 1.2e-7
+// of it).
 #pragma once
 
 #include <cmath>
@@ -44,9 +46,10 @@ inline void fast_sincos(float x, float& s, float& c) {
 inline float fast_atan2(float y, float x) {
   const float ax = std::fabs(x), ay = std::fabs(y);
   const float hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
-  float t = lo / (hi > 0.0f ? hi : 1.0f);  // in [0, 1]
-  const bool big = t > 0.41421356f;        // atan(t) = pi/4 + atan((t - 1)/(t + 1))
-  t = big ? (t - 1.0f) / (t + 1.0f) : t;
+  // t = lo / hi in [0, 1]; above tan(pi/8), atan(t) = pi/4 + atan((t - 1)/(t + 1)), and
+  // (t - 1)/(t + 1) = (lo - hi)/(lo + hi): one division either way.
+  const bool big = lo > 0.41421356f * hi;
+  float t = (big ? lo - hi : lo) / (big ? lo + hi : (hi > 0.0f ? hi : 1.0f));
   const float t2 = t * t;
   float a =
       (big ? 0.25f * kPi : 0.0f) +

@@ -484,9 +484,9 @@ void BatchEnv::sense_zones(int i) {
 // The non-range features of one observation (ref16: 6, dra14: 4). Branch-free so that
 // observe_range vectorises it across robots.
 template <bool ref16, bool round_angles>
-inline void observation_features(float distance_norm, float x, float y, float yaw, float tx,
-                                 float ty, float a0, float a1, float v, float w, float& f0,
-                                 float& f1, float& f2, float& f3, float& f4, float& f5) {
+inline void observation_features(float inv_norm, float x, float y, float yaw, float tx, float ty,
+                                 float a0, float a1, float v, float w, float& f0, float& f1,
+                                 float& f2, float& f3, float& f4, float& f5) {
   float dx = tx - x, dy = ty - y;
   const float d = distance(dx, dy);
   if constexpr (ref16) {
@@ -502,14 +502,14 @@ inline void observation_features(float distance_norm, float x, float y, float ya
     const float bearing = rad_to_deg_0_360(fast_atan2(dy, dx));
     f0 = a0;
     f1 = a1;
-    f2 = d / distance_norm;
-    f3 = yaw_deg / 360.0f;
-    f4 = bearing / 360.0f;
-    f5 = wrap_deg_180(yaw_deg - bearing) / 180.0f;
+    f2 = d * inv_norm;
+    f3 = yaw_deg * (1.0f / 360.0f);
+    f4 = bearing * (1.0f / 360.0f);
+    f5 = wrap_deg_180(yaw_deg - bearing) * (1.0f / 180.0f);
   } else {
     // Seed 002 / DRA (14-D for 10 rays): previous v and w, heading to the target relative to
     // the robot in [-pi, pi), distance in m.
-    // The distance is divided by obs.dra_distance_norm (1 by default: metres).
+    // The distance is scaled by 1 / obs.dra_distance_norm (1 by default: metres).
     float heading = wrap_angle(fast_atan2(dy, dx) - yaw);
     float dist = d;
     if constexpr (round_angles) {
@@ -519,7 +519,7 @@ inline void observation_features(float distance_norm, float x, float y, float ya
     f0 = v;
     f1 = w;
     f2 = heading;
-    f3 = dist / distance_norm;
+    f3 = dist * inv_norm;
     f4 = f5 = 0.0f;
   }
 }
@@ -527,9 +527,9 @@ inline void observation_features(float distance_norm, float x, float y, float ya
 namespace {
 
 template <bool ref16, bool round_angles>
-void features_one(const BatchState& st, float dn, int i, float* f) {
+void features_one(const BatchState& st, float inv_norm, int i, float* f) {
   float g[6];
-  observation_features<ref16, round_angles>(dn, st.x[i], st.y[i], st.yaw[i], st.seen_x[i],
+  observation_features<ref16, round_angles>(inv_norm, st.x[i], st.y[i], st.yaw[i], st.seen_x[i],
                                             st.seen_y[i], st.prev_a0[i], st.prev_a1[i], st.v[i],
                                             st.w[i], g[0], g[1], g[2], g[3], g[4], g[5]);
   std::copy_n(g, ref16 ? 6 : 4, f);
@@ -537,7 +537,7 @@ void features_one(const BatchState& st, float dn, int i, float* f) {
 
 // Features of robots b..e into f[j][i - b], vectorised across robots.
 template <bool ref16, bool round_angles>
-void features_range(const BatchState& st, float dn, int b, int e, float (*f)[64]) {
+void features_range(const BatchState& st, float inv_norm, int b, int e, float (*f)[64]) {
   const float* __restrict x = st.x.data();
   const float* __restrict y = st.y.data();
   const float* __restrict yaw = st.yaw.data();
@@ -556,8 +556,9 @@ void features_range(const BatchState& st, float dn, int b, int e, float (*f)[64]
 #pragma omp simd
   for (int i = b; i < e; ++i) {
     const int k = i - b;
-    observation_features<ref16, round_angles>(dn, x[i], y[i], yaw[i], tx[i], ty[i], a0[i], a1[i],
-                                              v[i], w[i], f0[k], f1[k], f2[k], f3[k], f4[k], f5[k]);
+    observation_features<ref16, round_angles>(inv_norm, x[i], y[i], yaw[i], tx[i], ty[i], a0[i],
+                                              a1[i], v[i], w[i], f0[k], f1[k], f2[k], f3[k], f4[k],
+                                              f5[k]);
   }
 }
 
@@ -608,7 +609,7 @@ void BatchEnv::observe(int i, float* out) const {
     for (int k = 0; k < n; ++k) out[n + k] = z[k] * scale;
     nf = 2 * n;
   }
-  const float dn = ref16_ ? settings_.distance_norm : settings_.dra_distance_norm;
+  const float dn = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
   const bool round = settings_.round_angles;
   if (ref16_)
     round ? features_one<true, true>(st, dn, i, out + nf)
@@ -640,7 +641,7 @@ void BatchEnv::observe_range(int b, int e) {
     for (int i = b; i < e; ++i) see_target(i);
   static_assert(kChunk == 64);
   float f[6][kChunk];
-  const float dn = ref16_ ? settings_.distance_norm : settings_.dra_distance_norm;
+  const float dn = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
   const bool round = settings_.round_angles;
   if (ref16_)
     round ? features_range<true, true>(st, dn, b, e, f)
@@ -648,8 +649,14 @@ void BatchEnv::observe_range(int b, int e) {
   else
     round ? features_range<false, true>(st, dn, b, e, f)
           : features_range<false, false>(st, dn, b, e, f);
-  for (int i = b; i < e; ++i)
-    for (int j = 0; j < nf; ++j) st.obs[size_t(i) * od + n_rows + j] = f[j][i - b];
+  // The features into their rows (a fixed count, so the copies unroll).
+  float* feat = st.obs.data() + size_t(b) * od + n_rows;
+  if (nf == 6)
+    for (int k = 0; k < e - b; ++k)
+      for (int j = 0; j < 6; ++j) feat[size_t(k) * od + j] = f[j][k];
+  else
+    for (int k = 0; k < e - b; ++k)
+      for (int j = 0; j < 4; ++j) feat[size_t(k) * od + j] = f[j][k];
 }
 
 void BatchEnv::step(std::span<const float> actions) {
