@@ -1,0 +1,72 @@
+// core/parallel.hpp: parallel_for_chunks runs every chunk exactly once, including the chunks
+// that one thread takes over from another that stalls.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <thread>
+#include <vector>
+
+#include "core/parallel.hpp"
+
+using namespace batchnav;
+
+namespace {
+
+struct BudgetGuard {
+  explicit BudgetGuard(int n) { set_thread_budget(n); }
+  ~BudgetGuard() { set_thread_budget(1); }
+};
+
+// Runs parallel_for_chunks over n items and returns how often each item was visited, and
+// (through ran_by) which thread ran each chunk.
+std::vector<int> visits(int n, int grain, int threads, std::vector<int>* ran_by, int stall_thread) {
+  BudgetGuard guard(threads);
+  std::vector<std::atomic<int>> count(n);
+  const int chunks = (n + grain - 1) / grain;
+  std::vector<int> by(chunks, -1);
+  parallel_for_chunks(n, grain, [&](int b, int e) {
+    const int me = omp_get_thread_num();
+    by[b / grain] = me;
+    for (int i = b; i < e; ++i) count[i].fetch_add(1);
+    if (me == stall_thread) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  });
+  if (ran_by) *ran_by = by;
+  std::vector<int> out(n);
+  for (int i = 0; i < n; ++i) out[i] = count[i].load();
+  return out;
+}
+
+}  // namespace
+
+TEST(ParallelForChunks, EveryItemOnceForAnyThreadCountAndGrain) {
+  for (int threads : {1, 2, 3, 7})
+    for (int n : {1, 15, 16, 17, 1000, 4096})
+      for (int grain : {1, 16, 64}) {
+        const std::vector<int> v = visits(n, grain, threads, nullptr, -1);
+        for (int i = 0; i < n; ++i)
+          ASSERT_EQ(v[i], 1) << "item " << i << " of " << n << ", grain " << grain << ", "
+                             << threads << " threads";
+      }
+}
+
+// Thread 0 sleeps after each chunk: thread 1 finishes its own share, then takes the rest of
+// thread 0's from the back. Every chunk still runs once, and in each share the owner's chunks
+// are a run at the front and the helper's a run at the back (no chunk is taken from the middle).
+TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
+  std::vector<int> by;
+  const std::vector<int> v = visits(64 * 16, 16, 2, &by, 0);
+  for (int i = 0; i < 64 * 16; ++i) ASSERT_EQ(v[i], 1) << "item " << i;
+  if (std::count(by.begin(), by.end(), 1) == 0) GTEST_SKIP() << "OpenMP gave no second thread";
+  for (int owner : {0, 1}) {
+    const int lo = 32 * owner, hi = lo + 32;
+    int c = lo;
+    while (c < hi && by[c] == owner) ++c;
+    while (c < hi && by[c] == 1 - owner) ++c;
+    EXPECT_EQ(c, hi) << "share of thread " << owner << ": chunk " << c << " breaks the runs";
+  }
+  // Thread 0 sleeps 20 ms per chunk: thread 1 has taken over most of its share.
+  EXPECT_GT(std::count(by.begin(), by.begin() + 32, 1), 16);
+}
