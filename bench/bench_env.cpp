@@ -58,29 +58,28 @@ void BM_Lidar(benchmark::State& st) {
       benchmark::Counter(double(st.iterations()) * s.sensor.n_rays, benchmark::Counter::kIsRate);
 }
 
-// The packed kernel the step uses on small static maps: group() robots per call.
-void BM_LidarPacked(benchmark::State& st) {
+// The ray-major kernel the step uses on small static maps: 16 robots per call.
+void BM_LidarRayMajor(benchmark::State& st) {
   const Settings s = scene(int(st.range(0)), int(st.range(1)), 1);
   const World w = build_world(s);
   const Lidar lidar(s.sensor);
-  if (lidar.group() == 1 || !lidar.packs(w.map, {})) {
-    st.SkipWithError("not packed for this world and ray count");
+  if (!lidar.casts_rays(w.map, {})) {
+    st.SkipWithError("not ray-major for this world");
     return;
   }
   const auto poses = free_poses(w, 1024);
-  const int g = lidar.group();
-  std::vector<float> ox(g), oy(g), c(g), sn(g);
-  alignas(64) static float dist[kMaxLanes + 64];
+  std::vector<float> ox(16), oy(16), c(16), sn(16);
+  std::vector<float> dist(size_t(16) * s.sensor.n_rays);
   size_t k = 0;
   for (auto _ : st) {
-    for (int r = 0; r < g; ++r) {
+    for (int r = 0; r < 16; ++r) {
       const PoseCS& p = poses[k++ & 1023];
       ox[r] = p.x, oy[r] = p.y, c[r] = p.cos_yaw, sn[r] = p.sin_yaw;
     }
-    lidar.cast_group(w.map, ox.data(), oy.data(), c.data(), sn.data(), g, dist);
+    lidar.cast_ray_major(w.map, ox.data(), oy.data(), c.data(), sn.data(), dist.data());
     benchmark::DoNotOptimize(dist[0]);
   }
-  st.counters["rays"] = benchmark::Counter(double(st.iterations()) * g * s.sensor.n_rays,
+  st.counters["rays"] = benchmark::Counter(double(st.iterations()) * 16 * s.sensor.n_rays,
                                            benchmark::Counter::kIsRate);
 }
 
@@ -131,7 +130,7 @@ void BM_StepBox2DBaseline(benchmark::State& st) {
 }  // namespace
 
 BENCHMARK(BM_Lidar)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
-BENCHMARK(BM_LidarPacked)->ArgsProduct({{0}, {10, 30}});
+BENCHMARK(BM_LidarRayMajor)->ArgsProduct({{0, 2}, {10, 30, 360}});
 BENCHMARK(BM_LidarBox2D)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
 BENCHMARK(BM_Step)
     ->ArgsProduct({{0, 1, 2}, {10, 30, 360}, {1, 64, 1024, 16384}, {1, 2}})

@@ -4,10 +4,9 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <numeric>
 #include <stdexcept>
 #include <string>
-#if defined(__AVX512VNNI__)
+#if defined(__AVX512F__)
 #include <immintrin.h>
 #endif
 
@@ -65,23 +64,6 @@ Lidar::Lidar(const LidarSpec& spec) : spec_(spec) {
     angle_[k] = angle_[0];
     ray_c_[k] = ray_c_[0];
     ray_s_[k] = ray_s_[0];
-  }
-  // Packed groups for ray counts that leave a vector partly empty: the smallest number of
-  // robots whose rays fill whole vectors (10 rays: 8 robots in 5 vectors), up to 64 lanes per
-  // robot.
-  if (spec.n_rays % 16 != 0 && spec.n_rays <= 48) {
-    group_ = 16 / std::gcd(spec.n_rays, 16);
-    const int lanes = group_ * spec.n_rays;
-    lane_c_.resize(lanes);
-    lane_s_.resize(lanes);
-    lane_robot_.resize(lanes);
-    lane_ray_.resize(lanes);
-    for (int l = 0; l < lanes; ++l) {
-      lane_c_[l] = ray_c_[l % spec.n_rays];
-      lane_s_[l] = ray_s_[l % spec.n_rays];
-      lane_robot_[l] = l / spec.n_rays;
-      lane_ray_[l] = l % spec.n_rays;
-    }
   }
 }
 
@@ -327,66 +309,7 @@ template <int NV>
                                                    const V16* dx, const V16* dy, V16* dist,
                                                    V16* other);
 
-// Packed lanes: the rays of several robots share the vectors (robot g's ray k in lane
-// g * n_rays + k), so 10-ray scans fill whole vectors. Every lane has its own origin. The
-// arithmetic per lane is exactly that of cast_block (same operations on the same values), so a
-// robot's distances are bit-identical to a cast() of its own. Small static maps only (no culling,
-// no moving obstacles, no broad-phase).
-template <int NV, bool kBoxesOnly>
-[[gnu::always_inline]] inline void cast_lanes(const Map& map, const Map::Enclosure* room, V16 rox,
-                                              V16 roy, V16 rcos, V16 rsin,
-                                              const int32_t* robot_of_lane, const float* rc,
-                                              const float* rs, float rmax, float* out) {
-  V16 OX[NV], OY[NV], dx[NV], dy[NV], ix[NV], iy[NV], dist[NV], other[NV];
-  for (int j = 0; j < NV; ++j) {
-    // Each lane takes its robot's origin and heading: one permute per vector.
-    V16I idx;
-    std::memcpy(&idx, robot_of_lane + 16 * j, sizeof idx);
-    OX[j] = __builtin_shuffle(rox, idx);
-    OY[j] = __builtin_shuffle(roy, idx);
-    const V16 c = __builtin_shuffle(rcos, idx), s = __builtin_shuffle(rsin, idx);
-    const V16 vc = load16(rc + 16 * j), vs = load16(rs + 16 * j);
-    dx[j] = c * vc - s * vs;
-    dy[j] = s * vc + c * vs;
-    ix[j] = safe_reciprocal16(dx[j]);
-    iy[j] = safe_reciprocal16(dy[j]);
-    dist[j] = other[j] = splat(kInf);
-  }
-  const V16 inf = splat(kInf);
-  // Every lane's origin inside the room (room != null): its walls are one exit test.
-  if (room)
-    for (int j = 0; j < NV; ++j)
-      dist[j] = room_exit(room->x0 - OX[j], room->x1 - OX[j], room->y0 - OY[j], room->y1 - OY[j],
-                          ix[j], iy[j]);
-  // Boxes in pairs, the second into the other running minimum: a fixed choice of array keeps
-  // both minima in registers (a choice made at run time would send them through memory).
-  auto aabb = [&](const Aabb& b, V16* acc) {
-    V16 x0[NV], x1[NV], y0[NV], y1[NV];
-    for (int j = 0; j < NV; ++j) {
-      x0[j] = b.min_x - OX[j], x1[j] = b.max_x - OX[j];
-      y0[j] = b.min_y - OY[j], y1[j] = b.max_y - OY[j];
-    }
-    slab_lanes<NV>(x0, x1, y0, y1, ix, iy, acc);
-  };
-  const std::vector<Aabb>& boxes = room ? map.inner_aabbs() : map.aabbs();
-  size_t k = 0;
-  for (; k + 1 < boxes.size(); k += 2) {
-    aabb(boxes[k], dist);
-    aabb(boxes[k + 1], other);
-  }
-  if (k < boxes.size()) aabb(boxes[k], dist);
-  // A map of axis-aligned boxes only (every TB3 world): the directions are dead from here on,
-  // which frees their registers for the running minima.
-  if constexpr (!kBoxesOnly) cast_lanes_rest<NV>(map, OX, OY, dx, dy, dist, other);
-  const V16 vrmax = splat(rmax);
-  for (int j = 0; j < NV; ++j) {
-    const V16 d = vmin(dist[j], other[j]);
-    const V16 v = d <= vrmax ? d : inf;
-    std::memcpy(out + 16 * j, &v, sizeof(V16));
-  }
-}
-
-// cast_lanes' rotated boxes, segments and circles.
+// The rotated boxes, segments and circles of a small map, with a per-lane origin.
 template <int NV>
 [[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
                                                    const V16* dx, const V16* dy, V16* dist,
@@ -428,6 +351,88 @@ template <int NV>
       const V16 hit = vmax(-b - root, zero);
       dist[j] = vmin(dist[j], ((disc >= 0.0f) & (far >= 0.0f)) ? hit : inf);
     }
+  }
+}
+
+// Ray-major: every lane is one robot (16 per call), vector k holds ray k of all of them. The
+// per-lane arithmetic is cast_block's again, operation for operation, so each robot's
+// distances are bit-identical to a cast() of its own; the origins are plain loads (no
+// permutes), and each box's coordinates relative to the origins are computed once per block of
+// R rays instead of once per vector.
+template <int R, bool kBoxesOnly>
+[[gnu::always_inline]] inline void cast_rays(const Map& map, const Map::Enclosure* room, V16 ox,
+                                             V16 oy, V16 c, V16 s, const float* rc, const float* rs,
+                                             float rmax, float* out) {
+  V16 OX[R], OY[R], dx[R], dy[R], ix[R], iy[R], dist[R], other[R];
+  for (int j = 0; j < R; ++j) {
+    OX[j] = ox, OY[j] = oy;
+    dx[j] = c * rc[j] - s * rs[j];
+    dy[j] = s * rc[j] + c * rs[j];
+    ix[j] = safe_reciprocal16(dx[j]);
+    iy[j] = safe_reciprocal16(dy[j]);
+    dist[j] = other[j] = splat(kInf);
+  }
+  if (room) {
+    const V16 x0 = room->x0 - ox, x1 = room->x1 - ox, y0 = room->y0 - oy, y1 = room->y1 - oy;
+    for (int j = 0; j < R; ++j) dist[j] = room_exit(x0, x1, y0, y1, ix[j], iy[j]);
+  }
+  auto aabb = [&](const Aabb& b, V16* acc) {
+    const V16 x0 = b.min_x - ox, x1 = b.max_x - ox, y0 = b.min_y - oy, y1 = b.max_y - oy;
+    const V16 zero = splat(0.0f), inf = splat(kInf);
+    for (int j = 0; j < R; ++j) {
+      const V16 tx0 = x0 * ix[j], tx1 = x1 * ix[j], ty0 = y0 * iy[j], ty1 = y1 * iy[j];
+      const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
+      const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
+      const V16 hit = vmax(tmin, zero);
+      acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
+    }
+  };
+  const std::vector<Aabb>& boxes = room ? map.inner_aabbs() : map.aabbs();
+  size_t k = 0;
+  for (; k + 1 < boxes.size(); k += 2) {
+    aabb(boxes[k], dist);
+    aabb(boxes[k + 1], other);
+  }
+  if (k < boxes.size()) aabb(boxes[k], dist);
+  if constexpr (!kBoxesOnly) cast_lanes_rest<R>(map, OX, OY, dx, dy, dist, other);
+  const V16 vrmax = splat(rmax), inf = splat(kInf);
+  for (int j = 0; j < R; ++j) {
+    const V16 d = vmin(dist[j], other[j]);
+    const V16 v = d <= vrmax ? d : inf;
+    std::memcpy(out + 16 * j, &v, sizeof(V16));
+  }
+}
+
+bool Lidar::casts_rays(const Map& map, const MovingSpan& moving) const {
+  return moving.n == 0 && map.broadphase() == nullptr && map.n_colliders() <= kCullAbove;
+}
+
+void Lidar::cast_ray_major(const Map& map, const float* ox, const float* oy, const float* c,
+                           const float* s, float* __restrict dist) const {
+  const V16 vox = load16(ox), voy = load16(oy), vc = load16(c), vs = load16(s);
+  const Map::Enclosure* room = map.enclosure();
+  if (room) {  // every origin strictly inside (Enclosure::contains, lane by lane)
+    const auto inside = (vox > room->x0) & (vox < room->x1) & (voy > room->y0) & (voy < room->y1);
+    for (int g = 0; g < 16; ++g)
+      if (!inside[g]) room = nullptr;
+  }
+  const bool boxes_only =
+      map.oriented_boxes().empty() && map.segments().empty() && map.circles().empty();
+  const float rmax = spec_.range_max;
+  const float* rc = ray_c_.data();
+  const float* rs = ray_s_.data();
+  const int n = spec_.n_rays;
+  int k = 0;
+  if (boxes_only) {
+    for (; k + 5 <= n; k += 5)
+      cast_rays<5, true>(map, room, vox, voy, vc, vs, rc + k, rs + k, rmax, dist + 16 * k);
+    for (; k < n; ++k)
+      cast_rays<1, true>(map, room, vox, voy, vc, vs, rc + k, rs + k, rmax, dist + 16 * k);
+  } else {
+    for (; k + 2 <= n; k += 2)
+      cast_rays<2, false>(map, room, vox, voy, vc, vs, rc + k, rs + k, rmax, dist + 16 * k);
+    for (; k < n; ++k)
+      cast_rays<1, false>(map, room, vox, voy, vc, vs, rc + k, rs + k, rmax, dist + 16 * k);
   }
 }
 
@@ -477,84 +482,97 @@ void Lidar::cast(const Map& map, const MovingSpan& moving, float ox, float oy, f
   }
 }
 
-bool Lidar::packs(const Map& map, const MovingSpan& moving) const {
-  return group_ > 1 && moving.n == 0 && map.broadphase() == nullptr &&
-         map.n_colliders() <= kCullAbove;
-}
-
-void Lidar::cast_group(const Map& map, const float* ox, const float* oy, const float* c,
-                       const float* s, int count, float* __restrict dist) const {
-  const int lanes = int(lane_c_.size());
-  // Robot values; a short group repeats its last robot. Lanes past group_ are never read
-  // (lane_robot_ < group_). Plain copies: a gather here costs more than the copies.
-  alignas(64) float buf[4][16] = {};
-  for (int g = 0; g < group_; ++g) {
-    const int k = g < count ? g : count - 1;
-    buf[0][g] = ox[k], buf[1][g] = oy[k], buf[2][g] = c[k], buf[3][g] = s[k];
-  }
-  const V16 rox = load16(buf[0]), roy = load16(buf[1]), rc = load16(buf[2]), rs = load16(buf[3]);
-  const float rmax = spec_.range_max;
-  const Map::Enclosure* room = map.enclosure();
-  for (int g = 0; g < count && room; ++g)
-    if (!room->contains(ox[g], oy[g])) room = nullptr;
-  const bool boxes_only =
-      map.oriented_boxes().empty() && map.segments().empty() && map.circles().empty();
-  // Blocks of at most 2 vectors: with per-lane origins, more would spill registers.
-  for (int k = 0; k < lanes;) {
-    const int nv = std::min(2, (lanes - k) / 16);
-    const int32_t* lr = lane_robot_.data() + k;
-    const float *lc = lane_c_.data() + k, *ls = lane_s_.data() + k;
-    if (boxes_only)
-      nv == 2 ? cast_lanes<2, true>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k)
-              : cast_lanes<1, true>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k);
-    else
-      nv == 2 ? cast_lanes<2, false>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k)
-              : cast_lanes<1, false>(map, room, rox, roy, rc, rs, lr, lc, ls, rmax, dist + k);
-    k += 16 * nv;
-  }
-  // The last robot's padded row reaches past the lanes: give those floats a defined value.
-  std::fill(dist + lanes, dist + lanes + padded_, kInf);
-}
-
-void Lidar::readings_group(const float* __restrict dist, const uint32_t* words, int count,
-                           float* __restrict ranges, int stride) const {
-  const int n = spec_.n_rays;
-  if (spec_.pool != 1) {  // pooling regroups rays: one robot at a time
-    for (int g = 0; g < count; ++g)
-      to_readings_padded(dist + size_t(g) * n, words[g], ranges + size_t(g) * stride);
-    return;
-  }
-  // Readings for every lane at once (same arithmetic as to_readings_padded, lane by lane)...
-  const int lanes = int(lane_c_.size());
-  alignas(64) float r[kMaxLanes + 64];
+void Lidar::readings_ray_major(const float* __restrict dist, const uint32_t* words,
+                               float* __restrict out) const {
+  const int p = spec_.pool, m = spec_.n_rays / p;
   const float rmin = spec_.range_min, rmax = spec_.range_max, none = spec_.no_return;
   const float sigma = spec_.noise_sigma;
-  V16U w16;
-  for (int g = 0; g < 16; ++g) w16[g] = words[std::min(g, count - 1)];
-  for (int l = 0; l < lanes; l += 16) {
-    V16I idx, ray;
-    std::memcpy(&idx, lane_robot_.data() + l, sizeof idx);
-    std::memcpy(&ray, lane_ray_.data() + l, sizeof ray);
-    const V16 d = load16(dist + l);
+  V16U w;
+  std::memcpy(&w, words, sizeof w);
+  // to_readings_padded's arithmetic, lane by lane; a pool is the minimum of its rays.
+  auto reading = [&](int k) {
+    const V16 d = load16(dist + 16 * k);
     V16 noisy = d;
-    if (sigma > 0.0f) {
-      const V16U word = __builtin_shuffle(w16, idx) + V16U(ray) * 0x9E3779B9u;
-      noisy = d + sigma * noise_normal16(word);
-    }
+    if (sigma > 0.0f) noisy = d + sigma * noise_normal16(w + uint32_t(k) * 0x9E3779B9u);
     const V16 clamped = vmin(vmax(noisy, splat(rmin)), splat(rmax));
-    const V16 v = d <= rmax ? clamped : splat(none);
-    std::memcpy(r + l, &v, sizeof v);
+    return d <= rmax ? clamped : splat(none);
+  };
+  for (int j = 0; j < m; ++j) {
+    V16 v = reading(j * p);
+    for (int q = 1; q < p; ++q) {
+      const V16 u = reading(j * p + q);
+      v = u < v ? u : v;  // std::min(v, u), as to_readings_padded pools
+    }
+    std::memcpy(out + 16 * j, &v, sizeof v);
   }
-  for (int l = lanes; l < lanes + 64; ++l) r[l] = none;
-  // ... then each robot's row as whole vectors, the lanes past its n rays set to no_return.
+}
+
+namespace {
+
+// 16 vectors m[r] (row r, lane c) become their transpose in place: four rounds of the perfect
+// shuffle, each rotating the 8-bit (row, lane) address left by one bit.
+inline void transpose16(V16* m) {
+  const V16I lo = {0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23};
+  const V16I hi = {8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
+  V16 t[16];
+  auto round = [&](const V16* in, V16* out) {
+    for (int i = 0; i < 8; ++i) {
+      out[2 * i] = __builtin_shuffle(in[i], in[i + 8], lo);
+      out[2 * i + 1] = __builtin_shuffle(in[i], in[i + 8], hi);
+    }
+  };
+  round(m, t);
+  round(t, m);
+  round(m, t);
+  round(t, m);
+}
+
+}  // namespace
+
+namespace {
+
+// The first n (1..16) floats of v to p: one masked store (a scalar loop would become a
+// `rep movs`, tens of cycles to start).
+inline void store_first(float* p, V16 v, int n) {
+  if (n == 16) {
+    std::memcpy(p, &v, sizeof v);
+    return;
+  }
+#if defined(__AVX512F__)
+  _mm512_mask_storeu_ps(p, __mmask16((1u << n) - 1u), __m512(v));
+#else
+  float tmp[16];
+  std::memcpy(tmp, &v, sizeof v);
+  for (int k = 0; k < n; ++k) p[k] = tmp[k];
+#endif
+}
+
+}  // namespace
+
+void tile_rows(const float* cols, int n_read, float none, float scale, int od, int count,
+               float* ranges, float* obs) {
+  V16 m[16];
+  for (int r = 0; r < 16; ++r) m[r] = load16(cols + 16 * r);
+  transpose16(m);
   const V16I lane = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
-  const V16 vnone = splat(none);
+  const auto is_reading = lane < n_read;
+  const V16 vnone = splat(none), vscale = is_reading ? splat(scale) : splat(1.0f);
   for (int g = 0; g < count; ++g) {
-    const float* src = r + size_t(g) * n;
-    float* dst = ranges + size_t(g) * stride;
-    for (int j = 0; j < stride; j += 16) {
-      const V16 v = (lane + j) < n ? load16(src + j) : vnone;
-      std::memcpy(dst + j, &v, sizeof v);
+    const V16 r = is_reading ? m[g] : vnone, o = m[g] * vscale;
+    std::memcpy(ranges + 16 * size_t(g), &r, sizeof r);
+    store_first(obs + size_t(g) * od, o, od);
+  }
+}
+
+void transpose_to_rows(const float* cols, int ncols, int count, float* rows, size_t stride) {
+  for (int k0 = 0; k0 < ncols; k0 += 16) {
+    const int nk = std::min(16, ncols - k0);
+    V16 m[16];
+    for (int r = 0; r < 16; ++r) m[r] = r < nk ? load16(cols + 16 * size_t(k0 + r)) : splat(0.0f);
+    transpose16(m);
+    for (int g = 0; g < count; ++g) {
+      float* dst = rows + size_t(g) * stride + k0;
+      store_first(dst, m[g], nk);
     }
   }
 }

@@ -22,8 +22,6 @@
 namespace batchnav {
 
 inline constexpr int kMaxRays = 2048;
-// Packed groups: at most 16 robots x 47 rays; buffers hold this many floats plus 64.
-inline constexpr int kMaxLanes = 16 * 48;
 
 struct LidarSpec {
   int n_rays = 10;            // physical rays
@@ -68,19 +66,17 @@ class Lidar {
   void cast(const Map& map, const MovingSpan& moving, float ox, float oy, float c, float s,
             float* dist) const;
 
-  // Packed casting for several robots at once (see lidar.cpp): group() robots per call, on
-  // small static maps (packs() tells). Robot g's n_rays distances start at dist + g * n_rays,
-  // each bit-identical to what cast() gives that robot alone; dist holds group() * n_rays + 64
-  // floats (to_readings_padded reads a padded row from any robot's start).
-  int group() const { return group_; }
-  bool packs(const Map& map, const MovingSpan& moving) const;
-  void cast_group(const Map& map, const float* ox, const float* oy, const float* c, const float* s,
-                  int count, float* dist) const;
-  // Readings of a cast_group() result, robot g's into ranges + g * stride (stride a multiple of
-  // 16, at least readings_stride()), with noise word words[g]: the same values as
-  // to_readings_padded() gives each robot.
-  void readings_group(const float* dist, const uint32_t* words, int count, float* ranges,
-                      int stride) const;
+  // Ray-major casting, on small static maps (casts_rays() tells: no moving obstacles, no
+  // broad-phase, few colliders), any ray count: 16 robots per call (ox, oy, c, s hold 16 each;
+  // pad a short group by repeating a robot), robot g's ray k distance at dist[16 * k + g],
+  // bit-identical to what cast() gives that robot. dist holds 16 * n_rays floats.
+  bool casts_rays(const Map& map, const MovingSpan& moving) const;
+  void cast_ray_major(const Map& map, const float* ox, const float* oy, const float* c,
+                      const float* s, float* dist) const;
+  // Readings of a cast_ray_major() result, ray-major too: robot g's reading j at
+  // out[16 * j + g], with noise word words[g] (16 of them), the same values as
+  // to_readings_padded() gives each robot. out holds 16 * n_readings() floats.
+  void readings_ray_major(const float* dist, const uint32_t* words, float* out) const;
 
   // Turns distances into readings: noise, range limits, no-return value, pooling.
   // `out` holds n_readings() floats. `noise_word` seeds this scan's noise. `dist` holds padded()
@@ -95,11 +91,18 @@ class Lidar {
  private:
   LidarSpec spec_;
   int padded_ = 16;
-  int group_ = 1;
   std::vector<float> angle_, ray_c_, ray_s_;
-  std::vector<float> lane_c_, lane_s_;  // group_ x n_rays lanes
-  std::vector<int32_t> lane_robot_, lane_ray_;
 };
+
+// rows[g * stride + k] = cols[16 * k + g] for g < count, k < ncols: a ray-major block of 16
+// robots back into per-robot rows (16 x 16 tiles transposed in registers).
+void transpose_to_rows(const float* cols, int ncols, int count, float* rows, size_t stride);
+
+// One 16 x 16 tile, cols[16 * k + g] = robot g's column k (its n_read readings, then the rest of
+// its observation), into the rows of the first `count` robots: ranges (stride 16: the readings,
+// then `none`) and obs (stride od <= 16: the readings x scale, then the rest as they are).
+void tile_rows(const float* cols, int n_read, float none, float scale, int od, int count,
+               float* ranges, float* obs);
 
 // Brute-force scalar reference in double precision (a test oracle): distance from (ox, oy)
 // along the unit direction (dx, dy) to the first collider surface, +inf if none within max_range.

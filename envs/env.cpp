@@ -12,9 +12,6 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
-#if defined(__AVX__)
-#include <immintrin.h>
-#endif
 
 #include "core/collision.hpp"
 #include "core/fastmath.hpp"
@@ -47,27 +44,6 @@ inline float wrap_deg_180(float d) {
 // Python's round(): half to even (nearbyint in the default rounding mode).
 inline float round_even(float v) {
   return std::nearbyint(v);
-}
-
-// Whether any of the n floats of r (n a multiple of 16, r 64-byte aligned) is below c: the
-// lidar collision rule on one padded readings row.
-inline bool any_below(const float* r, int n, float c) {
-#if defined(__AVX512F__)
-  const __m512 vc = _mm512_set1_ps(c);
-  __mmask16 m = 0;
-  for (int k = 0; k < n; k += 16) m |= _mm512_cmp_ps_mask(_mm512_load_ps(r + k), vc, _CMP_LT_OQ);
-  return m != 0;
-#elif defined(__AVX__)
-  const __m256 vc = _mm256_set1_ps(c);
-  __m256 m = _mm256_setzero_ps();
-  for (int k = 0; k < n; k += 8)
-    m = _mm256_or_ps(m, _mm256_cmp_ps(_mm256_load_ps(r + k), vc, _CMP_LT_OQ));
-  return _mm256_movemask_ps(m) != 0;
-#else
-  int hit = 0;
-  for (int k = 0; k < n; ++k) hit |= r[k] < c;
-  return hit != 0;
-#endif
 }
 
 // NAV's rejection boxes around the four bars (spec 1.4): (lo, hi, half-width) differ between
@@ -564,37 +540,110 @@ void features_range(const BatchState& st, float inv_norm, int b, int e, float (*
 
 }  // namespace
 
-// Scans of robots b..e: packed groups on small static maps, one robot at a time otherwise. Both
-// give the same bits (tested).
-void BatchEnv::sense_range(int b, int e) {
-  if (!lidar_.packs(world_.map, moving_of(b))) {
-    for (int i = b; i < e; ++i) sense(i);
-    return;
-  }
+// The observation features of robots b..e into f[j][i - b] (vectorised across robots).
+void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
+  const float inv_norm = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
+  const bool round = settings_.round_angles;
+  if (ref16_)
+    round ? features_range<true, true>(state_, inv_norm, b, e, f)
+          : features_range<true, false>(state_, inv_norm, b, e, f);
+  else
+    round ? features_range<false, true>(state_, inv_norm, b, e, f)
+          : features_range<false, false>(state_, inv_norm, b, e, f);
+}
+
+// Scans of robots b..e, and min_reading[i - b], the smallest reading of each (the lidar rule).
+// On small static maps, 16 robots at a time ray-major (Lidar::cast_ray_major), which also
+// writes their observations (returns true then); elsewhere one robot at a time. Both give the
+// same bits (tested).
+bool BatchEnv::sense_range(int b, int e, float* min_reading) {
   BatchState& st = state_;
-  const int g = lidar_.group();
-  const float off = settings_.sensor.offset_x;
-  alignas(64) float dist[kMaxLanes + 64];
-  float ox[16], oy[16];
-  for (int i0 = b; i0 < e; i0 += g) {
-    const int count = std::min(g, e - i0);
-    for (int k = 0; k < count; ++k) {
-      ox[k] = st.x[i0 + k] + off * st.cos_yaw[i0 + k];
-      oy[k] = st.y[i0 + k] + off * st.sin_yaw[i0 + k];
+  const int stride = st.ranges_stride;
+  if (!lidar_.casts_rays(world_.map, moving_of(b))) {
+    for (int i = b; i < e; ++i) {
+      sense(i);
+      const float* r = st.ranges_of(i);  // padded with no_return, which is >= c_o
+      float m = r[0];
+      for (int k = 1; k < stride; ++k) m = std::min(m, r[k]);
+      min_reading[i - b] = m;
     }
-    lidar_.cast_group(world_.map, ox, oy, st.cos_yaw.data() + i0, st.sin_yaw.data() + i0, count,
-                      dist);
-    uint32_t words[16];
-    for (int k = 0; k < count; ++k) {
-      const int i = i0 + k;
-      words[k] = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
-      ++st.rng_counter[i];
+    return false;
+  }
+  const int n_read = lidar_.n_readings(), od = st.obs_dim, m = e - b;
+  const float off = settings_.sensor.offset_x, none = settings_.sensor.no_return;
+  const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
+  // The observation rows are written here too unless zone readings sit between the readings
+  // and the features (they come one robot at a time).
+  const bool observe_here = !st.zone_rows;
+  const int nf = od - n_read;
+  // The chunk's sensor origins and noise words (one scan each), then, for the observation, the
+  // detected targets (their draw follows the scan's counter) and the features.
+  alignas(64) float ox[kChunk + 16], oy[kChunk + 16], cs16[kChunk + 16], sn16[kChunk + 16];
+  alignas(64) uint32_t words[kChunk + 16];
+  std::copy_n(st.cos_yaw.data() + b, m, cs16);
+  std::copy_n(st.sin_yaw.data() + b, m, sn16);
+  {
+    const float* __restrict x = st.x.data() + b;
+    const float* __restrict y = st.y.data() + b;
+    const float* __restrict cs = st.cos_yaw.data() + b;
+    const float* __restrict sn = st.sin_yaw.data() + b;
+    const uint64_t* __restrict key = noise_key_.data() + b;
+    uint64_t* __restrict counter = st.rng_counter.data() + b;
+#pragma omp simd
+    for (int k = 0; k < m; ++k) {
+      ox[k] = x[k] + off * cs[k];
+      oy[k] = y[k] + off * sn[k];
+      words[k] = uint32_t(mix64(key[k] ^ counter[k]));
+      counter[k] += 1;
     }
-    lidar_.readings_group(dist, words, count, st.ranges.data() + size_t(i0) * st.ranges_stride,
-                          st.ranges_stride);
+  }
+  float f[6][kChunk];
+  if (observe_here) {
+    if (settings_.target_noise > 0.0f)
+      for (int i = b; i < e; ++i) see_target(i);
+    features_block(b, e, f);
+  }
+  // One tile holds a robot's readings and features (ref16 and dra14 with 10 readings): one
+  // transpose gives both rows, the readings scaled for the observation.
+  const bool one_tile = observe_here && stride == 16 && od <= 16;
+  alignas(64) float dist[16 * kMaxRays];
+  alignas(64) float cols[16 * (kMaxRays + 16)];
+  for (int i0 = b; i0 < e; i0 += 16) {
+    const int k0 = i0 - b, count = std::min(16, e - i0);
+    for (int k = count; k < 16; ++k) {  // a short group repeats its last robot
+      const int last = k0 + count - 1;
+      ox[k0 + k] = ox[last], oy[k0 + k] = oy[last], cs16[k0 + k] = cs16[last];
+      sn16[k0 + k] = sn16[last], words[k0 + k] = words[last];
+      for (int j = 0; j < nf && observe_here; ++j) f[j][k0 + k] = f[j][last];
+    }
+    lidar_.cast_ray_major(world_.map, ox + k0, oy + k0, cs16 + k0, sn16 + k0, dist);
+    lidar_.readings_ray_major(dist, words + k0, cols);
+    float mn[16];
+#pragma omp simd
+    for (int g = 0; g < 16; ++g) mn[g] = cols[g];
+    for (int j = 1; j < n_read; ++j)
+#pragma omp simd
+      for (int g = 0; g < 16; ++g) mn[g] = std::min(mn[g], cols[16 * j + g]);
+    for (int g = 0; g < count; ++g) min_reading[k0 + g] = mn[g];
+    float* ranges = st.ranges.data() + size_t(i0) * stride;
+    float* obs = st.obs.data() + size_t(i0) * od;
+    if (one_tile) {
+      for (int j = 0; j < nf; ++j) std::copy_n(&f[j][k0], 16, cols + 16 * (n_read + j));
+      std::fill(cols + 16 * od, cols + 256, 0.0f);
+      tile_rows(cols, n_read, none, scale, od, count, ranges, obs);
+    } else {
+      std::fill(cols + 16 * n_read, cols + 16 * stride, none);
+      transpose_to_rows(cols, stride, count, ranges, stride);
+      if (observe_here) {
+        for (int j = 0; j < 16 * n_read; ++j) cols[j] *= scale;
+        for (int j = 0; j < nf; ++j) std::copy_n(&f[j][k0], 16, cols + 16 * (n_read + j));
+        transpose_to_rows(cols, od, count, obs, od);
+      }
+    }
     if (st.zone_rows)
       for (int k = 0; k < count; ++k) sense_zones(i0 + k);
   }
+  return observe_here;
 }
 
 void BatchEnv::observe(int i, float* out) const {
@@ -641,14 +690,7 @@ void BatchEnv::observe_range(int b, int e) {
     for (int i = b; i < e; ++i) see_target(i);
   static_assert(kChunk == 64);
   float f[6][kChunk];
-  const float dn = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
-  const bool round = settings_.round_angles;
-  if (ref16_)
-    round ? features_range<true, true>(st, dn, b, e, f)
-          : features_range<true, false>(st, dn, b, e, f);
-  else
-    round ? features_range<false, true>(st, dn, b, e, f)
-          : features_range<false, false>(st, dn, b, e, f);
+  features_block(b, e, f);
   // The features into their rows (a fixed count, so the copies unroll).
   float* feat = st.obs.data() + size_t(b) * od + n_rows;
   if (nf == 6)
@@ -704,14 +746,16 @@ void BatchEnv::step() {
 }
 
 void BatchEnv::step_range(int b, int e) {
-  float px[kChunk], py[kChunk];
+  float px[kChunk], py[kChunk], min_reading[kChunk];
   uint8_t contact[kChunk], zone[kChunk];
   move_robots(b, e, px, py);
   move_obstacles(b, e);
   resolve_contacts(b, e, px, py, contact, zone);
-  sense_range(b, e);
-  evaluate(b, e, contact, zone);
-  observe_range(b, e);
+  // The observation reads the pose, the target and the last action, none of which the reward
+  // changes: the ray-major scan writes it straight away.
+  const bool observed = sense_range(b, e, min_reading);
+  evaluate(b, e, contact, zone, min_reading);
+  if (!observed) observe_range(b, e);
   auto_reset(b, e);
 }
 
@@ -897,11 +941,11 @@ float BatchEnv::obstacle_penalty_sum(int i, float gamma) const {
 
 // Reward terms (settings.hpp lists them with their sources) and termination, vectorised
 // across the chunk's robots.
-void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone) {
+void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone,
+                        const float* min_reading) {
   BatchState& st = state_;
   const Settings& s = settings_;
   const RewardColumns& rc = rewards_;
-  const int stride = st.ranges_stride;
   const float c_o = s.collision_range, c_d = s.arrival_radius;
   float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk], zone_f[kChunk];
   const int m = e - b;
@@ -910,14 +954,9 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
     contact_f[k] = contact[k] ? 1.0f : 0.0f;
     zone_f[k] = zone[k] ? 1.0f : 0.0f;
   }
-  // The lidar rule: any reading below c_o. The row's padding reads no_return, which
-  // validate_settings keeps >= c_o, so the whole padded row can be tested at once.
-  const float* rows = st.ranges_of(b);
-  if (stride == 16)  // up to 16 readings: one vector per row
-    for (int k = 0; k < m; ++k) lidar_hit_f[k] = any_below(rows + 16 * k, 16, c_o) ? 1.0f : 0.0f;
-  else
-    for (int k = 0; k < m; ++k)
-      lidar_hit_f[k] = any_below(rows + size_t(k) * stride, stride, c_o) ? 1.0f : 0.0f;
+  // The lidar rule: any reading below c_o.
+#pragma omp simd
+  for (int k = 0; k < m; ++k) lidar_hit_f[k] = min_reading[k] < c_o ? 1.0f : 0.0f;
   // The obstacle term (seed 003) only where its weight is set: a sum over every collider.
   const float* w_obs = rc.obstacle.data() + b;
   int any_obstacle = 0;

@@ -94,9 +94,11 @@ class BatchEnv {
   void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
                         uint8_t* zone);
   void sense(int i);
-  void sense_range(int b, int e);
-  void evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone);
+  bool sense_range(int b, int e, float* min_reading);
+  void evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone,
+                const float* min_reading);
   void observe_range(int b, int e);
+  void features_block(int b, int e, float (*f)[64]) const;
   void auto_reset(int b, int e);
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);

@@ -180,85 +180,153 @@ namespace {
 
 using namespace batchnav;
 
-// The packed kernel (several robots' rays in one vector) must give every robot exactly the
-// distances cast() gives it alone.
-TEST(LidarPacked, GroupCastBitIdenticalToSingleCasts) {
-  for (int n_rays : {10, 30, 7, 45}) {
-    tst::Rng g(100 + uint64_t(n_rays));
-    const Map m = tst::random_scene(g, 20, 3.0);
-    LidarSpec spec;
-    spec.n_rays = n_rays;
-    const Lidar lidar(spec);
-    ASSERT_GT(lidar.group(), 1) << n_rays;
-    ASSERT_TRUE(lidar.packs(m, {}));
-    const int G = lidar.group();
-    std::vector<float> ox(G), oy(G), c(G), s(G);
-    alignas(64) float group[kMaxRays], one[kMaxRays];
-    for (int trial = 0; trial < 50; ++trial) {
-      const int count = 1 + trial % G;
-      for (int k = 0; k < count; ++k) {
-        double x, y;
-        ASSERT_TRUE(tst::sample_free_point(g, m, 3.5, 0.01, x, y));
-        const float yaw = float(g.u(-3.14, 3.14));
-        ox[k] = float(x), oy[k] = float(y), c[k] = std::cos(yaw), s[k] = std::sin(yaw);
-      }
-      lidar.cast_group(m, ox.data(), oy.data(), c.data(), s.data(), count, group);
-      for (int k = 0; k < count; ++k) {
-        lidar.cast(m, {}, ox[k], oy[k], c[k], s[k], one);
-        for (int r = 0; r < n_rays; ++r) {
-          const float a = group[k * n_rays + r], b = one[r];
-          ASSERT_TRUE(a == b || (std::isinf(a) && std::isinf(b)))
-              << n_rays << " rays, robot " << k << " ray " << r << ": " << a << " vs " << b;
+// The ray-major kernel (16 robots per call, one per lane) must give every robot exactly the
+// distances cast() gives it alone: on random box/segment/circle scenes and on box-only ones
+// (the kernel has a variant for each), any ray count, full and short calls.
+TEST(LidarRayMajor, CastBitIdenticalToSingleCasts) {
+  for (bool boxes_only : {false, true})
+    for (int n_rays : {10, 30, 7, 45, 360, 1}) {
+      tst::Rng g(100 + uint64_t(n_rays) + (boxes_only ? 1000 : 0));
+      Map m;
+      if (boxes_only) {
+        // A room whose inner faces are at +-3.2 (sampled points beyond it are outside the
+        // room: the kernel's fallback from the exit test) with boxes inside.
+        for (float sgn : {-1.0f, 1.0f}) {
+          m.add_box({3.25f * sgn, 0.0f, 0.05f, 3.3f, 0.0f});
+          m.add_box({0.0f, 3.25f * sgn, 3.3f, 0.05f, 0.0f});
         }
+        for (int k = 0; k < 12; ++k) {
+          const double x = g.u(-3, 3), y = g.u(-3, 3);
+          m.add_box({float(x), float(y), float(g.u(0.05, 0.5)), float(g.u(0.05, 0.5)), 0.0f});
+        }
+        m.finalize(Map::Broadphase::kOff);
+        ASSERT_NE(m.enclosure(), nullptr);
+      } else {
+        m = tst::random_scene(g, 20, 3.0);
       }
-    }
-  }
-}
-
-TEST(LidarPacked, GroupReadingsBitIdenticalToSingleReadings) {
-  for (float noise : {0.0f, 0.01f})
-    for (int n_rays : {10, 30, 7}) {
       LidarSpec spec;
       spec.n_rays = n_rays;
-      spec.noise_sigma = noise;
+      spec.fov_deg = n_rays == 360 ? 360.0f : 180.0f;
       const Lidar lidar(spec);
-      const int G = lidar.group(), stride = lidar.readings_stride();
-      tst::Rng g(uint64_t(n_rays) * 3 + (noise > 0));
-      alignas(64) float dist[kMaxRays], group_out[kMaxRays], one[kMaxRays];
-      for (int l = 0; l < G * n_rays + 64; ++l) {
-        const double u = g.u(0, 1);
-        dist[l] = u < 0.2    ? std::numeric_limits<float>::infinity()
-                  : u < 0.25 ? 0.05f
-                             : float(g.u(0.1, 3.6));
-      }
-      std::vector<uint32_t> words(G);
-      for (auto& w : words) w = uint32_t(g.u(0, 4e9));
-      for (int count : {G, G - 1, 1}) {
-        lidar.readings_group(dist, words.data(), count, group_out, stride);
+      ASSERT_TRUE(lidar.casts_rays(m, {}));
+      std::vector<float> ox(16), oy(16), c(16), s(16), lanes(size_t(16) * n_rays);
+      alignas(64) float one[kMaxRays];
+      for (int trial = 0; trial < 24; ++trial) {
+        const int count = trial % 3 == 2 ? 1 + int(g.below(15)) : 16;
         for (int k = 0; k < count; ++k) {
-          lidar.to_readings_padded(dist + k * n_rays, words[k], one);
-          for (int r = 0; r < stride; ++r)
-            ASSERT_EQ(group_out[k * stride + r], one[r])
-                << n_rays << " rays, robot " << k << " reading " << r;
+          double x, y;
+          ASSERT_TRUE(tst::sample_free_point(g, m, 3.5, 0.01, x, y));
+          float yaw = float(g.u(-3.14, 3.14));
+          if (g.below(8) == 0) yaw = float(g.below(4)) * 1.5707964f;  // along an axis
+          ox[k] = float(x), oy[k] = float(y), c[k] = std::cos(yaw), s[k] = std::sin(yaw);
+        }
+        for (int k = count; k < 16; ++k)  // a short group is padded with its last robot
+          ox[k] = ox[count - 1], oy[k] = oy[count - 1], c[k] = c[count - 1], s[k] = s[count - 1];
+        lidar.cast_ray_major(m, ox.data(), oy.data(), c.data(), s.data(), lanes.data());
+        for (int k = 0; k < 16; ++k) {
+          const int robot = std::min(k, count - 1);
+          lidar.cast(m, {}, ox[robot], oy[robot], c[robot], s[robot], one);
+          for (int r = 0; r < n_rays; ++r) {
+            const float a = lanes[size_t(16) * r + k], b = one[r];
+            ASSERT_TRUE(a == b || (std::isinf(a) && std::isinf(b)))
+                << n_rays << " rays, lane " << k << " ray " << r << ": " << a << " vs " << b;
+          }
         }
       }
     }
 }
 
-TEST(LidarPacked, NotUsedWhereItDoesNotApply) {
+TEST(LidarRayMajor, ReadingsBitIdenticalToSingleReadings) {
+  for (float noise : {0.0f, 0.01f})
+    for (int pool : {1, 3})
+      for (int n_rays : {10 * pool, 30, 7 * pool}) {
+        LidarSpec spec;
+        spec.n_rays = n_rays;
+        spec.pool = pool;
+        spec.noise_sigma = noise;
+        const Lidar lidar(spec);
+        const int n_read = lidar.n_readings();
+        tst::Rng g(uint64_t(n_rays) * 3 + (noise > 0) + 10 * uint64_t(pool));
+        std::vector<float> lanes(size_t(16) * n_rays), out(size_t(16) * n_read);
+        for (float& d : lanes) {
+          const double u = g.u(0, 1);
+          d = u < 0.2    ? std::numeric_limits<float>::infinity()
+              : u < 0.25 ? 0.05f
+                         : float(g.u(0.1, 3.6));
+        }
+        std::vector<uint32_t> words(16);
+        for (auto& w : words) w = uint32_t(g.u(0, 4e9));
+        lidar.readings_ray_major(lanes.data(), words.data(), out.data());
+        alignas(64) float dist[kMaxRays], one[kMaxRays];
+        for (int k = 0; k < 16; ++k) {
+          for (int r = 0; r < n_rays; ++r) dist[r] = lanes[size_t(16) * r + k];
+          lidar.to_readings_padded(dist, words[k], one);
+          for (int j = 0; j < n_read; ++j)
+            ASSERT_EQ(out[size_t(16) * j + k], one[j])
+                << n_rays << " rays, pool " << pool << ", robot " << k << " reading " << j;
+        }
+      }
+}
+
+// transpose_to_rows against the definition, for column counts below, at and above a tile and
+// short blocks; nothing outside the rows' first ncols floats is written.
+TEST(LidarRayMajor, TransposeToRowsMatchesItsDefinition) {
+  for (int ncols : {1, 10, 16, 17, 36, 48})
+    for (int count : {16, 5, 1})
+      for (size_t stride : {size_t(ncols), size_t((ncols + 15) / 16 * 16 + 3)}) {
+        std::vector<float> cols(size_t(16) * ncols);
+        for (size_t k = 0; k < cols.size(); ++k) cols[k] = float(k);
+        std::vector<float> rows(16 * stride + 8, -1.0f);
+        transpose_to_rows(cols.data(), ncols, count, rows.data(), stride);
+        for (int g = 0; g < 16; ++g)
+          for (size_t k = 0; k < stride; ++k) {
+            const float want = g < count && int(k) < ncols ? cols[16 * k + size_t(g)] : -1.0f;
+            ASSERT_EQ(rows[size_t(g) * stride + k], want)
+                << ncols << " cols, " << count << " rows, stride " << stride << ": row " << g
+                << " col " << k;
+          }
+      }
+}
+
+TEST(LidarRayMajor, TileRowsSplitsReadingsAndObservation) {
+  for (int od : {16, 14})
+    for (int count : {16, 3}) {
+      std::vector<float> cols(256);
+      for (int k = 0; k < 256; ++k) cols[k] = float(k) + 0.5f;
+      std::vector<float> ranges(16 * 16 + 4, -1.0f), obs(size_t(16) * od + 4, -1.0f);
+      tile_rows(cols.data(), 10, 3.5f, 0.25f, od, count, ranges.data(), obs.data());
+      for (int g = 0; g < 16; ++g) {
+        for (int k = 0; k < 16; ++k)
+          ASSERT_EQ(ranges[16 * g + k], g >= count ? -1.0f
+                                        : k < 10   ? cols[16 * k + g]
+                                                   : 3.5f)
+              << od << " " << count << " row " << g << " col " << k;
+        for (int k = 0; k < od; ++k)
+          ASSERT_EQ(obs[size_t(od) * g + k], g >= count ? -1.0f
+                                             : k < 10   ? cols[16 * k + g] * 0.25f
+                                                        : cols[16 * k + g])
+              << od << " " << count << " row " << g << " obs " << k;
+      }
+      EXPECT_EQ(obs[size_t(16) * od], -1.0f);  // nothing past the last row
+    }
+}
+
+TEST(LidarRayMajor, NotUsedWhereItDoesNotApply) {
   LidarSpec spec;
-  spec.n_rays = 32;  // whole vectors already
-  EXPECT_EQ(Lidar(spec).group(), 1);
   spec.n_rays = 10;
   const Lidar l(spec);
   Map big = big_scene(5, 100);
   big.finalize(Map::Broadphase::kOn);
-  EXPECT_FALSE(l.packs(big, {}));  // broad-phase maps cull per robot
+  EXPECT_FALSE(l.casts_rays(big, {}));  // broad-phase maps cull per robot
+  Map many = big_scene(5, 100);
+  many.finalize(Map::Broadphase::kOff);
+  EXPECT_FALSE(l.casts_rays(many, {}));  // many colliders: per robot, culled by range
   std::vector<float> mx = {0}, my = {0}, mr = {0.1f};
   Map small;
   small.add_box({0, 0, 1, 1, 0});
-  EXPECT_FALSE(l.packs(small, MovingSpan{mx.data(), my.data(), mr.data(), 1}));
-  EXPECT_TRUE(l.packs(small, {}));
+  small.finalize(Map::Broadphase::kOff);
+  EXPECT_FALSE(l.casts_rays(small, MovingSpan{mx.data(), my.data(), mr.data(), 1}));
+  EXPECT_TRUE(l.casts_rays(small, {}));
 }
 
 }  // namespace

@@ -727,27 +727,34 @@ TEST(EnvObs, FinalObsOnArrivalHoldsOldTarget) {
 }
 
 TEST(EnvObs, ObserveMatchesObsBlockInBatches) {
-  // The block BatchEnv writes (after auto-reset) equals observe(i) on the current state, for a
-  // batch spanning several chunks with random actions and every kind of outcome.
-  for (const char* world : {"robotis_stage3", "tb3_8x8_complex", "tb3_4x4_complex"}) {
-    for (const char* layout : {"obs.layout=ref16", "obs.layout=dra14"}) {
-      auto env = tst::make_env(world, {"run.n_envs=150", layout, "env.max_steps=40"});
-      std::vector<float> out(size_t(env->obs_dim()));
-      std::vector<float> a(300);
-      for (int k = 0; k < tst::scaled(60, 15); ++k) {
-        CounterRng rng(stream_key(5, uint64_t(k)));
-        for (float& v : a) v = rng.uniform(-1.0f, 1.2f);
-        env->step(a);
-        for (int i = 0; i < env->n_envs(); ++i) {
-          env->observe(i, out.data());
-          const float* row = obs_row(*env, i);
-          for (int j = 0; j < env->obs_dim(); ++j)
-            ASSERT_NEAR(out[j], row[j], 1e-6)
-                << world << " " << layout << " step " << k << " env " << i << " feature " << j;
+  // The block BatchEnv writes (after auto-reset) equals observe(i) on the current state, bit
+  // for bit, for a batch spanning several chunks with random actions and every kind of
+  // outcome: from the ray-major scan (small static maps, which writes the rows itself) and
+  // from the one-robot-at-a-time path (moving obstacles), every layout, pooled and 30-ray
+  // scans, a noisy target detector.
+  const std::vector<std::vector<std::string>> variants = {
+      {}, {"sensor.n_rays=30"}, {"sensor.n_rays=30", "sensor.pool=3"}, {"target.noise=0.05"}};
+  for (const char* world : {"robotis_stage3", "tb3_8x8_complex", "tb3_4x4_complex"})
+    for (const auto& variant : variants)
+      for (const char* layout : {"obs.layout=ref16", "obs.layout=dra14"}) {
+        std::vector<std::string> keys = {"run.n_envs=150", layout, "env.max_steps=40"};
+        keys.insert(keys.end(), variant.begin(), variant.end());
+        auto env = tst::make_env(world, keys);
+        std::vector<float> out(size_t(env->obs_dim()));
+        std::vector<float> a(300);
+        for (int k = 0; k < tst::scaled(60, 15); ++k) {
+          CounterRng rng(stream_key(5, uint64_t(k)));
+          for (float& v : a) v = rng.uniform(-1.0f, 1.2f);
+          env->step(a);
+          for (int i = 0; i < env->n_envs(); ++i) {
+            env->observe(i, out.data());
+            const float* row = obs_row(*env, i);
+            for (int j = 0; j < env->obs_dim(); ++j)
+              ASSERT_EQ(out[j], row[j]) << world << " " << layout << " " << variant.size()
+                                        << " step " << k << " env " << i << " feature " << j;
+          }
         }
       }
-    }
-  }
 }
 
 // --------------------------------------------------------------------------------------------

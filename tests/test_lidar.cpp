@@ -709,8 +709,9 @@ TEST(LidarRoom, ExitTestBitIdenticalToTheWallsSlabTests) {
       spec.fov_deg = n_rays == 360 ? 360.0f : 180.0f;
       spec.range_max = 8.0f;  // long enough to reach the walls from anywhere in the room
       const Lidar lidar(spec);
-      alignas(64) float a[kMaxRays], b[kMaxRays], ga[kMaxRays], gb[kMaxRays];
-      const int G = lidar.group();
+      alignas(64) float a[kMaxRays], b[kMaxRays];
+      const int G = 16;  // robots per trial: one ray-major call
+      std::vector<float> ga(size_t(G) * n_rays), gb(size_t(G) * n_rays);
       std::vector<float> ox(G), oy(G), c(G), s(G);
       std::vector<bool> special(static_cast<size_t>(G));
       for (int trial = 0; trial < 8; ++trial) {
@@ -757,12 +758,12 @@ TEST(LidarRoom, ExitTestBitIdenticalToTheWallsSlabTests) {
             agree += std::fabs(b2.ray_cast_shapes(ox[k], oy[k], dx, dy, 100.0f) - a[r]) < 1e-4f;
           }
         }
-        if (G > 1 && lidar.packs(room, {})) {
-          lidar.cast_group(room, ox.data(), oy.data(), c.data(), s.data(), G, ga);
-          lidar.cast_group(flat, ox.data(), oy.data(), c.data(), s.data(), G, gb);
+        if (lidar.casts_rays(room, {}) && lidar.casts_rays(flat, {})) {
+          lidar.cast_ray_major(room, ox.data(), oy.data(), c.data(), s.data(), ga.data());
+          lidar.cast_ray_major(flat, ox.data(), oy.data(), c.data(), s.data(), gb.data());
           for (int l = 0; l < G * n_rays; ++l)
             ASSERT_TRUE(ga[l] == gb[l] || (std::isinf(ga[l]) && std::isinf(gb[l])))
-                << n_rays << " rays, packed lane " << l << ": " << ga[l] << " vs " << gb[l];
+                << n_rays << " rays, ray-major lane " << l << ": " << ga[l] << " vs " << gb[l];
         }
       }
     }
