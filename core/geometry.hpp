@@ -37,8 +37,8 @@ struct Aabb {
 };
 
 inline float squared_distance_point_aabb(float px, float py, const Aabb& b) {
-  const float dx = std::max(std::max(b.min_x - px, 0.0f), px - b.max_x);
-  const float dy = std::max(std::max(b.min_y - py, 0.0f), py - b.max_y);
+  const float dx = max_val(max_val(b.min_x - px, 0.0f), px - b.max_x);
+  const float dy = max_val(max_val(b.min_y - py, 0.0f), py - b.max_y);
   return dx * dx + dy * dy;
 }
 

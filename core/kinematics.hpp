@@ -67,12 +67,12 @@ inline void diff_drive_wheels(const DiffDriveParams& d, float v_cmd, float w_cmd
   const float half_l = 0.5f * d.wheel_separation;
   float tr = (v_cmd + w_cmd * half_l) / d.wheel_radius;
   float tl = (v_cmd - w_cmd * half_l) / d.wheel_radius;
-  tr = std::min(std::max(tr, -d.wheel_speed_max), d.wheel_speed_max);
-  tl = std::min(std::max(tl, -d.wheel_speed_max), d.wheel_speed_max);
+  tr = clamp_val(tr, -d.wheel_speed_max, d.wheel_speed_max);
+  tl = clamp_val(tl, -d.wheel_speed_max, d.wheel_speed_max);
   if (d.wheel_accel_max > 0.0f) {
     const float dw = d.wheel_accel_max * dt;
-    tr = wheel_r + std::min(std::max(tr - wheel_r, -dw), dw);
-    tl = wheel_l + std::min(std::max(tl - wheel_l, -dw), dw);
+    tr = wheel_r + clamp_val(tr - wheel_r, -dw, dw);
+    tl = wheel_l + clamp_val(tl - wheel_l, -dw, dw);
   }
   wheel_r = tr;
   wheel_l = tl;

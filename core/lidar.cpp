@@ -592,14 +592,14 @@ void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word
     for (int k = 0; k < n; ++k) {
       const float d = dist[k];
       const float noisy = d + sigma * noise_normal(noise_word + uint32_t(k) * 0x9E3779B9u);
-      const float clamped = std::min(std::max(noisy, rmin), rmax);
+      const float clamped = clamp_val(noisy, rmin, rmax);
       r[k] = (d <= rmax && k < n_real) ? clamped : none;
     }
   } else {
 #pragma omp simd
     for (int k = 0; k < n; ++k) {
       const float d = dist[k];
-      const float clamped = std::min(std::max(d, rmin), rmax);
+      const float clamped = clamp_val(d, rmin, rmax);
       r[k] = (d <= rmax && k < n_real) ? clamped : none;
     }
   }
@@ -607,7 +607,7 @@ void Lidar::to_readings_padded(const float* __restrict dist, uint32_t noise_word
   const int stride = readings_stride();
   for (int j = 0; j < m; ++j) {
     float v = r[j * p];
-    for (int q = 1; q < p; ++q) v = std::min(v, r[j * p + q]);
+    for (int q = 1; q < p; ++q) v = min_val(v, r[j * p + q]);
     out[j] = v;
   }
   for (int j = m; j < stride; ++j) out[j] = none;

@@ -94,7 +94,7 @@ class Map {
 inline float squared_distance_point_segment(float px, float py, const Segment& s) {
   const float dx = s.x1 - s.x0, dy = s.y1 - s.y0;
   float t = ((px - s.x0) * dx + (py - s.y0) * dy) / (dx * dx + dy * dy);
-  t = std::min(std::max(t, 0.0f), 1.0f);
+  t = clamp_val(t, 0.0f, 1.0f);
   const float qx = s.x0 + t * dx - px, qy = s.y0 + t * dy - py;
   return qx * qx + qy * qy;
 }

@@ -564,7 +564,7 @@ bool BatchEnv::sense_range(int b, int e, float* min_reading) {
       sense(i);
       const float* r = st.ranges_of(i);  // padded with no_return, which is >= c_o
       float m = r[0];
-      for (int k = 1; k < stride; ++k) m = std::min(m, r[k]);
+      for (int k = 1; k < stride; ++k) m = min_val(m, r[k]);
       min_reading[i - b] = m;
     }
     return false;
@@ -623,7 +623,7 @@ bool BatchEnv::sense_range(int b, int e, float* min_reading) {
     for (int g = 0; g < 16; ++g) mn[g] = cols[g];
     for (int j = 1; j < n_read; ++j)
 #pragma omp simd
-      for (int g = 0; g < 16; ++g) mn[g] = std::min(mn[g], cols[16 * j + g]);
+      for (int g = 0; g < 16; ++g) mn[g] = min_val(mn[g], cols[16 * j + g]);
     for (int g = 0; g < count; ++g) min_reading[k0 + g] = mn[g];
     float* ranges = st.ranges.data() + size_t(i0) * stride;
     float* obs = st.obs.data() + size_t(i0) * od;
@@ -788,8 +788,8 @@ void BatchEnv::move_robots(int b, int e, float* px, float* py) {
 #pragma omp simd
     for (int i = b; i < e; ++i) {
       float a0 = a0s[i - b], a1 = a1s[i - b];
-      a0 = std::isfinite(a0) ? std::min(std::max(a0, 0.0f), 1.0f) : 0.0f;
-      a1 = std::isfinite(a1) ? std::min(std::max(a1, -1.0f), 1.0f) : 0.0f;
+      a0 = std::isfinite(a0) ? clamp_val(a0, 0.0f, 1.0f) : 0.0f;
+      a1 = std::isfinite(a1) ? clamp_val(a1, -1.0f, 1.0f) : 0.0f;
       pa0[i] = a0;
       pa1[i] = a1;
       const float v = a0 * v_max, w = a1 * w_max;
@@ -810,8 +810,8 @@ void BatchEnv::move_robots(int b, int e, float* px, float* py) {
   }
   for (int i = b; i < e; ++i) {
     float a0 = act[2 * i], a1 = act[2 * i + 1];
-    a0 = std::isfinite(a0) ? std::min(std::max(a0, 0.0f), 1.0f) : 0.0f;
-    a1 = std::isfinite(a1) ? std::min(std::max(a1, -1.0f), 1.0f) : 0.0f;
+    a0 = std::isfinite(a0) ? clamp_val(a0, 0.0f, 1.0f) : 0.0f;
+    a1 = std::isfinite(a1) ? clamp_val(a1, -1.0f, 1.0f) : 0.0f;
     st.prev_a0[i] = a0;
     st.prev_a1[i] = a1;
     px[i - b] = st.x[i];
