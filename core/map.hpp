@@ -102,13 +102,13 @@ inline float squared_distance_point_segment(float px, float py, const Segment& s
 inline float squared_distance_point_box(float px, float py, const Map::OrientedBox& b) {
   const float rx = px - b.cx, ry = py - b.cy;
   const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
-  const float dx = std::max(std::fabs(lx) - b.hx, 0.0f), dy = std::max(std::fabs(ly) - b.hy, 0.0f);
+  const float dx = max_val(std::fabs(lx) - b.hx, 0.0f), dy = max_val(std::fabs(ly) - b.hy, 0.0f);
   return dx * dx + dy * dy;
 }
 
 inline float squared_distance_point_circle(float px, float py, const Circle& c) {
   const float dx = px - c.cx, dy = py - c.cy;
-  const float d = std::max(std::sqrt(dx * dx + dy * dy) - c.r, 0.0f);
+  const float d = max_val(std::sqrt(dx * dx + dy * dy) - c.r, 0.0f);
   return d * d;
 }
 
