@@ -121,6 +121,18 @@ void BM_Step(benchmark::State& st) {
   set_thread_budget(1);
 }
 
+// The fixed cost of one parallel step: parallel_for_chunks over 4096 items in chunks of 64 with
+// nothing to do, on 1 or 2 threads (the fork and join of the OpenMP team, the chunk claims).
+void BM_ParallelChunks(benchmark::State& st) {
+  set_thread_budget(int(st.range(0)));
+  std::vector<int> touched(64);
+  for (auto _ : st) {
+    parallel_for_chunks(4096, 64, [&](int b, int) { touched[b / 64] = b; });
+    benchmark::DoNotOptimize(touched.data());
+  }
+  set_thread_budget(1);
+}
+
 void BM_StepBox2DBaseline(benchmark::State& st) {
   double rate = 0.0;
   for (auto _ : st) rate = measure_box2d_baseline(kWorlds[st.range(0)], int(st.range(1)), 64, 0.2);
@@ -130,6 +142,7 @@ void BM_StepBox2DBaseline(benchmark::State& st) {
 }  // namespace
 
 BENCHMARK(BM_Lidar)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
+BENCHMARK(BM_ParallelChunks)->Arg(1)->Arg(2)->UseRealTime();
 BENCHMARK(BM_LidarRayMajor)->ArgsProduct({{0, 2}, {10, 30, 360}});
 BENCHMARK(BM_LidarBox2D)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
 BENCHMARK(BM_Step)
