@@ -24,6 +24,9 @@ namespace batchnav {
 namespace {
 
 constexpr int kChunk = 64;
+// A ray-major group with fewer robots than this is cast one robot at a time instead: below it,
+// the idle lanes cost more than the one-robot kernel (measured: 10, 30 and 360 rays).
+constexpr int kMinRayMajor = 12;
 constexpr int kMaxTargetAttempts = 10000;
 
 inline float distance(float dx, float dy) {
@@ -554,22 +557,28 @@ void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
 
 // Scans of robots b..e, and min_reading[i - b], the smallest reading of each (the lidar rule).
 // On small static maps, 16 robots at a time ray-major (Lidar::cast_ray_major), which also
-// writes their observations (returns true then); elsewhere one robot at a time. Both give the
-// same bits (tested).
-bool BatchEnv::sense_range(int b, int e, float* min_reading) {
+// writes their observations; elsewhere, and for a last group too small to fill the lanes
+// (kMinRayMajor), one robot at a time. Both give the same bits (tested). Returns the end of the
+// robots whose observations are written.
+int BatchEnv::sense_range(int b, int e, float* min_reading) {
   BatchState& st = state_;
   const int stride = st.ranges_stride;
-  if (!lidar_.casts_rays(world_.map, moving_of(b))) {
-    for (int i = b; i < e; ++i) {
+  auto one_by_one = [&](int from) {
+    for (int i = from; i < e; ++i) {
       sense(i);
       const float* r = st.ranges_of(i);  // padded with no_return, which is >= c_o
       float m = r[0];
       for (int k = 1; k < stride; ++k) m = min_val(m, r[k]);
       min_reading[i - b] = m;
     }
-    return false;
+  };
+  const int tail = (e - b) % 16;
+  const int e_rm = tail > 0 && tail < kMinRayMajor ? e - tail : e;
+  if (e_rm == b || !lidar_.casts_rays(world_.map, moving_of(b))) {
+    one_by_one(b);
+    return b;
   }
-  const int n_read = lidar_.n_readings(), od = st.obs_dim, m = e - b;
+  const int n_read = lidar_.n_readings(), od = st.obs_dim, m = e_rm - b;
   const float off = settings_.sensor.offset_x, none = settings_.sensor.no_return;
   const float scale = ref16_ ? 1.0f / settings_.range_norm : 1.0f;
   // The observation rows are written here too unless zone readings sit between the readings
@@ -600,16 +609,16 @@ bool BatchEnv::sense_range(int b, int e, float* min_reading) {
   float f[6][kChunk];
   if (observe_here) {
     if (settings_.target_noise > 0.0f)
-      for (int i = b; i < e; ++i) see_target(i);
-    features_block(b, e, f);
+      for (int i = b; i < e_rm; ++i) see_target(i);
+    features_block(b, e_rm, f);
   }
   // One tile holds a robot's readings and features (ref16 and dra14 with 10 readings): one
   // transpose gives both rows, the readings scaled for the observation.
   const bool one_tile = observe_here && stride == 16 && od <= 16;
   alignas(64) float dist[16 * kMaxRays];
   alignas(64) float cols[16 * (kMaxRays + 16)];
-  for (int i0 = b; i0 < e; i0 += 16) {
-    const int k0 = i0 - b, count = std::min(16, e - i0);
+  for (int i0 = b; i0 < e_rm; i0 += 16) {
+    const int k0 = i0 - b, count = std::min(16, e_rm - i0);
     for (int k = count; k < 16; ++k) {  // a short group repeats its last robot
       const int last = k0 + count - 1;
       ox[k0 + k] = ox[last], oy[k0 + k] = oy[last], cs16[k0 + k] = cs16[last];
@@ -643,7 +652,8 @@ bool BatchEnv::sense_range(int b, int e, float* min_reading) {
     if (st.zone_rows)
       for (int k = 0; k < count; ++k) sense_zones(i0 + k);
   }
-  return observe_here;
+  one_by_one(e_rm);
+  return observe_here ? e_rm : b;
 }
 
 void BatchEnv::observe(int i, float* out) const {
@@ -753,9 +763,9 @@ void BatchEnv::step_range(int b, int e) {
   resolve_contacts(b, e, px, py, contact, zone);
   // The observation reads the pose, the target and the last action, none of which the reward
   // changes: the ray-major scan writes it straight away.
-  const bool observed = sense_range(b, e, min_reading);
+  const int observed = sense_range(b, e, min_reading);
   evaluate(b, e, contact, zone, min_reading);
-  if (!observed) observe_range(b, e);
+  if (observed < e) observe_range(observed, e);
   auto_reset(b, e);
 }
 

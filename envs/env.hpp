@@ -94,7 +94,7 @@ class BatchEnv {
   void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
                         uint8_t* zone);
   void sense(int i);
-  bool sense_range(int b, int e, float* min_reading);
+  int sense_range(int b, int e, float* min_reading);
   void evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone,
                 const float* min_reading);
   void observe_range(int b, int e);
