@@ -121,13 +121,15 @@ void BM_Step(benchmark::State& st) {
   set_thread_budget(1);
 }
 
-// The fixed cost of one parallel step: parallel_for_chunks over 4096 items in chunks of 64 with
-// nothing to do, on 1 or 2 threads (the fork and join of the OpenMP team, the chunk claims).
+// The fixed cost of a parallel step: parallel_for_chunks with nothing to do, on 1 or 2 threads,
+// over 2 chunks (one per thread: the start and join of the threads) or 64 (plus the claims of
+// empty chunks, which the threads contend for; a real chunk takes about a microsecond).
 void BM_ParallelChunks(benchmark::State& st) {
   set_thread_budget(int(st.range(0)));
-  std::vector<int> touched(64);
+  const int chunks = int(st.range(1));
+  std::vector<int> touched(static_cast<size_t>(chunks));
   for (auto _ : st) {
-    parallel_for_chunks(4096, 64, [&](int b, int) { touched[b / 64] = b; });
+    parallel_for_chunks(64 * chunks, 64, [&](int b, int) { touched[size_t(b / 64)] = b; });
     benchmark::DoNotOptimize(touched.data());
   }
   set_thread_budget(1);
@@ -142,7 +144,7 @@ void BM_StepBox2DBaseline(benchmark::State& st) {
 }  // namespace
 
 BENCHMARK(BM_Lidar)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
-BENCHMARK(BM_ParallelChunks)->Arg(1)->Arg(2)->UseRealTime();
+BENCHMARK(BM_ParallelChunks)->ArgsProduct({{1, 2}, {2, 64}})->UseRealTime();
 BENCHMARK(BM_LidarRayMajor)->ArgsProduct({{0, 2}, {10, 30, 360}});
 BENCHMARK(BM_LidarBox2D)->ArgsProduct({{0, 1, 2}, {10, 30, 360}});
 BENCHMARK(BM_Step)

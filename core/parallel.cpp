@@ -1,16 +1,29 @@
 #include "core/parallel.hpp"
 
 #include <omp.h>
+#include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+#include <tbb/partitioner.h>
 
+#include <atomic>
+#include <cstdint>
 #include <memory>
 #include <thread>
+#include <vector>
 
 namespace batchnav {
 
 namespace {
 int g_budget = 1;
 std::unique_ptr<tbb::global_control> g_tbb_limit;
+thread_local int t_worker = 0;
+
+// Share t is chunks [lo, hi), packed into one word so that front and back claims never
+// overlap: (hi << 32) | lo. One cache line each.
+struct alignas(64) Share {
+  std::atomic<uint64_t> range;
+};
 }  // namespace
 
 int set_thread_budget(int n) {
@@ -25,5 +38,54 @@ int set_thread_budget(int n) {
 int thread_budget() {
   return g_budget;
 }
+
+int worker_index() {
+  return t_worker;
+}
+
+namespace detail {
+
+void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx) {
+  // Per call, on the caller's stack: calls on different threads, or nested ones, do not meet.
+  constexpr int kInline = 8;
+  Share inline_shares[kInline];
+  std::unique_ptr<Share[]> heap;  // more than kInline threads: the one allocation of a call
+  Share* shares = inline_shares;
+  if (threads > kInline) heap.reset(shares = new Share[size_t(threads)]);
+  for (int t = 0; t < threads; ++t) {
+    const uint64_t lo = uint64_t(int64_t(chunks) * t / threads);
+    const uint64_t hi = uint64_t(int64_t(chunks) * (t + 1) / threads);
+    shares[t].range.store((hi << 32) | lo, std::memory_order_relaxed);
+  }
+  auto work = [&](int me) {
+    const int saved = t_worker;
+    t_worker = me;
+    for (int q = 0; q < threads; ++q) {
+      const int t = (me + q) % threads;
+      std::atomic<uint64_t>& r = shares[t].range;
+      uint64_t cur = r.load(std::memory_order_relaxed);
+      for (;;) {
+        const uint64_t lo = cur & 0xffffffffu, hi = cur >> 32;
+        if (lo >= hi) break;
+        // The owner takes the front chunk, a helper the back one.
+        const uint64_t next = q == 0 ? (hi << 32) | (lo + 1) : ((hi - 1) << 32) | lo;
+        if (!r.compare_exchange_weak(cur, next, std::memory_order_relaxed)) continue;
+        chunk(ctx, int(q == 0 ? lo : hi - 1));
+        cur = r.load(std::memory_order_relaxed);
+      }
+    }
+    t_worker = saved;
+  };
+  // One task per share, each on its own thread (the static partitioner splits the range evenly
+  // and does not rebalance: the shares do that).
+  tbb::parallel_for(
+      tbb::blocked_range<int>(0, threads, 1),
+      [&](const tbb::blocked_range<int>& r) {
+        for (int me = r.begin(); me < r.end(); ++me) work(me);
+      },
+      tbb::static_partitioner());
+}
+
+}  // namespace detail
 
 }  // namespace batchnav

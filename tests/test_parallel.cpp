@@ -1,7 +1,6 @@
 // core/parallel.hpp: parallel_for_chunks runs every chunk exactly once, including the chunks
 // that one thread takes over from another that stalls.
 #include <gtest/gtest.h>
-#include <omp.h>
 
 #include <algorithm>
 #include <atomic>
@@ -28,7 +27,7 @@ std::vector<int> visits(int n, int grain, int threads, std::vector<int>* ran_by,
   const int chunks = (n + grain - 1) / grain;
   std::vector<int> by(chunks, -1);
   parallel_for_chunks(n, grain, [&](int b, int e) {
-    const int me = omp_get_thread_num();
+    const int me = worker_index();
     by[b / grain] = me;
     for (int i = b; i < e; ++i) count[i].fetch_add(1);
     if (me == stall_thread) std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -59,7 +58,7 @@ TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
   std::vector<int> by;
   const std::vector<int> v = visits(64 * 16, 16, 2, &by, 0);
   for (int i = 0; i < 64 * 16; ++i) ASSERT_EQ(v[i], 1) << "item " << i;
-  if (std::count(by.begin(), by.end(), 1) == 0) GTEST_SKIP() << "OpenMP gave no second thread";
+  if (std::count(by.begin(), by.end(), 1) == 0) GTEST_SKIP() << "no second thread ran";
   for (int owner : {0, 1}) {
     const int lo = 32 * owner, hi = lo + 32;
     int c = lo;
