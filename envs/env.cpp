@@ -1,6 +1,8 @@
 // The step, in one place (BatchEnv::step_range): for each chunk of instances, in order,
-//   clamp actions + integrate kinematics -> move moving obstacles -> contacts -> cast LiDAR ->
-//   reward terms + termination -> observation -> auto-reset.
+//   clamp actions + integrate kinematics -> move moving obstacles -> contacts -> cast LiDAR
+//   and observe -> reward terms + termination -> auto-reset.
+// The observation reads the pose, the target and the last action, which the reward does not
+// change, so the scan writes it while the readings are in registers.
 // Each stage is a loop over the chunk, so a chunk's columns stay in cache between stages. The
 // step allocates nothing: scratch arrays are on the stack, sized by the chunk.
 #include "envs/env.hpp"
