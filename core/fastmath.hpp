@@ -59,9 +59,11 @@ inline float fast_atan2(float y, float x) {
   const float ax = std::fabs(x), ay = std::fabs(y);
   const float hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
   // t = lo / hi in [0, 1]; above tan(pi/8), atan(t) = pi/4 + atan((t - 1)/(t + 1)), and
-  // (t - 1)/(t + 1) = (lo - hi)/(lo + hi): one division either way.
+  // (t - 1)/(t + 1) = (lo - hi)/(lo + hi): one division either way. The halves keep lo + hi
+  // finite up to FLT_MAX (halving a normal float is exact).
   const bool big = lo > 0.41421356f * hi;
-  float t = (big ? lo - hi : lo) / (big ? lo + hi : (hi > 0.0f ? hi : 1.0f));
+  const float hl = 0.5f * lo, hh = 0.5f * hi;
+  float t = (big ? hl - hh : lo) / (big ? hl + hh : (hi > 0.0f ? hi : 1.0f));
   const float t2 = t * t;
   float a =
       (big ? 0.25f * kPi : 0.0f) +

@@ -306,14 +306,13 @@ template <int NV>
 
 template <int NV>
 [[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
-                                                   const V16* dx, const V16* dy, V16* dist,
-                                                   V16* other);
+                                                   const V16* dx, const V16* dy, V16* dist);
 
-// The rotated boxes, segments and circles of a small map, with a per-lane origin.
+// The rotated boxes, segments and circles of a small map, with a per-lane origin, into dist in
+// cast_block's order (a minimum's operand order decides the sign of an exact zero).
 template <int NV>
 [[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
-                                                   const V16* dx, const V16* dy, V16* dist,
-                                                   V16* other) {
+                                                   const V16* dx, const V16* dy, V16* dist) {
   const V16 zero = splat(0.0f), inf = splat(kInf);
   for (const Map::OrientedBox& b : map.oriented_boxes()) {
     V16 x0[NV], x1[NV], y0[NV], y1[NV], lix[NV], liy[NV];
@@ -324,7 +323,7 @@ template <int NV>
       lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
       liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
     }
-    slab_lanes<NV>(x0, x1, y0, y1, lix, liy, other);
+    slab_lanes<NV>(x0, x1, y0, y1, lix, liy, dist);
   }
   for (const Segment& g : map.segments()) {
     const float ex = g.x1 - g.x0, ey = g.y1 - g.y0;
@@ -394,11 +393,11 @@ template <int R, bool kBoxesOnly>
     aabb(boxes[k + 1], other);
   }
   if (k < boxes.size()) aabb(boxes[k], dist);
-  if constexpr (!kBoxesOnly) cast_lanes_rest<R>(map, OX, OY, dx, dy, dist, other);
+  for (int j = 0; j < R; ++j) dist[j] = vmin(dist[j], other[j]);
+  if constexpr (!kBoxesOnly) cast_lanes_rest<R>(map, OX, OY, dx, dy, dist);
   const V16 vrmax = splat(rmax), inf = splat(kInf);
   for (int j = 0; j < R; ++j) {
-    const V16 d = vmin(dist[j], other[j]);
-    const V16 v = d <= vrmax ? d : inf;
+    const V16 v = dist[j] <= vrmax ? dist[j] : inf;
     std::memcpy(out + 16 * j, &v, sizeof(V16));
   }
 }

@@ -76,8 +76,9 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx) {
     }
     t_worker = saved;
   };
-  // One task per share, each on its own thread (the static partitioner splits the range evenly
-  // and does not rebalance: the shares do that).
+  // One task per share; the static partitioner spreads them over the threads without
+  // rebalancing (the shares do that: a thread that gets two tasks, or starts late, finds the
+  // chunks it could not take already done).
   tbb::parallel_for(
       tbb::blocked_range<int>(0, threads, 1),
       [&](const tbb::blocked_range<int>& r) {

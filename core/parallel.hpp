@@ -33,8 +33,8 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx);
 // started yet from the back of that thread's share. On a shared machine a core that stalls
 // (another tenant, an interrupt) then delays the step by one chunk, not by its whole share.
 // Which thread runs a chunk never changes its result. The threads are oneTBB's, one task per
-// share with its static partitioner: about 0.5 us to start and join two of them, against about
-// 3 us for an OpenMP parallel region on the same machine (bench: BM_ParallelChunks).
+// share with its static partitioner: about 0.8 us to start and join two of them, against about
+// 3 us for an OpenMP parallel region on the same machine (bench: BM_ParallelChunks/2/2).
 template <class F>
 void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
   const int chunks = (n + grain - 1) / grain;

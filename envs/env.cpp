@@ -560,8 +560,9 @@ void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
 // Scans of robots b..e, and min_reading[i - b], the smallest reading of each (the lidar rule).
 // On small static maps, 16 robots at a time ray-major (Lidar::cast_ray_major), which also
 // writes their observations; elsewhere, and for a last group too small to fill the lanes
-// (kMinRayMajor), one robot at a time. Both give the same bits (tested). Returns the end of the
-// robots whose observations are written.
+// (kMinRayMajor), one robot at a time. Both give the same bits
+// (EnvRayMajor.SameBitsAsOneRobotAtATime). Returns the end of the robots whose observations are
+// written.
 int BatchEnv::sense_range(int b, int e, float* min_reading) {
   BatchState& st = state_;
   const int stride = st.ranges_stride;
@@ -744,17 +745,25 @@ void BatchEnv::check_actions(const float* a) const {
           " is not finite (set env.nonfinite_action=zero to treat it as 0)");
 }
 
+// A robot step costs 20-40 ns per 16 rays: each thread gets at least 5-10 us of work, against
+// about 1 us to start and join a thread.
+int BatchEnv::min_per_thread() const {
+  return std::max(8, 4096 / lidar_.padded());
+}
+
+int BatchEnv::threads_for_step() const {
+  return std::clamp(state_.n / min_per_thread(), 1, thread_budget());
+}
+
 void BatchEnv::step() {
   check_actions(state_.action.data());
   // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
   // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
   // no FMA contraction), so the chunk size changes speed only.
-  // A robot step costs about 40 ns per 16 rays: a thread gets at least ~10 us of work.
-  const int min_per_thread = std::max(8, 4096 / lidar_.padded());
-  const int threads = std::clamp(state_.n / min_per_thread, 1, thread_budget());
+  const int threads = threads_for_step();
   const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
   parallel_for_chunks(
-      state_.n, grain, [this](int b, int e) { step_range(b, e); }, min_per_thread);
+      state_.n, grain, [this](int b, int e) { step_range(b, e); }, min_per_thread());
 }
 
 void BatchEnv::step_range(int b, int e) {

@@ -67,6 +67,9 @@ class BatchEnv {
   void step(std::span<const float> actions);
   // Steps with the actions already written into action_block().
   void step();
+  // Threads a step runs on: the thread budget, fewer for a batch too small to give each a few
+  // microseconds of work.
+  int threads_for_step() const;
 
   int n_envs() const { return state_.n; }
   int obs_dim() const { return state_.obs_dim; }
@@ -98,6 +101,7 @@ class BatchEnv {
   void evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone,
                 const float* min_reading);
   void observe_range(int b, int e);
+  int min_per_thread() const;
   void features_block(int b, int e, float (*f)[64]) const;
   void auto_reset(int b, int e);
   void reset_instance(int i, bool full);

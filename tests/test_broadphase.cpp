@@ -2,6 +2,7 @@
 // collided like static ones.
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <vector>
 
@@ -184,11 +185,13 @@ using namespace batchnav;
 // distances cast() gives it alone: on random box/segment/circle scenes and on box-only ones
 // (the kernel has a variant for each), any ray count, full and short calls.
 TEST(LidarRayMajor, CastBitIdenticalToSingleCasts) {
-  for (bool boxes_only : {false, true})
+  // Scenes: 0 random mixed shapes, 1 a room with boxes, 2 a room with boxes and circles (the
+  // kernel's box-only variant must not be taken there).
+  for (int scene : {0, 1, 2})
     for (int n_rays : {10, 30, 7, 45, 360, 1}) {
-      tst::Rng g(100 + uint64_t(n_rays) + (boxes_only ? 1000 : 0));
+      tst::Rng g(100 + uint64_t(n_rays) + 1000 * uint64_t(scene));
       Map m;
-      if (boxes_only) {
+      if (scene > 0) {
         // A room whose inner faces are at +-3.2 (sampled points beyond it are outside the
         // room: the kernel's fallback from the exit test) with boxes inside.
         for (float sgn : {-1.0f, 1.0f}) {
@@ -199,6 +202,8 @@ TEST(LidarRayMajor, CastBitIdenticalToSingleCasts) {
           const double x = g.u(-3, 3), y = g.u(-3, 3);
           m.add_box({float(x), float(y), float(g.u(0.05, 0.5)), float(g.u(0.05, 0.5)), 0.0f});
         }
+        for (int k = 0; k < (scene == 2 ? 4 : 0); ++k)
+          m.add_circle({float(g.u(-3, 3)), float(g.u(-3, 3)), float(g.u(0.05, 0.4))});
         m.finalize(Map::Broadphase::kOff);
         ASSERT_NE(m.enclosure(), nullptr);
       } else {
@@ -228,12 +233,37 @@ TEST(LidarRayMajor, CastBitIdenticalToSingleCasts) {
           lidar.cast(m, {}, ox[robot], oy[robot], c[robot], s[robot], one);
           for (int r = 0; r < n_rays; ++r) {
             const float a = lanes[size_t(16) * r + k], b = one[r];
-            ASSERT_TRUE(a == b || (std::isinf(a) && std::isinf(b)))
-                << n_rays << " rays, lane " << k << " ray " << r << ": " << a << " vs " << b;
+            ASSERT_EQ(std::bit_cast<uint32_t>(a), std::bit_cast<uint32_t>(b))  // -0 != +0 here
+                << "scene " << scene << ", " << n_rays << " rays, lane " << k << " ray " << r
+                << ": " << a << " vs " << b;
           }
         }
       }
     }
+}
+
+// An exact zero keeps its sign as cast() gives it: a sensor inside a box, on a segment, with a
+// rotated box (whose hits cast() folds in before the segments).
+TEST(LidarRayMajor, ExactZeroDistancesHaveCastsSign) {
+  Map m;
+  m.add_box({2.0f, 2.0f, 0.3f, 0.3f, 0.0f});
+  m.add_box({0.0f, 0.0f, 0.5f, 0.5f, 0.3f});  // rotated, around the sensor
+  m.add_segment({-1.0f, 0.0f, 1.0f, 0.0f});
+  m.finalize(Map::Broadphase::kOff);
+  LidarSpec spec;
+  const Lidar lidar(spec);
+  ASSERT_TRUE(lidar.casts_rays(m, {}));
+  std::vector<float> ox(16, 0.0f), oy(16, 0.0f), c(16, 1.0f), s(16, 0.0f), lanes(16 * 10);
+  alignas(64) float one[kMaxRays];
+  lidar.cast_ray_major(m, ox.data(), oy.data(), c.data(), s.data(), lanes.data());
+  lidar.cast(m, {}, 0.0f, 0.0f, 1.0f, 0.0f, one);
+  int zeros = 0;
+  for (int r = 0; r < 10; ++r) {
+    zeros += one[r] == 0.0f;
+    EXPECT_EQ(std::bit_cast<uint32_t>(lanes[size_t(16) * r]), std::bit_cast<uint32_t>(one[r]))
+        << "ray " << r << ": " << lanes[size_t(16) * r] << " vs " << one[r];
+  }
+  EXPECT_EQ(zeros, 10);  // inside the rotated box: every ray hits at 0
 }
 
 TEST(LidarRayMajor, ReadingsBitIdenticalToSingleReadings) {

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -961,10 +962,15 @@ TEST(EnvTargets, Stage4GoalListNeverRepeats) {
 namespace {
 
 uint64_t run_hash(const std::string& world, int n_envs, int steps, int threads, uint64_t seed,
-                  int* outcomes = nullptr) {
+                  int* outcomes = nullptr, std::vector<std::string> extra = {}) {
   set_thread_budget(threads);
-  auto env = tst::make_env(
-      world, {"run.n_envs=" + std::to_string(n_envs), "run.seed=" + std::to_string(seed)});
+  extra.push_back("run.n_envs=" + std::to_string(n_envs));
+  extra.push_back("run.seed=" + std::to_string(seed));
+  auto env = tst::make_env(world, extra);
+  // The step must really run on the threads asked for (it uses fewer on small batches).
+  if (threads > 1) {
+    EXPECT_GT(env->threads_for_step(), 1) << world << " with " << n_envs;
+  }
   std::vector<float> a(size_t(n_envs) * 2);
   int count = 0;
   for (int k = 0; k < steps; ++k) {
@@ -984,7 +990,8 @@ uint64_t run_hash(const std::string& world, int n_envs, int steps, int threads, 
 }  // namespace
 
 TEST(EnvDeterminism, SameHashForOneAndTwoThreadsAndRepeats) {
-  const int n = tst::scaled(256, 128), steps = tst::scaled(1000, 150);
+  // 600 instances: enough for the step to use two threads at 10 rays (256 per thread at least).
+  const int n = 600, steps = tst::scaled(1000, 120);
   for (const char* world : {"robotis_stage3", "tb3_8x8_complex"}) {
     int outcomes = 0;
     const uint64_t h1 = run_hash(world, n, steps, 1, 7, &outcomes);
@@ -999,14 +1006,72 @@ TEST(EnvDeterminism, SameHashForOneAndTwoThreadsAndRepeats) {
 }
 
 TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
-  // The chunk size follows the thread budget; 200 instances split into chunks of 64, 48 and 32
-  // for 1-2, 3 and 4 threads. Every split must give the same state.
-  const int steps = tst::scaled(300, 100);
+  // The chunk size follows the thread budget: with 360 rays, 200 instances split into chunks of
+  // 64, 48 and 32 for 2, 3 and 4 threads (one thread: 64). Every split must give the same state.
+  const int steps = tst::scaled(150, 40);
+  const std::vector<std::string> rays360 = {"sensor.n_rays=360", "sensor.fov_deg=360"};
   for (const char* world : {"robotis_stage3_boxes", "robotis_stage4", "tb3_4x4_complex"}) {
-    const uint64_t h1 = run_hash(world, 200, steps, 1, 3);
+    const uint64_t h1 = run_hash(world, 200, steps, 1, 3, nullptr, rays360);
     for (int t : {2, 3, 4})
-      EXPECT_EQ(run_hash(world, 200, steps, t, 3), h1) << world << ", " << t << " threads";
+      EXPECT_EQ(run_hash(world, 200, steps, t, 3, nullptr, rays360), h1)
+          << world << ", " << t << " threads";
   }
+}
+
+// A robot's results depend on its own index and seed only, so robot i of a batch of 11 (below
+// the ray-major group size: every scan one robot at a time) and of a batch of 150 (ray-major
+// groups of 16, then a tail of 6 one at a time) must agree bit for bit after every step: pose,
+// readings, observation (written by the ray-major scan), final observation, reward, outcome,
+// the detected target and the noise counters. Worlds: boxes only (TB3), boxes and circles
+// (robotis_stage2), moving obstacles (robotis_stage3: one robot at a time everywhere).
+TEST(EnvRayMajor, SameBitsAsOneRobotAtATime) {
+  const std::vector<std::vector<std::string>> variants = {
+      {"obs.layout=ref16"},
+      {"obs.layout=dra14", "target.noise=0.05"},
+      {"sensor.n_rays=30", "sensor.pool=3", "obs.layout=ref16"},
+      {"sensor.n_rays=30", "obs.layout=ref16", "sensor.range_min=0"}};
+  auto bits = [](float v) { return std::bit_cast<uint32_t>(v); };
+  for (const char* world :
+       {"tb3_8x8_complex", "tb3_4x4_simple", "robotis_stage2", "robotis_stage3"})
+    for (const auto& variant : variants) {
+      std::vector<std::string> keys = variant;
+      keys.push_back("env.max_steps=30");
+      auto small_keys = keys, big_keys = keys;
+      small_keys.push_back("run.n_envs=11");
+      big_keys.push_back("run.n_envs=150");
+      auto small = tst::make_env(world, small_keys), big = tst::make_env(world, big_keys);
+      const int od = small->obs_dim();
+      int outcomes = 0;
+      for (int k = 0; k < tst::scaled(80, 25); ++k) {
+        std::vector<float> a(300);
+        for (int i = 0; i < 150; ++i) {
+          CounterRng rng(stream_key(0x5a, uint64_t(i), uint64_t(k)));
+          a[2 * i] = rng.uniform(-0.2f, 1.2f), a[2 * i + 1] = rng.uniform(-1.2f, 1.2f);
+        }
+        big->step(a);
+        small->step(std::span<const float>(a.data(), 22));
+        const BatchState &s = small->state(), &b = big->state();
+        for (int i = 0; i < 11; ++i) {
+          const std::string at = std::string(world) + " " + keys[0] + " step " + std::to_string(k) +
+                                 " env " + std::to_string(i);
+          outcomes += s.outcome[i] != 0;
+          ASSERT_EQ(s.outcome[i], b.outcome[i]) << at;
+          ASSERT_EQ(bits(s.reward[i]), bits(b.reward[i])) << at;
+          ASSERT_EQ(bits(s.x[i]), bits(b.x[i])) << at;
+          ASSERT_EQ(bits(s.seen_x[i]), bits(b.seen_x[i])) << at;
+          ASSERT_EQ(s.rng_counter[i], b.rng_counter[i]) << at;
+          for (int r = 0; r < s.ranges_stride; ++r)
+            ASSERT_EQ(bits(s.ranges_of(i)[r]), bits(b.ranges_of(i)[r])) << at << " reading " << r;
+          for (int j = 0; j < od; ++j) {
+            ASSERT_EQ(bits(s.obs[size_t(i) * od + j]), bits(b.obs[size_t(i) * od + j]))
+                << at << " obs " << j;
+            ASSERT_EQ(bits(s.final_obs[size_t(i) * od + j]), bits(b.final_obs[size_t(i) * od + j]))
+                << at << " final_obs " << j;
+          }
+        }
+      }
+      EXPECT_GT(outcomes, 5) << world << ": the run should contain resets";
+    }
 }
 
 TEST(EnvDeterminism, BroadphaseDoesNotChangeResults) {

@@ -63,6 +63,13 @@ TEST(FastMath, Atan2WithinFourTenthsOfAMicroradian) {
                 std::atan2(double(v * std::nextafter(t, 1.0f)), double(v)), 4e-7);
   }
   EXPECT_EQ(fast_atan2(0.0f, 0.0f), 0.0f);
+  // Near FLT_MAX (lo + hi would overflow) and near the smallest normals.
+  for (float scale : {3e38f, 1.5e38f, 1e-37f})
+    for (float r : {0.3f, 0.5f, 0.9f, 1.0f}) {
+      EXPECT_NEAR(fast_atan2(r * scale, scale), std::atan2(double(r), 1.0), 4e-7)
+          << scale << " " << r;
+      EXPECT_NEAR(fast_atan2(-scale, -r * scale), std::atan2(-1.0, -double(r)), 4e-7) << scale;
+    }
 }
 
 TEST(FastMath, WrapAngleLandsInMinusPiToPi) {

@@ -21,18 +21,22 @@ struct BudgetGuard {
 
 // Runs parallel_for_chunks over n items and returns how often each item was visited, and
 // (through ran_by) which thread ran each chunk.
-std::vector<int> visits(int n, int grain, int threads, std::vector<int>* ran_by, int stall_thread) {
+std::vector<int> visits(int n, int grain, int threads, std::vector<int>* ran_by, int stall_thread,
+                        std::vector<int>* order = nullptr) {
   BudgetGuard guard(threads);
   std::vector<std::atomic<int>> count(n);
   const int chunks = (n + grain - 1) / grain;
-  std::vector<int> by(chunks, -1);
+  std::vector<int> by(chunks, -1), seq(chunks, -1);
+  std::atomic<int> started{0};
   parallel_for_chunks(n, grain, [&](int b, int e) {
     const int me = worker_index();
     by[b / grain] = me;
+    seq[b / grain] = started.fetch_add(1);
     for (int i = b; i < e; ++i) count[i].fetch_add(1);
     if (me == stall_thread) std::this_thread::sleep_for(std::chrono::milliseconds(20));
   });
   if (ran_by) *ran_by = by;
+  if (order) *order = seq;
   std::vector<int> out(n);
   for (int i = 0; i < n; ++i) out[i] = count[i].load();
   return out;
@@ -55,8 +59,8 @@ TEST(ParallelForChunks, EveryItemOnceForAnyThreadCountAndGrain) {
 // thread 0's from the back. Every chunk still runs once, and in each share the owner's chunks
 // are a run at the front and the helper's a run at the back (no chunk is taken from the middle).
 TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
-  std::vector<int> by;
-  const std::vector<int> v = visits(64 * 16, 16, 2, &by, 0);
+  std::vector<int> by, seq;
+  const std::vector<int> v = visits(64 * 16, 16, 2, &by, 0, &seq);
   for (int i = 0; i < 64 * 16; ++i) ASSERT_EQ(v[i], 1) << "item " << i;
   if (std::count(by.begin(), by.end(), 1) == 0) GTEST_SKIP() << "no second thread ran";
   for (int owner : {0, 1}) {
@@ -66,6 +70,11 @@ TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
     while (c < hi && by[c] == 1 - owner) ++c;
     EXPECT_EQ(c, hi) << "share of thread " << owner << ": chunk " << c << " breaks the runs";
   }
-  // Thread 0 sleeps 20 ms per chunk: thread 1 has taken over most of its share.
+  // Thread 0 sleeps 20 ms per chunk: thread 1 has taken over most of its share, last chunk
+  // first (from the back: each chunk it took there started before the one below it).
   EXPECT_GT(std::count(by.begin(), by.begin() + 32, 1), 16);
+  for (int c = 1; c < 32; ++c)
+    if (by[c - 1] == 1 && by[c] == 1) {
+      EXPECT_GT(seq[c - 1], seq[c]) << "chunk " << c << " was taken before chunk " << c - 1;
+    }
 }
