@@ -119,12 +119,21 @@ inline V16 safe_reciprocal16(V16 d) {
   return 1.0f / (a < tiny ? (d < 0.0f ? -tiny : tiny) : d);
 }
 
+inline V16 as_v16(float x) {
+  return splat(x);
+}
+inline V16 as_v16(V16 x) {
+  return x;
+}
+
 // Slab test of NV vectors of rays against one box, in the box's frame: the box spans
-// [x0, x1] x [y0, y1] relative to the ray origin; ix, iy are the reciprocal directions.
-template <int NV>
-inline void slab(float x0, float x1, float y0, float y1, const V16* ix, const V16* iy, V16* dist) {
-  const V16 vx0 = splat(x0), vx1 = splat(x1), vy0 = splat(y0), vy1 = splat(y1), zero = splat(0.0f);
-  const V16 inf = splat(kInf);
+// [x0, x1] x [y0, y1] relative to the ray origin (one origin: floats; one per lane: vectors);
+// ix, iy are the reciprocal directions.
+template <int NV, class B>
+[[gnu::always_inline]] inline void slab(B x0, B x1, B y0, B y1, const V16* ix, const V16* iy,
+                                        V16* dist) {
+  const V16 vx0 = as_v16(x0), vx1 = as_v16(x1), vy0 = as_v16(y0), vy1 = as_v16(y1);
+  const V16 zero = splat(0.0f), inf = splat(kInf);
   for (int j = 0; j < NV; ++j) {
     const V16 tx0 = vx0 * ix[j], tx1 = vx1 * ix[j], ty0 = vy0 * iy[j], ty1 = vy1 * iy[j];
     const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
@@ -376,15 +385,7 @@ template <int R, bool kBoxesOnly>
     for (int j = 0; j < R; ++j) dist[j] = room_exit(x0, x1, y0, y1, ix[j], iy[j]);
   }
   auto aabb = [&](const Aabb& b, V16* acc) {
-    const V16 x0 = b.min_x - ox, x1 = b.max_x - ox, y0 = b.min_y - oy, y1 = b.max_y - oy;
-    const V16 zero = splat(0.0f), inf = splat(kInf);
-    for (int j = 0; j < R; ++j) {
-      const V16 tx0 = x0 * ix[j], tx1 = x1 * ix[j], ty0 = y0 * iy[j], ty1 = y1 * iy[j];
-      const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
-      const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
-      const V16 hit = vmax(tmin, zero);
-      acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
-    }
+    slab<R>(b.min_x - ox, b.max_x - ox, b.min_y - oy, b.max_y - oy, ix, iy, acc);
   };
   const std::vector<Aabb>& boxes = room ? map.inner_aabbs() : map.aabbs();
   size_t k = 0;
