@@ -1035,14 +1035,14 @@ TEST(EnvRayMajor, SameBitsAsOneRobotAtATime) {
        {"tb3_8x8_complex", "tb3_4x4_simple", "robotis_stage2", "robotis_stage3"})
     for (const auto& variant : variants) {
       std::vector<std::string> keys = variant;
-      keys.push_back("env.max_steps=30");
+      keys.push_back("env.max_steps=12");  // timeouts within the shortest (sanitizer) run
       auto small_keys = keys, big_keys = keys;
       small_keys.push_back("run.n_envs=11");
       big_keys.push_back("run.n_envs=150");
       auto small = tst::make_env(world, small_keys), big = tst::make_env(world, big_keys);
       const int od = small->obs_dim();
       int outcomes = 0;
-      for (int k = 0; k < tst::scaled(80, 25); ++k) {
+      for (int k = 0; k < tst::scaled(80, 30); ++k) {
         std::vector<float> a(300);
         for (int i = 0; i < 150; ++i) {
           CounterRng rng(stream_key(0x5a, uint64_t(i), uint64_t(k)));
