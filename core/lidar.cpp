@@ -152,9 +152,12 @@ inline V16 room_exit(V16 x0, V16 x1, V16 y0, V16 y1, V16 ix, V16 iy) {
   return vmin(tx, ty);
 }
 
-template <int NV>
-inline void circle_hits(float px, float py, float r, const V16* dx, const V16* dy, V16* dist) {
-  const float cc = px * px + py * py - r * r;
+// A circle of radius r centred at (-px, -py) relative to the ray origin (floats for one origin,
+// vectors for one per lane, as in slab).
+template <int NV, class B>
+[[gnu::always_inline]] inline void circle_hits(B px, B py, float r, const V16* dx, const V16* dy,
+                                               V16* dist) {
+  const B cc = px * px + py * py - r * r;
   const V16 zero = splat(0.0f);
   for (int j = 0; j < NV; ++j) {
     const V16 b = px * dx[j] + py * dy[j];
@@ -167,17 +170,35 @@ inline void circle_hits(float px, float py, float r, const V16* dx, const V16* d
 }
 
 // A rotated box: the rays go into the box frame, then the slab test.
-template <int NV>
-inline void oriented(float ox, float oy, const Map::OrientedBox& b, const V16* dx, const V16* dy,
-                     V16* dist) {
-  const float rx = ox - b.cx, ry = oy - b.cy;
-  const float lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
+template <int NV, class B>
+[[gnu::always_inline]] inline void oriented(B ox, B oy, const Map::OrientedBox& b, const V16* dx,
+                                            const V16* dy, V16* dist) {
+  const B rx = ox - b.cx, ry = oy - b.cy;
+  const B lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
   V16 lix[NV], liy[NV];
   for (int j = 0; j < NV; ++j) {
     lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
     liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
   }
   slab<NV>(-b.hx - lx, b.hx - lx, -b.hy - ly, b.hy - ly, lix, liy, dist);
+}
+
+// A segment (zero thickness: only its line counts).
+template <int NV, class B>
+[[gnu::always_inline]] inline void segment_hits(const Segment& g, B ox, B oy, const V16* dx,
+                                                const V16* dy, V16* dist) {
+  const float ex = g.x1 - g.x0, ey = g.y1 - g.y0;
+  const B qx = g.x0 - ox, qy = g.y0 - oy;
+  const B q_cross_e = qx * ey - qy * ex;
+  for (int j = 0; j < NV; ++j) {
+    const V16 denom = dx[j] * ey - dy[j] * ex;
+    const V16 inv = safe_reciprocal16(denom);
+    const V16 t = q_cross_e * inv;
+    const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
+    const V16 adenom = denom < 0.0f ? -denom : denom;
+    dist[j] = vmin(dist[j],
+                   ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : splat(kInf));
+  }
 }
 
 // The colliders a broad-phase query returned, by kind (indices into the Map's kernel arrays).
@@ -252,18 +273,7 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
   for (size_t q = 0; q < n_seg; ++q) {
     const size_t k = sub ? size_t(sub->seg[q]) : q;
     if (!in_range(sbounds[k])) continue;
-    const Segment& g = segs[k];
-    const float ex = g.x1 - g.x0, ey = g.y1 - g.y0, qx = g.x0 - ox, qy = g.y0 - oy;
-    const float q_cross_e = qx * ey - qy * ex;
-    for (int j = 0; j < NV; ++j) {
-      const V16 denom = dx[j] * ey - dy[j] * ex;
-      const V16 inv = safe_reciprocal16(denom);
-      const V16 t = q_cross_e * inv;
-      const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
-      const V16 adenom = denom < 0.0f ? -denom : denom;
-      dist[j] = vmin(
-          dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : splat(kInf));
-    }
+    segment_hits<NV>(segs[k], ox, oy, dx, dy, dist);
   }
 
   auto circle = [&](float cx, float cy, float r) {
@@ -297,71 +307,6 @@ void cast_block(const Map& map, const Subset* sub, const MovingSpan& moving, flo
 
 }  // namespace
 
-// The slab test with per-lane box bounds (relative to each lane's origin).
-template <int NV>
-[[gnu::always_inline]] inline void slab_lanes(const V16* x0, const V16* x1, const V16* y0,
-                                              const V16* y1, const V16* lix, const V16* liy,
-                                              V16* acc) {
-  const V16 zero = splat(0.0f), inf = splat(kInf);
-  for (int j = 0; j < NV; ++j) {
-    const V16 tx0 = x0[j] * lix[j], tx1 = x1[j] * lix[j], ty0 = y0[j] * liy[j],
-              ty1 = y1[j] * liy[j];
-    const V16 tmin = vmax(vmin(tx0, tx1), vmin(ty0, ty1));
-    const V16 tmax = vmin(vmax(tx0, tx1), vmax(ty0, ty1));
-    const V16 hit = vmax(tmin, zero);
-    acc[j] = vmin(acc[j], tmax >= hit ? hit : inf);
-  }
-}
-
-template <int NV>
-[[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
-                                                   const V16* dx, const V16* dy, V16* dist);
-
-// The rotated boxes, segments and circles of a small map, with a per-lane origin, into dist in
-// cast_block's order (a minimum's operand order decides the sign of an exact zero).
-template <int NV>
-[[gnu::always_inline]] inline void cast_lanes_rest(const Map& map, const V16* OX, const V16* OY,
-                                                   const V16* dx, const V16* dy, V16* dist) {
-  const V16 zero = splat(0.0f), inf = splat(kInf);
-  for (const Map::OrientedBox& b : map.oriented_boxes()) {
-    V16 x0[NV], x1[NV], y0[NV], y1[NV], lix[NV], liy[NV];
-    for (int j = 0; j < NV; ++j) {
-      const V16 rx = OX[j] - b.cx, ry = OY[j] - b.cy;
-      const V16 lx = rx * b.ux + ry * b.uy, ly = -rx * b.uy + ry * b.ux;
-      x0[j] = -b.hx - lx, x1[j] = b.hx - lx, y0[j] = -b.hy - ly, y1[j] = b.hy - ly;
-      lix[j] = safe_reciprocal16(dx[j] * b.ux + dy[j] * b.uy);
-      liy[j] = safe_reciprocal16(dy[j] * b.ux - dx[j] * b.uy);
-    }
-    slab_lanes<NV>(x0, x1, y0, y1, lix, liy, dist);
-  }
-  for (const Segment& g : map.segments()) {
-    const float ex = g.x1 - g.x0, ey = g.y1 - g.y0;
-    for (int j = 0; j < NV; ++j) {
-      const V16 qx = g.x0 - OX[j], qy = g.y0 - OY[j];
-      const V16 q_cross_e = qx * ey - qy * ex;
-      const V16 denom = dx[j] * ey - dy[j] * ex;
-      const V16 inv = safe_reciprocal16(denom);
-      const V16 t = q_cross_e * inv;
-      const V16 u = (qx * dy[j] - qy * dx[j]) * inv;
-      const V16 adenom = denom < 0.0f ? -denom : denom;
-      dist[j] =
-          vmin(dist[j], ((adenom > 1e-12f) & (t >= 0.0f) & (u >= 0.0f) & (u <= 1.0f)) ? t : inf);
-    }
-  }
-  for (const Circle& ci : map.circles()) {
-    for (int j = 0; j < NV; ++j) {
-      const V16 px = OX[j] - ci.cx, py = OY[j] - ci.cy;
-      const V16 cc = px * px + py * py - ci.r * ci.r;
-      const V16 b = px * dx[j] + py * dy[j];
-      const V16 disc = b * b - cc;
-      const V16 root = vsqrt(vmax(disc, zero));
-      const V16 far = root - b;
-      const V16 hit = vmax(-b - root, zero);
-      dist[j] = vmin(dist[j], ((disc >= 0.0f) & (far >= 0.0f)) ? hit : inf);
-    }
-  }
-}
-
 // Ray-major: every lane is one robot (16 per call), vector k holds ray k of all of them. The
 // per-lane arithmetic is cast_block's again, operation for operation, so each robot's
 // distances are bit-identical to a cast() of its own; the origins are plain loads (no
@@ -371,9 +316,8 @@ template <int R, bool kBoxesOnly>
 [[gnu::always_inline]] inline void cast_rays(const Map& map, const Map::Enclosure* room, V16 ox,
                                              V16 oy, V16 c, V16 s, const float* rc, const float* rs,
                                              float rmax, float* out) {
-  V16 OX[R], OY[R], dx[R], dy[R], ix[R], iy[R], dist[R], other[R];
+  V16 dx[R], dy[R], ix[R], iy[R], dist[R], other[R];
   for (int j = 0; j < R; ++j) {
-    OX[j] = ox, OY[j] = oy;
     dx[j] = c * rc[j] - s * rs[j];
     dy[j] = s * rc[j] + c * rs[j];
     ix[j] = safe_reciprocal16(dx[j]);
@@ -395,7 +339,14 @@ template <int R, bool kBoxesOnly>
   }
   if (k < boxes.size()) aabb(boxes[k], dist);
   for (int j = 0; j < R; ++j) dist[j] = vmin(dist[j], other[j]);
-  if constexpr (!kBoxesOnly) cast_lanes_rest<R>(map, OX, OY, dx, dy, dist);
+  // The other colliders in cast_block's order (a minimum's operand order decides the sign of
+  // an exact zero).
+  if constexpr (!kBoxesOnly) {
+    for (const Map::OrientedBox& b : map.oriented_boxes()) oriented<R>(ox, oy, b, dx, dy, dist);
+    for (const Segment& g : map.segments()) segment_hits<R>(g, ox, oy, dx, dy, dist);
+    for (const Circle& ci : map.circles())
+      circle_hits<R>(ox - ci.cx, oy - ci.cy, ci.r, dx, dy, dist);
+  }
   const V16 vrmax = splat(rmax), inf = splat(kInf);
   for (int j = 0; j < R; ++j) {
     const V16 v = dist[j] <= vrmax ? dist[j] : inf;
@@ -499,10 +450,8 @@ void Lidar::readings_ray_major(const float* __restrict dist, const uint32_t* wor
   };
   for (int j = 0; j < m; ++j) {
     V16 v = reading(j * p);
-    for (int q = 1; q < p; ++q) {
-      const V16 u = reading(j * p + q);
-      v = u < v ? u : v;  // std::min(v, u), as to_readings_padded pools
-    }
+    for (int q = 1; q < p; ++q)
+      v = vmin(reading(j * p + q), v);  // std::min(v, u), as to_readings_padded pools
     std::memcpy(out + 16 * j, &v, sizeof v);
   }
 }
@@ -526,10 +475,6 @@ inline void transpose16(V16* m) {
   round(m, t);
   round(t, m);
 }
-
-}  // namespace
-
-namespace {
 
 // The first n (1..16) floats of v to p: one masked store (a scalar loop would become a
 // `rep movs`, tens of cycles to start).
