@@ -507,15 +507,6 @@ inline void observation_features(float inv_norm, float x, float y, float yaw, fl
 
 namespace {
 
-template <bool ref16, bool round_angles>
-void features_one(const BatchState& st, float inv_norm, int i, float* f) {
-  float g[6];
-  observation_features<ref16, round_angles>(inv_norm, st.x[i], st.y[i], st.yaw[i], st.seen_x[i],
-                                            st.seen_y[i], st.prev_a0[i], st.prev_a1[i], st.v[i],
-                                            st.w[i], g[0], g[1], g[2], g[3], g[4], g[5]);
-  std::copy_n(g, ref16 ? 6 : 4, f);
-}
-
 // Features of robots b..e into f[j][i - b], vectorised across robots.
 template <bool ref16, bool round_angles>
 void features_range(const BatchState& st, float inv_norm, int b, int e, float (*f)[64]) {
@@ -671,14 +662,9 @@ void BatchEnv::observe(int i, float* out) const {
     for (int k = 0; k < n; ++k) out[n + k] = z[k] * scale;
     nf = 2 * n;
   }
-  const float dn = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
-  const bool round = settings_.round_angles;
-  if (ref16_)
-    round ? features_one<true, true>(st, dn, i, out + nf)
-          : features_one<true, false>(st, dn, i, out + nf);
-  else
-    round ? features_one<false, true>(st, dn, i, out + nf)
-          : features_one<false, false>(st, dn, i, out + nf);
+  float f[6][kChunk];
+  features_block(i, i + 1, f);
+  for (int j = 0; j < st.obs_dim - nf; ++j) out[nf + j] = f[j][0];
 }
 
 void BatchEnv::observe_range(int b, int e) {
