@@ -2,6 +2,8 @@
 // Box2D's b2TestOverlap is the reference in the tests.
 #pragma once
 
+#include <cstdint>
+
 #include "core/lidar.hpp"
 #include "core/map.hpp"
 
@@ -9,6 +11,11 @@ namespace batchnav {
 
 // True when the disc of radius r at (x, y) overlaps any collider's solid (touching excluded).
 bool circle_hits_map(const Map& map, float x, float y, float r);
+// The same test for m discs at once (x[i], y[i]), vectorised over the discs: contact[i] is set
+// to circle_hits_map(map, x[i], y[i], r) bit for bit. Inside the map's room (Map::enclosure), a
+// wall's squared distance is that to its face, one subtraction instead of a box test.
+void circles_hit_map(const Map& map, const float* x, const float* y, int m, float r,
+                     uint8_t* contact);
 // Moving obstacles: circles and boxes (see MovingSpan).
 bool circle_hits_moving(const MovingSpan& moving, float x, float y, float r);
 

@@ -860,40 +860,12 @@ void BatchEnv::move_obstacles(int b, int e) {
 void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
                                 uint8_t* zone) {
   BatchState& st = state_;
-  const float r = settings_.radius, r2 = r * r;
+  const float r = settings_.radius;
   const float* x = st.x.data();
   const float* y = st.y.data();
   const int m = e - b;
-  for (int i = 0; i < m; ++i) contact[i] = 0;
   const Map& map = world_.map;
-  if (map.broadphase()) {
-    // Large map: each robot asks the tree for the colliders near it.
-    for (int i = 0; i < m; ++i) contact[i] = circle_hits_map(map, x[b + i], y[b + i], r);
-  } else {
-    for (const Aabb& bx : map.aabbs()) {
-#pragma omp simd
-      for (int i = 0; i < m; ++i)
-        contact[i] |= squared_distance_point_aabb(x[b + i], y[b + i], bx) < r2;
-    }
-    for (const auto& bx : map.oriented_boxes()) {
-#pragma omp simd
-      for (int i = 0; i < m; ++i)
-        contact[i] |= squared_distance_point_box(x[b + i], y[b + i], bx) < r2;
-    }
-    for (const auto& sg : map.segments()) {
-#pragma omp simd
-      for (int i = 0; i < m; ++i)
-        contact[i] |= squared_distance_point_segment(x[b + i], y[b + i], sg) < r2;
-    }
-    for (const auto& c : map.circles()) {
-      const float rr = (r + c.r) * (r + c.r);
-#pragma omp simd
-      for (int i = 0; i < m; ++i) {
-        const float dx = x[b + i] - c.cx, dy = y[b + i] - c.cy;
-        contact[i] |= dx * dx + dy * dy < rr;
-      }
-    }
-  }
+  circles_hit_map(map, x + b, y + b, m, r, contact);
   if (st.n_moving > 0)
     for (int i = 0; i < m; ++i)
       contact[i] |= circle_hits_moving(moving_of(b + i), x[b + i], y[b + i], r);

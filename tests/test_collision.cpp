@@ -2,11 +2,15 @@
 // moving circles.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "core/box2d_bridge.hpp"
 #include "core/collision.hpp"
+#include "envs/settings.hpp"
+#include "envs/worlds.hpp"
 #include "test_helpers.hpp"
 
 using namespace batchnav;
@@ -185,4 +189,79 @@ TEST(CollisionVsBox2D, MovingBoxes) {
   }
   EXPECT_GT(compared, 8900);
   EXPECT_GT(overlaps, 500);
+}
+
+// circles_hit_map (many discs at once, the step's kernel) against circle_hits_map one disc at a
+// time: the same answer for every disc, bit for bit. The TB3 rooms take the kernel's room
+// shortcut (the walls as face distances); the points include centres on and beyond the walls
+// (the fallback to the walls' boxes) and bands a few ulps either side of touching a wall.
+TEST(CollisionBlock, SameAsOneDiscAtATime) {
+  tst::Rng g(stream_key(0xc011, 9));
+  std::vector<std::pair<std::string, Map>> maps;
+  for (const char* w : {"tb3_8x8_complex", "tb3_4x4_complex", "robotis_stage2", "robotis_stage4",
+                        "bench_dense64", "bench_sparse400"})
+    maps.emplace_back(w, build_world(resolve_settings(w, "", {})).map);
+  for (int k = 0; k < 4; ++k) {  // random colliders inside a room of four wall boxes
+    Map m = tst::random_scene(g, 10, 2.5);
+    m.add_box({-3.1f, 0.0f, 0.1f, 3.2f, 0.0f});
+    m.add_box({3.1f, 0.0f, 0.1f, 3.2f, 0.0f});
+    m.add_box({0.0f, -3.1f, 3.2f, 0.1f, 0.0f});
+    m.add_box({0.0f, 3.1f, 3.2f, 0.1f, 0.0f});
+    m.finalize();
+    maps.emplace_back("random room " + std::to_string(k), m);
+  }
+  {  // a small room at the origin: ulps there are small enough to meet r^2's rounding
+    Map m;
+    m.add_box({-0.05f, 0.2f, 0.05f, 0.3f, 0.0f});
+    m.add_box({0.45f, 0.2f, 0.05f, 0.3f, 0.0f});
+    m.add_box({0.2f, -0.05f, 0.3f, 0.05f, 0.0f});
+    m.add_box({0.2f, 0.45f, 0.3f, 0.05f, 0.0f});
+    m.finalize();
+    maps.emplace_back("small room", m);
+  }
+  const float r = 0.105f;
+  int rooms = 0;
+  for (const auto& [name, map] : maps) {
+    const Aabb b = map.bounds();
+    std::vector<float> x, y;
+    for (int i = 0; i < 3000; ++i) {  // anywhere, the walls and beyond included
+      x.push_back(float(g.u(b.min_x - 0.3, b.max_x + 0.3)));
+      y.push_back(float(g.u(b.min_y - 0.3, b.max_y + 0.3)));
+    }
+    if (const Map::Enclosure* room = map.enclosure()) {
+      ++rooms;
+      // Centres r from each wall face, then 1 to 300 ulps nearer and farther.
+      auto step = [](float v, int k) {
+        for (; k > 0; --k) v = std::nextafter(v, 1e9f);
+        for (; k < 0; ++k) v = std::nextafter(v, -1e9f);
+        return v;
+      };
+      const float mx = 0.5f * (room->x0 + room->x1), my = 0.5f * (room->y0 + room->y1);
+      for (int k = -300; k <= 300; ++k) {
+        for (auto [px, py] : {std::pair{step(room->x0 + r, k), my},
+                              {step(room->x1 - r, k), my},
+                              {mx, step(room->y0 + r, k)},
+                              {mx, step(room->y1 - r, k)},
+                              {step(room->x0 + r, k), step(room->y0 + r, -k)}})
+          x.push_back(px), y.push_back(py);
+      }
+      for (auto [px, py] : {std::pair{room->x0, room->y0}, {room->x1, 0.0f}, {0.0f, room->y1}})
+        x.push_back(px), y.push_back(py);  // on the boundary: not strictly inside
+    }
+    for (int m : {1, 7, 64, 100, int(x.size())}) {
+      std::vector<uint8_t> got(size_t(m), 7);
+      for (size_t s = 0; s + size_t(m) <= x.size(); s += size_t(m)) {
+        circles_hit_map(map, x.data() + s, y.data() + s, m, r, got.data());
+        for (int i = 0; i < m; ++i)
+          ASSERT_EQ(bool(got[size_t(i)]), circle_hits_map(map, x[s + i], y[s + i], r))
+              << name << ", block of " << m << ", disc at (" << x[s + i] << ", " << y[s + i] << ")";
+        if (m == int(x.size())) {
+          const int hits = int(std::count(got.begin(), got.end(), 1));
+          EXPECT_GT(hits, 50) << name;
+          EXPECT_LT(hits, m - 50) << name;
+        }
+      }
+    }
+  }
+  EXPECT_GE(rooms, 7) << "the room shortcut must be exercised";
 }
