@@ -316,9 +316,37 @@ std::vector<LearnerRow> measure_learners(bool quick, double seconds) {
   return learner_rows(quick, seconds);
 }
 
+// The cases named on the command line (--world, --rays, --envs, --threads): every combination of
+// the given values, the others at the headline case's (tb3_8x8_complex, 10 rays, 4096 envs, 1
+// thread). Empty when none is given.
+struct CaseArgs {
+  std::vector<std::string> worlds;
+  std::vector<int> rays, envs, threads;
+  bool any() const { return !worlds.empty() || !rays.empty() || !envs.empty() || !threads.empty(); }
+};
+
+std::vector<BenchCase> named_cases(const CaseArgs& a) {
+  const auto worlds = a.worlds.empty() ? std::vector<std::string>{"tb3_8x8_complex"} : a.worlds;
+  for (const auto& w : worlds) (void)resolve_settings(w, "", {});  // an unknown world says so
+  std::vector<BenchCase> out;
+  for (const auto& w : worlds)
+    for (int rays : a.rays.empty() ? std::vector<int>{10} : a.rays)
+      for (int n : a.envs.empty() ? std::vector<int>{4096} : a.envs)
+        for (int t : a.threads.empty() ? std::vector<int>{1} : a.threads)
+          out.push_back({w, rays, n, t});
+  return out;
+}
+
 int cmd_bench(bool quick, const std::string& json, double seconds, bool learners,
-              const std::string& torch_script, bool only_learners) {
-  const auto grid = only_learners ? std::vector<BenchCase>{} : bench_grid(quick);
+              const std::string& torch_script, bool only_learners, const CaseArgs& cases) {
+  if (cases.any() && only_learners)
+    throw std::invalid_argument(
+        "bench: --learners-only measures no env cases; drop --world, "
+        "--rays, --envs and --threads");
+  if (cases.any()) learners = false;
+  const auto grid = only_learners ? std::vector<BenchCase>{}
+                    : cases.any() ? named_cases(cases)
+                                  : bench_grid(quick);
   if (seconds <= 0) seconds = quick ? 0.25 : 0.5;
   std::map<std::pair<std::string, int>, double> baseline;
   std::vector<BenchRow> rows;
@@ -444,6 +472,17 @@ int main(int argc, char** argv) {
                   "skip the env+inference, env+training and learner-update rows");
   bench->add_option("--torch-script", torch_script,
                     "the PyTorch comparison script ('none' to skip)");
+  CaseArgs cases;
+  bench->add_option("--world", cases.worlds,
+                    "measure only these worlds (with --rays, --envs, --threads: every "
+                    "combination; the others default to tb3_8x8_complex, 10, 4096, 1; no "
+                    "learner rows)");
+  bench->add_option("--rays", cases.rays, "ray counts of the named cases")
+      ->check(CLI::Range(1, kMaxRays));
+  bench->add_option("--envs", cases.envs, "n_envs of the named cases")
+      ->check(CLI::Range(1, 1 << 24));
+  bench->add_option("--threads", cases.threads, "thread counts of the named cases")
+      ->check(CLI::Range(1, 1024));
 
   auto* train = app.add_subcommand("train", "train a policy (batchnav train --list: presets)");
   TrainArgs ta;
@@ -462,7 +501,7 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("render")) return cmd_render(common, rr);
     if (app.got_subcommand("bench"))
       return cmd_bench(quick, json, seconds, !no_learners || only_learners, torch_script,
-                       only_learners);
+                       only_learners, cases);
     if (app.got_subcommand("train")) return cmd_train(ta);
     if (app.got_subcommand("eval")) return cmd_eval(ea);
   } catch (const std::exception& e) {
