@@ -11,6 +11,7 @@
 #include <iostream>
 #include <map>
 #include <sstream>
+#include <tuple>
 
 #include "app/learn_commands.hpp"
 #include "app/render.hpp"
@@ -348,20 +349,17 @@ int cmd_bench(bool quick, const std::string& json, double seconds, bool learners
                     : cases.any() ? named_cases(cases)
                                   : bench_grid(quick);
   if (seconds <= 0) seconds = quick ? 0.25 : 0.5;
-  std::map<std::pair<std::string, int>, double> baseline;
   std::vector<BenchRow> rows;
-  std::fprintf(stderr, "bench: %zu cases, %.2f s each, baseline once per world and ray count\n",
+  std::fprintf(stderr,
+               "bench: %zu cases, %.2f s each plus as long for the Box2D baseline beside it\n",
                grid.size(), seconds);
   for (size_t k = 0; k < grid.size(); ++k) {
     const BenchCase& c = grid[k];
-    const auto key = std::make_pair(c.world, c.n_rays);
-    if (!baseline.count(key))
-      baseline[key] = measure_box2d_baseline(c.world, c.n_rays, 64, seconds);
     BenchRow row;
     row.c = c;
     row.seconds = seconds;
-    row.steps_per_s = measure_env(c, seconds, &row.colliders, &row.tree);
-    row.box2d_steps_per_s = baseline[key];
+    std::tie(row.steps_per_s, row.box2d_steps_per_s) =
+        measure_env_and_box2d(c, seconds, &row.colliders, &row.tree);
     rows.push_back(row);
     std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
   }

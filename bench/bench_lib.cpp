@@ -43,72 +43,121 @@ struct ActionTape {
   const float* block(int step) const { return data.data() + size_t(step % kBlocks) * n * 2; }
 };
 
-}  // namespace
-
-double measure_env(const BenchCase& c, double min_seconds, int* colliders, bool* tree) {
-  set_thread_budget(c.threads);
-  BatchEnv env(bench_settings(c.world, c.n_rays, c.n_envs, c.broadphase));
-  if (colliders) *colliders = env.world().map.n_colliders() + int(env.world().moving.size());
-  if (tree) *tree = env.world().map.broadphase() != nullptr;
-  ActionTape tape(c.n_envs);
-  float* act = env.action_block();
-  const size_t bytes = size_t(c.n_envs) * 2 * sizeof(float);
-  // Warm up, then step until min_seconds have passed.
-  for (int k = 0; k < 3; ++k) {
-    std::memcpy(act, tape.block(k), bytes);
-    env.step();
+// The env under a case (it sets the thread budget to the case's): each call runs 8 steps of
+// pre-drawn actions and returns the robot steps done.
+class EnvRun {
+ public:
+  explicit EnvRun(const BenchCase& c)
+      : c_(c),
+        env_((set_thread_budget(c.threads),
+              bench_settings(c.world, c.n_rays, c.n_envs, c.broadphase))),
+        tape_(c.n_envs) {
+    for (int k = 0; k < 3; ++k) step_once(k);  // warm up
   }
-  long steps = 0;
-  return best_rate(min_seconds, [&] {
-    for (int k = 0; k < 8; ++k) {
-      std::memcpy(act, tape.block(int(steps) + k), bytes);
-      env.step();
-    }
-    steps += 8;
-    return 8L * c.n_envs;
-  });
-}
+  long operator()() {
+    for (int k = 0; k < 8; ++k) step_once(int(steps_) + k);
+    steps_ += 8;
+    return 8L * c_.n_envs;
+  }
+  const BatchEnv& env() const { return env_; }
 
-double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots,
-                              double min_seconds) {
-  const Settings s = bench_settings(world, n_rays, n_robots);
-  const World w = build_world(s);
-  const Box2DScene scene(w.map);
-  const Lidar lidar(s.sensor);
-  ActionTape tape(n_robots);
-  std::vector<PoseCS> pose(n_robots, PoseCS{s.start_x, s.start_y, s.start_yaw,
-                                            std::cos(s.start_yaw), std::sin(s.start_yaw)});
-  std::vector<int> steps_in_episode(n_robots, 0);
-  std::vector<float> ranges(n_rays);
-  long steps = 0;
-  double checksum = 0.0;
-  const double rate = best_rate(min_seconds, [&] {
-    const float* a = tape.block(int(steps / n_robots));
-    for (int i = 0; i < n_robots; ++i) {
-      PoseCS& p = pose[i];
+ private:
+  void step_once(int k) {
+    std::memcpy(env_.action_block(), tape_.block(k), size_t(c_.n_envs) * 2 * sizeof(float));
+    env_.step();
+  }
+  BenchCase c_;
+  BatchEnv env_;
+  ActionTape tape_;
+  long steps_ = 0;
+};
+
+// The naive baseline: 64 robots (or n_robots) in one b2World, on one thread.
+class Box2DRun {
+ public:
+  Box2DRun(const std::string& world, int n_rays, int n_robots)
+      : s_(bench_settings(world, n_rays, n_robots)),
+        w_(build_world(s_)),
+        scene_(w_.map),
+        lidar_(s_.sensor),
+        tape_(n_robots),
+        pose_(size_t(n_robots), start()),
+        steps_in_episode_(size_t(n_robots), 0),
+        ranges_(size_t(n_rays)),
+        n_(n_robots) {}
+  ~Box2DRun() {
+    if (checksum_ == -1.0) std::puts("");  // keeps the work observable
+  }
+  long operator()() {
+    const Settings& s = s_;
+    const float* a = tape_.block(int(steps_ / n_));
+    for (int i = 0; i < n_; ++i) {
+      PoseCS& p = pose_[size_t(i)];
       integrate_unicycle(p, std::clamp(a[2 * i], 0.0f, 1.0f) * s.v_max,
                          std::clamp(a[2 * i + 1], -1.0f, 1.0f) * s.w_max, s.dt);
       const float ox = p.x + s.sensor.offset_x * p.cos_yaw,
                   oy = p.y + s.sensor.offset_x * p.sin_yaw;
       float min_range = s.sensor.range_max;
-      for (int k = 0; k < n_rays; ++k) {
-        const float ang = p.yaw + lidar.ray_angle(k);
-        float d = scene.ray_cast_world(ox, oy, std::cos(ang), std::sin(ang), s.sensor.range_max);
+      for (int k = 0; k < s.sensor.n_rays; ++k) {
+        const float ang = p.yaw + lidar_.ray_angle(k);
+        float d = scene_.ray_cast_world(ox, oy, std::cos(ang), std::sin(ang), s.sensor.range_max);
         d = std::isfinite(d) ? std::max(d, s.sensor.range_min) : s.sensor.no_return;
-        ranges[k] = d;
+        ranges_[size_t(k)] = d;
         min_range = std::min(min_range, d);
       }
-      checksum += ranges[0];
-      if (min_range < s.collision_range || ++steps_in_episode[i] >= s.max_steps) {
-        p = PoseCS{s.start_x, s.start_y, s.start_yaw, std::cos(s.start_yaw), std::sin(s.start_yaw)};
-        steps_in_episode[i] = 0;
+      checksum_ += ranges_[0];
+      if (min_range < s.collision_range || ++steps_in_episode_[size_t(i)] >= s.max_steps) {
+        p = start();
+        steps_in_episode_[size_t(i)] = 0;
       }
     }
-    steps += n_robots;
-    return long(n_robots);
-  });
-  if (checksum == -1.0) std::puts("");  // keeps the work observable
-  return rate;
+    steps_ += n_;
+    return long(n_);
+  }
+
+ private:
+  PoseCS start() const {
+    return {s_.start_x, s_.start_y, s_.start_yaw, std::cos(s_.start_yaw), std::sin(s_.start_yaw)};
+  }
+  Settings s_;
+  World w_;
+  Box2DScene scene_;
+  Lidar lidar_;
+  ActionTape tape_;
+  std::vector<PoseCS> pose_;
+  std::vector<int> steps_in_episode_;
+  std::vector<float> ranges_;
+  int n_;
+  long steps_ = 0;
+  double checksum_ = 0.0;
+};
+
+void describe(const BatchEnv& env, int* colliders, bool* tree) {
+  if (colliders) *colliders = env.world().map.n_colliders() + int(env.world().moving.size());
+  if (tree) *tree = env.world().map.broadphase() != nullptr;
+}
+
+}  // namespace
+
+double measure_env(const BenchCase& c, double min_seconds, int* colliders, bool* tree) {
+  EnvRun run(c);
+  describe(run.env(), colliders, tree);
+  return best_rate(min_seconds, [&] { return run(); });
+}
+
+double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots,
+                              double min_seconds) {
+  Box2DRun run(world, n_rays, n_robots);
+  return best_rate(min_seconds, [&] { return run(); });
+}
+
+std::pair<double, double> measure_env_and_box2d(const BenchCase& c, double min_seconds,
+                                                int* colliders, bool* tree) {
+  EnvRun env(c);
+  describe(env.env(), colliders, tree);
+  Box2DRun box2d(c.world, c.n_rays, 64);
+  return best_rates_alternating(
+      min_seconds, [&] { return env(); }, [&] { return box2d(); });
 }
 
 std::vector<BenchCase> bench_grid(bool quick) {

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <chrono>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace batchnav {
@@ -33,6 +34,29 @@ double best_rate(double min_seconds, Work work) {
     best = std::max(best, done / elapsed);
   }
   return best;
+}
+
+// The same for two kinds of work measured side by side: their windows alternate (a, b, a, b,
+// a, b), so both see the same machine (on a shared host the two cores and the hours differ by
+// up to 30 %, and a thread can be moved between cores between two measurements).
+template <class A, class B>
+std::pair<double, double> best_rates_alternating(double min_seconds, A a, B b) {
+  using Clock = std::chrono::steady_clock;
+  double best_a = 0.0, best_b = 0.0;
+  auto window = [&](auto& work, double& best) {
+    double done = 0.0, elapsed = 0.0;
+    const auto t0 = Clock::now();
+    do {
+      done += double(work());
+      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    } while (elapsed < min_seconds / 3.0);
+    best = std::max(best, done / elapsed);
+  };
+  for (int k = 0; k < 3; ++k) {
+    window(a, best_a);
+    window(b, best_b);
+  }
+  return {best_a, best_b};
 }
 
 struct BenchCase {
@@ -61,6 +85,11 @@ double measure_env(const BenchCase& c, double min_seconds, int* colliders = null
 // Robot steps per second of the naive Box2D baseline (always one thread).
 double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots,
                               double min_seconds);
+
+// Both for one case, their windows alternating (best_rates_alternating): {env, Box2D}. The
+// baseline steps 64 robots on the case's world and ray count.
+std::pair<double, double> measure_env_and_box2d(const BenchCase& c, double min_seconds,
+                                                int* colliders = nullptr, bool* tree = nullptr);
 
 // The benchmark grid; quick = the subset that finishes within a minute on 2 cores.
 std::vector<BenchCase> bench_grid(bool quick);
