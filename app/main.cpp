@@ -339,7 +339,8 @@ std::vector<BenchCase> named_cases(const CaseArgs& a) {
 }
 
 int cmd_bench(bool quick, const std::string& json, double seconds, bool learners,
-              const std::string& torch_script, bool only_learners, const CaseArgs& cases) {
+              const std::string& torch_script, bool only_learners, const CaseArgs& cases,
+              bool baseline) {
   if (cases.any() && only_learners)
     throw std::invalid_argument(
         "bench: --learners-only measures no env cases; drop --world, "
@@ -350,16 +351,18 @@ int cmd_bench(bool quick, const std::string& json, double seconds, bool learners
                                   : bench_grid(quick);
   if (seconds <= 0) seconds = quick ? 0.25 : 0.5;
   std::vector<BenchRow> rows;
-  std::fprintf(stderr,
-               "bench: %zu cases, %.2f s each plus as long for the Box2D baseline beside it\n",
-               grid.size(), seconds);
+  std::fprintf(stderr, "bench: %zu cases, %.2f s each%s\n", grid.size(), seconds,
+               baseline ? " plus as long for the Box2D baseline beside it" : "");
   for (size_t k = 0; k < grid.size(); ++k) {
     const BenchCase& c = grid[k];
     BenchRow row;
     row.c = c;
     row.seconds = seconds;
-    std::tie(row.steps_per_s, row.box2d_steps_per_s) =
-        measure_env_and_box2d(c, seconds, &row.colliders, &row.tree);
+    if (baseline)
+      std::tie(row.steps_per_s, row.box2d_steps_per_s) =
+          measure_env_and_box2d(c, seconds, &row.colliders, &row.tree);
+    else
+      row.steps_per_s = measure_env(c, seconds, &row.colliders, &row.tree);
     rows.push_back(row);
     std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
   }
@@ -471,6 +474,9 @@ int main(int argc, char** argv) {
   bench->add_option("--torch-script", torch_script,
                     "the PyTorch comparison script ('none' to skip)");
   CaseArgs cases;
+  bool no_baseline = false;
+  bench->add_flag("--no-baseline", no_baseline,
+                  "skip the Box2D baseline (its columns read 0): only our steps/s");
   bench->add_option("--world", cases.worlds,
                     "measure only these worlds (with --rays, --envs, --threads: every "
                     "combination; the others default to tb3_8x8_complex, 10, 4096, 1; no "
@@ -499,7 +505,7 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("render")) return cmd_render(common, rr);
     if (app.got_subcommand("bench"))
       return cmd_bench(quick, json, seconds, !no_learners || only_learners, torch_script,
-                       only_learners, cases);
+                       only_learners, cases, !no_baseline);
     if (app.got_subcommand("train")) return cmd_train(ta);
     if (app.got_subcommand("eval")) return cmd_eval(ea);
   } catch (const std::exception& e) {

@@ -34,16 +34,13 @@ bool circle_hits_map(const Map& map, float x, float y, float r) {
   }
   for (const Aabb& b : map.aabbs())
     if (squared_distance_point_aabb(x, y, b) < r2) return true;
+  // No bounding-box pre-test: rounding can put the exact distance a few ulps below the box's,
+  // and the answer must not depend on which path asked (the tree path and circles_hit_map
+  // test the exact distance only).
   for (const auto& b : map.oriented_boxes())
-    if (squared_distance_point_aabb(x, y, b.bounds) < r2 &&
-        squared_distance_point_box(x, y, b) < r2)
-      return true;
-  const auto& segs = map.segments();
-  const auto& sb = map.segment_bounds();
-  for (size_t i = 0; i < segs.size(); ++i)
-    if (squared_distance_point_aabb(x, y, sb[i]) < r2 &&
-        squared_distance_point_segment(x, y, segs[i]) < r2)
-      return true;
+    if (squared_distance_point_box(x, y, b) < r2) return true;
+  for (const auto& g : map.segments())
+    if (squared_distance_point_segment(x, y, g) < r2) return true;
   for (const Circle& c : map.circles()) {
     const float dx = x - c.cx, dy = y - c.cy, rr = r + c.r;
     if (dx * dx + dy * dy < rr * rr) return true;

@@ -11,7 +11,8 @@ add_test(NAME Cli.BenchNamedCases
          COMMAND sh -c "set -e; f='${CMAKE_CURRENT_BINARY_DIR}/bench_cases.json'; rm -f \"$f\"; \
 '$<TARGET_FILE:batchnav>' bench --world tb3_4x4_simple --envs 64 --threads 1 2 --seconds 0.06 \
 --json \"$f\" >/dev/null; test \"$(grep -c '\"mode\": \"env\"' \"$f\")\" = 2; \
-! grep -q '\"box2d_steps_per_s\": 0,' \"$f\"; ! grep -q '\"steps_per_s\": 0,' \"$f\"")
+if grep -q '\"box2d_steps_per_s\": 0,' \"$f\"; then exit 1; fi; \
+if grep -q '\"steps_per_s\": 0,' \"$f\"; then exit 1; fi")
 add_test(NAME Cli.BenchUnknownWorld
          COMMAND sh -c "if out=$('$<TARGET_FILE:batchnav>' bench --world nope 2>&1); then exit 1; fi; \
 echo \"$out\" | grep -q \"unknown world 'nope'\"")

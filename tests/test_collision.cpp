@@ -210,6 +210,11 @@ TEST(CollisionBlock, SameAsOneDiscAtATime) {
     m.finalize();
     maps.emplace_back("random room " + std::to_string(k), m);
   }
+  for (int k = 0; k < 3; ++k) {  // and without a room
+    Map m = tst::random_scene(g, 12, 2.5);
+    m.finalize();
+    maps.emplace_back("random scene " + std::to_string(k), m);
+  }
   {  // a small room at the origin: ulps there are small enough to meet r^2's rounding
     Map m;
     m.add_box({-0.05f, 0.2f, 0.05f, 0.3f, 0.0f});
@@ -221,6 +226,11 @@ TEST(CollisionBlock, SameAsOneDiscAtATime) {
   }
   const float r = 0.105f;
   int rooms = 0;
+  auto step = [](float v, int k) {  // k ulps up (k > 0) or down
+    for (; k > 0; --k) v = std::nextafter(v, 1e9f);
+    for (; k < 0; ++k) v = std::nextafter(v, -1e9f);
+    return v;
+  };
   for (const auto& [name, map] : maps) {
     const Aabb b = map.bounds();
     std::vector<float> x, y;
@@ -231,11 +241,6 @@ TEST(CollisionBlock, SameAsOneDiscAtATime) {
     if (const Map::Enclosure* room = map.enclosure()) {
       ++rooms;
       // Centres r from each wall face, then 1 to 300 ulps nearer and farther.
-      auto step = [](float v, int k) {
-        for (; k > 0; --k) v = std::nextafter(v, 1e9f);
-        for (; k < 0; ++k) v = std::nextafter(v, -1e9f);
-        return v;
-      };
       const float mx = 0.5f * (room->x0 + room->x1), my = 0.5f * (room->y0 + room->y1);
       for (int k = -300; k <= 300; ++k) {
         for (auto [px, py] : {std::pair{step(room->x0 + r, k), my},
@@ -247,6 +252,36 @@ TEST(CollisionBlock, SameAsOneDiscAtATime) {
       }
       for (auto [px, py] : {std::pair{room->x0, room->y0}, {room->x1, 0.0f}, {0.0f, room->y1}})
         x.push_back(px), y.push_back(py);  // on the boundary: not strictly inside
+    }
+    // Points about r from every other collider, stepped in ulps across touching: circles
+    // (along a random direction), segments (along the normal at a random point), boxes and
+    // rotated boxes (out of a face and out of a corner).
+    auto band = [&](double px, double py) {
+      for (int k = -60; k <= 60; ++k) x.push_back(step(float(px), k)), y.push_back(float(py));
+    };
+    for (const Circle& c : map.circles())
+      for (int q = 0; q < 3; ++q) {
+        const double a = g.u(-tst::kPiD, tst::kPiD), d = double(c.r) + r;
+        band(c.cx + d * std::cos(a), c.cy + d * std::sin(a));
+      }
+    for (const Segment& sg : map.segments())
+      for (int q = 0; q < 3; ++q) {
+        const double t = g.u(0.05, 0.95), ex = sg.x1 - sg.x0, ey = sg.y1 - sg.y0;
+        const double len = std::hypot(ex, ey), side = q == 1 ? -1.0 : 1.0;
+        band(sg.x0 + t * ex - side * ey / len * r, sg.y0 + t * ey + side * ex / len * r);
+      }
+    for (const auto& b : map.oriented_boxes()) {
+      const double ux = b.ux, uy = b.uy, vx = -b.uy, vy = b.ux;
+      band(b.cx + (b.hx + r) * ux, b.cy + (b.hx + r) * uy);  // out of the +u face
+      band(b.cx + 0.3 * b.hx * ux - (b.hy + r) * vx,
+           b.cy + 0.3 * b.hx * uy - (b.hy + r) * vy);  // out of the -v face
+      const double k = r / std::sqrt(2.0);             // out of a corner, diagonally
+      band(b.cx + b.hx * ux + b.hy * vx + k * (ux + vx),
+           b.cy + b.hx * uy + b.hy * vy + k * (uy + vy));
+    }
+    for (const Aabb& b : map.enclosure() ? map.inner_aabbs() : map.aabbs()) {
+      band(b.max_x + r, 0.5 * (b.min_y + b.max_y));
+      band(0.5 * (b.min_x + b.max_x), b.min_y - r);
     }
     for (int m : {1, 7, 64, 100, int(x.size())}) {
       std::vector<uint8_t> got(size_t(m), 7);
