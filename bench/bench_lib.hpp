@@ -17,22 +17,26 @@
 
 namespace batchnav {
 
+// Units per second of work() calls (each returns the units it did) over at least `seconds`.
+template <class Work>
+double window_rate(double seconds, Work& work) {
+  using Clock = std::chrono::steady_clock;
+  double done = 0.0, elapsed = 0.0;
+  const auto t0 = Clock::now();
+  do {
+    done += double(work());
+    elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  } while (elapsed < seconds);
+  return done / elapsed;
+}
+
 // The machine is shared: another tenant can steal the core for a while. Each figure is the best
-// of three windows of min_seconds / 3 of work() calls (each returns the units it did), in
-// units per second, so a stall in one window does not set the number.
+// of three windows of min_seconds / 3, so a stall in one window does not set the number.
 template <class Work>
 double best_rate(double min_seconds, Work work) {
-  using Clock = std::chrono::steady_clock;
   double best = 0.0;
-  for (int window = 0; window < 3; ++window) {
-    double done = 0.0, elapsed = 0.0;
-    const auto t0 = Clock::now();
-    do {
-      done += double(work());
-      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    } while (elapsed < min_seconds / 3.0);
-    best = std::max(best, done / elapsed);
-  }
+  for (int window = 0; window < 3; ++window)
+    best = std::max(best, window_rate(min_seconds / 3.0, work));
   return best;
 }
 
@@ -41,20 +45,10 @@ double best_rate(double min_seconds, Work work) {
 // up to 30 %, and a thread can be moved between cores between two measurements).
 template <class A, class B>
 std::pair<double, double> best_rates_alternating(double min_seconds, A a, B b) {
-  using Clock = std::chrono::steady_clock;
   double best_a = 0.0, best_b = 0.0;
-  auto window = [&](auto& work, double& best) {
-    double done = 0.0, elapsed = 0.0;
-    const auto t0 = Clock::now();
-    do {
-      done += double(work());
-      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    } while (elapsed < min_seconds / 3.0);
-    best = std::max(best, done / elapsed);
-  };
   for (int k = 0; k < 3; ++k) {
-    window(a, best_a);
-    window(b, best_b);
+    best_a = std::max(best_a, window_rate(min_seconds / 3.0, a));
+    best_b = std::max(best_b, window_rate(min_seconds / 3.0, b));
   }
   return {best_a, best_b};
 }
