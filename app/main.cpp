@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -326,15 +327,24 @@ struct CaseArgs {
   bool any() const { return !worlds.empty() || !rays.empty() || !envs.empty() || !threads.empty(); }
 };
 
+// The values in their first order, each once (--envs 64 64 is one case).
+template <class T>
+std::vector<T> once_each(std::vector<T> v, T fallback) {
+  if (v.empty()) return {fallback};
+  std::vector<T> out;
+  for (const T& x : v)
+    if (std::find(out.begin(), out.end(), x) == out.end()) out.push_back(x);
+  return out;
+}
+
 std::vector<BenchCase> named_cases(const CaseArgs& a) {
-  const auto worlds = a.worlds.empty() ? std::vector<std::string>{"tb3_8x8_complex"} : a.worlds;
+  const auto worlds = once_each(a.worlds, std::string("tb3_8x8_complex"));
   for (const auto& w : worlds) (void)resolve_settings(w, "", {});  // an unknown world says so
   std::vector<BenchCase> out;
   for (const auto& w : worlds)
-    for (int rays : a.rays.empty() ? std::vector<int>{10} : a.rays)
-      for (int n : a.envs.empty() ? std::vector<int>{4096} : a.envs)
-        for (int t : a.threads.empty() ? std::vector<int>{1} : a.threads)
-          out.push_back({w, rays, n, t});
+    for (int rays : once_each(a.rays, 10))
+      for (int n : once_each(a.envs, 4096))
+        for (int t : once_each(a.threads, 1)) out.push_back({w, rays, n, t});
   return out;
 }
 
