@@ -486,7 +486,7 @@ int main(int argc, char** argv) {
   CaseArgs cases;
   bool no_baseline = false;
   bench->add_flag("--no-baseline", no_baseline,
-                  "skip the Box2D baseline (its columns read 0): only our steps/s");
+                  "skip the Box2D baseline (its columns read - ; 0 in the JSON): only our steps/s");
   bench->add_option("--world", cases.worlds,
                     "measure only these worlds (with --rays, --envs, --threads: every "
                     "combination; the others default to tb3_8x8_complex, 10, 4096, 1; no "

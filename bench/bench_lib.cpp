@@ -199,11 +199,15 @@ std::string bench_table(const std::vector<BenchRow>& rows) {
                 "x box2d", "preset");
   os << buf;
   for (const auto& r : rows) {
-    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14.4g %8.1f  %s\n",
+    // Rows without a baseline (policy modes, --no-baseline) show "-" in its two columns.
+    char b2d[32] = "-", ratio[32] = "-";
+    if (r.box2d_steps_per_s > 0) {
+      std::snprintf(b2d, sizeof b2d, "%.4g", r.box2d_steps_per_s);
+      std::snprintf(ratio, sizeof ratio, "%.1f", r.steps_per_s / r.box2d_steps_per_s);
+    }
+    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14s %8s  %s\n",
                   r.c.world.c_str(), r.c.n_rays, r.c.n_envs, r.c.threads, r.mode.c_str(),
-                  r.colliders, r.tree ? "yes" : "no", r.steps_per_s, r.box2d_steps_per_s,
-                  r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0,
-                  r.preset.c_str());
+                  r.colliders, r.tree ? "yes" : "no", r.steps_per_s, b2d, ratio, r.preset.c_str());
     os << buf;
   }
   return os.str();
