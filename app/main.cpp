@@ -338,13 +338,14 @@ std::vector<T> once_each(std::vector<T> v, T fallback) {
 }
 
 std::vector<BenchCase> named_cases(const CaseArgs& a) {
-  const auto worlds = once_each(a.worlds, std::string("tb3_8x8_complex"));
+  const BenchCase headline{"tb3_8x8_complex"};  // BenchCase's defaults for the rest
+  const auto worlds = once_each(a.worlds, headline.world);
   for (const auto& w : worlds) (void)resolve_settings(w, "", {});  // an unknown world says so
   std::vector<BenchCase> out;
   for (const auto& w : worlds)
-    for (int rays : once_each(a.rays, 10))
-      for (int n : once_each(a.envs, 4096))
-        for (int t : once_each(a.threads, 1)) out.push_back({w, rays, n, t});
+    for (int rays : once_each(a.rays, headline.n_rays))
+      for (int n : once_each(a.envs, headline.n_envs))
+        for (int t : once_each(a.threads, headline.threads)) out.push_back({w, rays, n, t});
   return out;
 }
 

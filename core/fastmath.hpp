@@ -12,6 +12,7 @@
 namespace batchnav {
 
 inline constexpr float kPi = std::numbers::pi_v<float>;
+inline constexpr float kTwoPi = 2.0f * std::numbers::pi_v<float>;
 
 // std::min and std::max by value: the same results (std::min(a, b) is b < a ? b : a), but in
 // a vectorised loop std::min's reference result makes GCC select addresses and gather.
@@ -24,7 +25,6 @@ inline float max_val(float a, float b) {
 inline float clamp_val(float v, float lo, float hi) {
   return min_val(max_val(v, lo), hi);
 }
-inline constexpr float kTwoPi = 2.0f * std::numbers::pi_v<float>;
 
 // Wraps an angle to [-pi, pi).
 inline float wrap_angle(float a) {
