@@ -548,7 +548,8 @@ void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
           : features_range<false, false>(state_, inv_norm, b, e, f);
 }
 
-// Scans of robots b..e, and min_reading[i - b], the smallest reading of each (the lidar rule).
+// Scans of robots b..e, and min_reading[i - b], the smallest reading of each (the lidar rule;
+// min_reading holds kChunk floats, and a short group's padding lanes write past e - b).
 // On small static maps, 16 robots at a time ray-major (Lidar::cast_ray_major), which also
 // writes their observations; elsewhere, and for a last group too small to fill the lanes
 // (kMinRayMajor), one robot at a time. Both give the same bits
@@ -627,7 +628,9 @@ int BatchEnv::sense_range(int b, int e, float* min_reading) {
     for (int j = 1; j < n_read; ++j)
 #pragma omp simd
       for (int g = 0; g < 16; ++g) mn[g] = min_val(mn[g], cols[16 * j + g]);
-    for (int g = 0; g < count; ++g) min_reading[k0 + g] = mn[g];
+    // All 16 (a short group's extra lanes land on robots that one_by_one writes later, or
+    // past e): a fixed-size copy, where a loop of `count` would become a slow `rep movs`.
+    std::memcpy(min_reading + k0, mn, sizeof mn);
     float* ranges = st.ranges.data() + size_t(i0) * stride;
     float* obs = st.obs.data() + size_t(i0) * od;
     if (one_tile) {
@@ -1013,21 +1016,36 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
 
 void BatchEnv::auto_reset(int b, int e) {
   BatchState& st = state_;
-  const int od = st.obs_dim;
-  for (int i = b; i < e; ++i) {
-    st.episode_end[i] = 0;
-    if (st.outcome[i] == kNoOutcome) continue;
-    std::copy_n(st.obs.data() + size_t(i) * od, od, st.final_obs.data() + size_t(i) * od);
-    // An arrival ends the episode only at the last of a multi-stage episode's targets.
-    const bool full = st.outcome[i] != kArrival || (n_stages_ > 0 && st.stage[i] + 1 >= n_stages_);
-    st.ended_stage[i] = st.stage[i];
-    st.end_x[i] = st.x[i];
-    st.end_y[i] = st.y[i];
-    st.episode_end[i] = full;
-    if (full) ++st.episode[i];
-    ++st.segment[i];
-    reset_instance(i, full);
+  std::fill(st.episode_end.data() + b, st.episode_end.data() + e, uint8_t(0));
+  // Most steps end few segments: 8 outcomes at a time, and only a group with one looks closer.
+  const uint8_t* outcome = st.outcome.data();
+  for (int g = b; g < e; g += 8) {
+    const int g_end = std::min(e, g + 8);
+    if (g_end - g == 8) {
+      uint64_t word;
+      std::memcpy(&word, outcome + g, sizeof word);
+      if (word == 0) continue;
+    }
+    for (int i = g; i < g_end; ++i)
+      if (outcome[i] != kNoOutcome) end_segment(i);
   }
+}
+
+// The segment of robot i ended in this step (st.outcome[i]): keep its final observation, then
+// reset it (back to the start on a full reset, else a new target from where it is).
+void BatchEnv::end_segment(int i) {
+  BatchState& st = state_;
+  const int od = st.obs_dim;
+  std::copy_n(st.obs.data() + size_t(i) * od, od, st.final_obs.data() + size_t(i) * od);
+  // An arrival ends the episode only at the last of a multi-stage episode's targets.
+  const bool full = st.outcome[i] != kArrival || (n_stages_ > 0 && st.stage[i] + 1 >= n_stages_);
+  st.ended_stage[i] = st.stage[i];
+  st.end_x[i] = st.x[i];
+  st.end_y[i] = st.y[i];
+  st.episode_end[i] = full;
+  if (full) ++st.episode[i];
+  ++st.segment[i];
+  reset_instance(i, full);
 }
 
 }  // namespace batchnav

@@ -104,6 +104,7 @@ class BatchEnv {
   int min_per_thread() const;
   void features_block(int b, int e, float (*f)[64]) const;
   void auto_reset(int b, int e);
+  void end_segment(int i);
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);
   void draw_stages(int i);
