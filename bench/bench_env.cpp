@@ -111,10 +111,7 @@ void BM_Step(benchmark::State& st) {
   CounterRng rng(stream_key(3, 0));
   for (size_t k = 0; k < actions.size(); k += 2)
     actions[k] = rng.uniform(), actions[k + 1] = rng.uniform(-1, 1);
-  for (auto _ : st) {
-    std::memcpy(env.action_block(), actions.data(), actions.size() * sizeof(float));
-    env.step();
-  }
+  for (auto _ : st) env.step(actions);
   st.counters["robot_steps"] =
       benchmark::Counter(double(st.iterations()) * envs, benchmark::Counter::kIsRate);
   st.counters["colliders"] = env.world().map.n_colliders();

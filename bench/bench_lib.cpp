@@ -62,10 +62,7 @@ class EnvRun {
   const BatchEnv& env() const { return env_; }
 
  private:
-  void step_once(int k) {
-    std::memcpy(env_.action_block(), tape_.block(k), size_t(c_.n_envs) * 2 * sizeof(float));
-    env_.step();
-  }
+  void step_once(int k) { env_.step({tape_.block(k), size_t(c_.n_envs) * 2}); }
   BenchCase c_;
   BatchEnv env_;
   ActionTape tape_;

@@ -709,8 +709,7 @@ void BatchEnv::step(std::span<const float> actions) {
     throw std::invalid_argument("step: got " + std::to_string(actions.size()) +
                                 " action values, expected n_envs x 2 = " + std::to_string(want));
   check_actions(actions.data());  // before the copy: a rejected step changes nothing
-  std::copy(actions.begin(), actions.end(), state_.action.begin());
-  step();
+  step_all(actions.data() == state_.action.data() ? nullptr : actions.data());
 }
 
 void BatchEnv::check_actions(const float* a) const {
@@ -746,18 +745,26 @@ int BatchEnv::threads_for_step() const {
 
 void BatchEnv::step() {
   check_actions(state_.action.data());
+  step_all(nullptr);
+}
+
+void BatchEnv::step_all(const float* actions) {
   // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
   // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
   // no FMA contraction), so the chunk size changes speed only.
   const int threads = threads_for_step();
   const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
   parallel_for_chunks(
-      state_.n, grain, [this](int b, int e) { step_range(b, e); }, min_per_thread());
+      state_.n, grain, [this, actions](int b, int e) { step_range(b, e, actions); },
+      min_per_thread());
 }
 
-void BatchEnv::step_range(int b, int e) {
+void BatchEnv::step_range(int b, int e, const float* actions) {
   float px[kChunk], py[kChunk], min_reading[kChunk];
   uint8_t contact[kChunk], zone[kChunk];
+  if (actions)
+    std::copy(actions + size_t(b) * kActDim, actions + size_t(e) * kActDim,
+              state_.action.data() + size_t(b) * kActDim);
   move_robots(b, e, px, py);
   move_obstacles(b, e);
   resolve_contacts(b, e, px, py, contact, zone);

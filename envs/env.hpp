@@ -63,7 +63,8 @@ class BatchEnv {
 
   // Copies n_envs x 2 actions into the action block, then steps. Throws std::invalid_argument
   // on a wrong count, or on a NaN / infinite action when env.nonfinite_action = error (the state
-  // is then left as it was).
+  // is then left as it was). The copy is part of the parallel step: each thread copies the
+  // actions of the robots it steps, so the block stays in that thread's cache.
   void step(std::span<const float> actions);
   // Steps with the actions already written into action_block().
   void step();
@@ -91,7 +92,8 @@ class BatchEnv {
   void observe(int i, float* out) const;
 
  private:
-  void step_range(int b, int e);
+  void step_all(const float* actions);  // actions: copied per chunk first (nullptr: none)
+  void step_range(int b, int e, const float* actions);
   void move_robots(int b, int e, float* px, float* py);
   void move_obstacles(int b, int e);
   void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
