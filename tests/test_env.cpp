@@ -1005,6 +1005,31 @@ TEST(EnvDeterminism, SameHashForOneAndTwoThreadsAndRepeats) {
   }
 }
 
+// step(actions) copies each chunk's actions on the thread that steps it; writing the block and
+// calling step(), or passing the block itself to step(actions), must give the same states.
+TEST(EnvDeterminism, ActionsBySpanOrBlockAgree) {
+  set_thread_budget(2);
+  const int n = 600, steps = tst::scaled(200, 40);
+  const std::vector<std::string> extra = {"run.n_envs=" + std::to_string(n)};
+  auto by_span = tst::make_env("tb3_8x8_complex", extra);
+  auto by_block = tst::make_env("tb3_8x8_complex", extra);
+  auto aliased = tst::make_env("tb3_8x8_complex", extra);
+  ASSERT_GT(by_span->threads_for_step(), 1);
+  std::vector<float> a(size_t(n) * 2);
+  for (int k = 0; k < steps; ++k) {
+    CounterRng rng(stream_key(0xb10c, uint64_t(k)));
+    for (float& v : a) v = rng.uniform(-1.0f, 1.0f);
+    by_span->step(a);
+    std::copy(a.begin(), a.end(), by_block->action_block());
+    by_block->step();
+    std::copy(a.begin(), a.end(), aliased->action_block());
+    aliased->step({aliased->action_block(), a.size()});
+    ASSERT_EQ(by_span->state().hash(), by_block->state().hash()) << "step " << k;
+    ASSERT_EQ(by_span->state().hash(), aliased->state().hash()) << "step " << k;
+  }
+  set_thread_budget(1);
+}
+
 TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
   // The chunk size follows the thread budget: with 360 rays, 200 instances split into chunks of
   // 64, 48 and 32 for 2, 3 and 4 threads (one thread: 64). Every split must give the same state.
