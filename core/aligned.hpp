@@ -1,4 +1,9 @@
-// 64-byte aligned std::vector storage for the structure-of-arrays columns.
+// 64-byte aligned std::vector storage for the structure-of-arrays columns, each followed by
+// kGuardBytes that nothing uses. The guard keeps a core's hardware prefetcher, running on past
+// the end of one column, off the first lines of the next one: on two threads those belong to
+// the other thread's share, and every line it pulled over had to be taken back (measured: the
+// first chunk of thread 0's share ran at 1.6-2.0 x its usual time without the guard, 1.05 x
+// with it; docs/BENCHMARKS.md).
 #pragma once
 
 #include <cstddef>
@@ -14,7 +19,10 @@ struct AlignedAllocator {
   AlignedAllocator() = default;
   template <class U>
   AlignedAllocator(const AlignedAllocator<U>&) {}
-  T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), kAlign)); }
+  static constexpr std::size_t kGuardBytes = 4096;
+  T* allocate(std::size_t n) {
+    return static_cast<T*>(::operator new(n * sizeof(T) + kGuardBytes, kAlign));
+  }
   void deallocate(T* p, std::size_t) { ::operator delete(p, kAlign); }
   template <class U>
   bool operator==(const AlignedAllocator<U>&) const {
