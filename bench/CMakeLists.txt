@@ -8,3 +8,7 @@ if(BATCHNAV_BENCH)
   add_executable(batchnav_bench bench_env.cpp bench_learners_gb.cpp)
   target_link_libraries(batchnav_bench PRIVATE batchnav_bench_lib benchmark::benchmark)
 endif()
+
+# Per-chunk timings of the step (docs/BENCHMARKS.md, thread scaling).
+add_executable(batchnav_chunk_times chunk_times.cpp)
+target_link_libraries(batchnav_chunk_times PRIVATE batchnav_envs CLI11::CLI11)

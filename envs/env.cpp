@@ -755,7 +755,12 @@ void BatchEnv::step_all(const float* actions) {
   const int threads = threads_for_step();
   const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
   parallel_for_chunks(
-      state_.n, grain, [this, actions](int b, int e) { step_range(b, e, actions); },
+      state_.n, grain,
+      [this, actions](int b, int e) {
+        if (probe_) probe_(probe_ctx_, b, e, false);
+        step_range(b, e, actions);
+        if (probe_) probe_(probe_ctx_, b, e, true);
+      },
       min_per_thread());
 }
 

@@ -91,6 +91,12 @@ class BatchEnv {
   // Observation of instance i computed from its current state into out (obs_dim floats).
   void observe(int i, float* out) const;
 
+  // Diagnostics (bench/chunk_times.cpp): when set, the step calls probe(ctx, b, e, false)
+  // before and probe(ctx, b, e, true) after each chunk [b, e), on the thread that steps it.
+  // nullptr (the default) turns it off.
+  using ChunkProbe = void (*)(void* ctx, int begin, int end, bool done);
+  void set_chunk_probe(ChunkProbe probe, void* ctx) { probe_ = probe, probe_ctx_ = ctx; }
+
  private:
   void step_all(const float* actions);  // actions: copied per chunk first (nullptr: none)
   void step_range(int b, int e, const float* actions);
@@ -129,6 +135,8 @@ class BatchEnv {
   RewardColumns rewards_;
   Column<uint64_t> noise_key_;
   uint64_t seed_ = 0;
+  ChunkProbe probe_ = nullptr;
+  void* probe_ctx_ = nullptr;
   bool unicycle_ = true;
   int collision_rule_ = 0;  // 0 lidar, 1 contact, 2 either
   bool ref16_ = true;
