@@ -78,3 +78,39 @@ TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
       EXPECT_GT(seq[c - 1], seq[c]) << "chunk " << c << " was taken before chunk " << c - 1;
     }
 }
+
+// Two threads calling at the same time (one gets the pool, the other runs alone), a call made
+// from inside a chunk, and calls after the workers have gone to sleep: every item once.
+TEST(ParallelForChunks, ConcurrentNestedAndAfterSleepCallsVisitEveryItemOnce) {
+  BudgetGuard guard(2);
+  auto check = [](int n, int grain) {
+    std::vector<std::atomic<int>> count(n);
+    parallel_for_chunks(n, grain, [&](int b, int e) {
+      for (int i = b; i < e; ++i) count[i].fetch_add(1);
+    });
+    for (int i = 0; i < n; ++i)
+      if (count[i].load() != 1) return false;
+    return true;
+  };
+  for (int round = 0; round < 50; ++round) {
+    bool a = false, b = false;
+    std::thread other([&] { b = check(4096, 16); });
+    a = check(4096, 16);
+    other.join();
+    ASSERT_TRUE(a && b) << "round " << round;
+  }
+  std::vector<std::atomic<int>> outer(256), inner(256 * 64);
+  parallel_for_chunks(256, 16, [&](int b, int e) {
+    for (int i = b; i < e; ++i) outer[i].fetch_add(1);
+    parallel_for_chunks(64, 16, [&](int ib, int ie) {
+      for (int j = ib; j < ie; ++j) inner[size_t(b) * 64 + j].fetch_add(1);
+    });
+  });
+  for (int i = 0; i < 256; ++i) ASSERT_EQ(outer[i].load(), 1) << "outer item " << i;
+  for (int c = 0; c < 256; c += 16)
+    for (int j = 0; j < 64; ++j) ASSERT_EQ(inner[size_t(c) * 64 + j].load(), 1);
+  for (int round = 0; round < 3; ++round) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // well past the workers' spin
+    ASSERT_TRUE(check(1000, 16)) << "after sleep " << round;
+  }
+}
