@@ -7,6 +7,7 @@ option(BATCHNAV_TESTS "Build the GoogleTest suite" ON)
 option(BATCHNAV_BENCH "Build the Google Benchmark binaries" ON)
 option(BATCHNAV_BLAS "Hand Eigen's matrix products to OpenBLAS (EIGEN_USE_BLAS)" ON)
 option(BATCHNAV_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(BATCHNAV_COLUMN_GUARD "End every state column in 4 KiB of unused memory (core/aligned.hpp)" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -27,6 +28,9 @@ find_package(yaml-cpp REQUIRED)
 # -fno-trapping-math and -fno-math-errno change no result; they let the compiler if-convert
 # and vectorise branch-free float code and inline sqrt.
 add_compile_options(-Wall -Wextra -ffp-contract=off -fno-trapping-math -fno-math-errno)
+if(NOT BATCHNAV_COLUMN_GUARD)
+  add_compile_definitions(BATCHNAV_NO_COLUMN_GUARD)
+endif()
 if(BATCHNAV_NATIVE)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native BATCHNAV_HAS_MARCH_NATIVE)

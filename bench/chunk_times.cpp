@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <exception>
+#include <stdexcept>
 #include <string>
 #include <vector>
 #if defined(__x86_64__) || defined(__i386__)
@@ -35,15 +36,16 @@ inline uint64_t ticks() {
 #endif
 }
 
-struct Record {
-  uint64_t ticks = 0;
-  int worker = -1;
+// Per thread (worker index): a running sum of ticks and a count for each chunk, in the thread's
+// own allocation, so that the threads never write to one cache line.
+struct alignas(64) ThreadSums {
+  std::vector<uint64_t> ticks;
+  std::vector<uint32_t> runs;
 };
 
-// One record per (step, chunk), written by the thread that ran the chunk.
 struct Log {
-  int step = 0, grain = 1, chunks = 1;
-  std::vector<Record> records;
+  int grain = 1;
+  std::vector<ThreadSums> threads;
 };
 
 thread_local uint64_t t_begin = 0;
@@ -55,9 +57,10 @@ void probe(void* ctx, int b, int, bool done) {
   }
   const uint64_t t = ticks();
   Log& log = *static_cast<Log*>(ctx);
-  Record& r = log.records[size_t(log.step) * size_t(log.chunks) + size_t(b / log.grain)];
-  r.ticks = t - t_begin;
-  r.worker = worker_index();
+  ThreadSums& mine = log.threads[size_t(worker_index())];
+  const size_t c = size_t(b / log.grain);
+  mine.ticks[c] += t - t_begin;
+  ++mine.runs[c];
 }
 
 }  // namespace
@@ -93,7 +96,6 @@ int main(int argc, char** argv) {
     for (int k = 0; k < 200; ++k) env.step(block(k));
 
     // The chunk size the step picks (the first chunk's length, from one probed step).
-    Log log;
     int first_end = envs;
     env.set_chunk_probe(
         [](void* ctx, int b, int e, bool done) {
@@ -101,41 +103,48 @@ int main(int argc, char** argv) {
         },
         &first_end);
     env.step(block(200));
+    Log log;
     log.grain = first_end;
-    log.chunks = (envs + log.grain - 1) / log.grain;
-    log.records.assign(size_t(steps) * size_t(log.chunks), Record{});  // touched before timing
+    const int chunks = (envs + log.grain - 1) / log.grain;
+    log.threads.resize(size_t(threads));
+    for (ThreadSums& t : log.threads)
+      t.ticks.assign(size_t(chunks), 0), t.runs.assign(size_t(chunks), 0);
 
     env.set_chunk_probe(probe, &log);
     const auto w0 = std::chrono::steady_clock::now();
     const uint64_t c0 = ticks();
-    for (log.step = 0; log.step < steps; ++log.step) env.step(block(201 + log.step));
+    for (int k = 0; k < steps; ++k) env.step(block(201 + k));
     const uint64_t c1 = ticks();
     const double wall_us =
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - w0).count();
     env.set_chunk_probe(nullptr, nullptr);
     const double us_per_tick = wall_us / double(c1 - c0);
 
-    std::vector<double> mean(size_t(log.chunks), 0.0);
-    std::vector<std::vector<int>> by(size_t(log.chunks), std::vector<int>(size_t(threads), 0));
-    for (int k = 0; k < steps; ++k)
-      for (int c = 0; c < log.chunks; ++c) {
-        const Record& r = log.records[size_t(k) * size_t(log.chunks) + size_t(c)];
-        mean[size_t(c)] += double(r.ticks) * us_per_tick / steps;
-        if (r.worker >= 0 && r.worker < threads) ++by[size_t(c)][size_t(r.worker)];
-      }
+    std::vector<double> mean(size_t(chunks), 0.0);
+    for (int c = 0; c < chunks; ++c) {
+      uint64_t sum = 0, runs = 0;
+      for (const ThreadSums& t : log.threads) sum += t.ticks[size_t(c)], runs += t.runs[size_t(c)];
+      if (runs != uint64_t(steps))
+        throw std::runtime_error("chunk " + std::to_string(c) + " ran " + std::to_string(runs) +
+                                 " times in " + std::to_string(steps) + " steps");
+      mean[size_t(c)] = double(sum) * us_per_tick / steps;
+    }
     std::vector<double> sorted = mean;
     std::sort(sorted.begin(), sorted.end());
     const double median = sorted[sorted.size() / 2];
-    std::printf("%s, %d rays, %d robots, %d threads, %d steps: %.1f us per step, chunks of %d\n",
-                world.c_str(), rays, envs, threads, steps, wall_us / steps, log.grain);
+    std::printf(
+        "%s, %d rays, %d robots, %d threads (the step used %d), %d steps: %.1f us per step, "
+        "chunks of %d\n",
+        world.c_str(), rays, envs, threads, env.threads_for_step(), steps, wall_us / steps,
+        log.grain);
     std::printf("chunk  robots        mean us  x median  ran on thread (share of steps)\n");
-    for (int c = 0; c < log.chunks; ++c) {
+    for (int c = 0; c < chunks; ++c) {
       const int b = c * log.grain, e = std::min(envs, b + log.grain);
       std::printf("%5d  %5d-%-6d  %7.2f  %8.2f ", c, b, e - 1, mean[size_t(c)],
                   mean[size_t(c)] / median);
       for (int t = 0; t < threads; ++t)
-        if (by[size_t(c)][size_t(t)] > 0)
-          std::printf(" %d (%.1f %%)", t, 100.0 * by[size_t(c)][size_t(t)] / steps);
+        if (const uint32_t r = log.threads[size_t(t)].runs[size_t(c)]; r > 0)
+          std::printf(" %d (%.1f %%)", t, 100.0 * r / steps);
       std::printf("\n");
     }
   } catch (const std::exception& e) {

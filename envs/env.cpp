@@ -8,6 +8,7 @@
 #include "envs/env.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <cstring>
 #include <new>
@@ -26,6 +27,7 @@ namespace batchnav {
 namespace {
 
 constexpr int kChunk = 64;
+static_assert(kChunk % 16 == 0, "sense_range writes min_reading in groups of 16");
 // A ray-major group with fewer robots than this is cast one robot at a time instead: below it,
 // the idle lanes cost more than the one-robot kernel (measured: 10, 30 and 360 rays).
 constexpr int kMinRayMajor = 12;
@@ -556,6 +558,7 @@ void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
 // (EnvRayMajor.SameBitsAsOneRobotAtATime). Returns the end of the robots whose observations are
 // written.
 int BatchEnv::sense_range(int b, int e, float* min_reading) {
+  assert(e - b <= kChunk);
   BatchState& st = state_;
   const int stride = st.ranges_stride;
   auto one_by_one = [&](int from) {
@@ -628,8 +631,8 @@ int BatchEnv::sense_range(int b, int e, float* min_reading) {
     for (int j = 1; j < n_read; ++j)
 #pragma omp simd
       for (int g = 0; g < 16; ++g) mn[g] = min_val(mn[g], cols[16 * j + g]);
-    // All 16 (a short group's extra lanes land on robots that one_by_one writes later, or
-    // past e): a fixed-size copy, where a loop of `count` would become a slow `rep movs`.
+    // All 16, a short group's extra lanes past e - b but inside min_reading's kChunk floats: a
+    // fixed-size copy, where a loop of `count` would become a slow `rep movs`.
     std::memcpy(min_reading + k0, mn, sizeof mn);
     float* ranges = st.ranges.data() + size_t(i0) * stride;
     float* obs = st.obs.data() + size_t(i0) * od;

@@ -64,7 +64,8 @@ class BatchEnv {
   // Copies n_envs x 2 actions into the action block, then steps. Throws std::invalid_argument
   // on a wrong count, or on a NaN / infinite action when env.nonfinite_action = error (the state
   // is then left as it was). The copy is part of the parallel step: each thread copies the
-  // actions of the robots it steps, so the block stays in that thread's cache.
+  // actions of the robots it steps, so the block stays in that thread's cache. `actions` may
+  // be action_block() itself, but no other memory the env writes (obs, rewards, ...).
   void step(std::span<const float> actions);
   // Steps with the actions already written into action_block().
   void step();

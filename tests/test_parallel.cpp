@@ -79,8 +79,9 @@ TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
     }
 }
 
-// Two threads calling at the same time (one gets the pool, the other runs alone), a call made
-// from inside a chunk, and calls after the workers have gone to sleep: every item once.
+// Two threads calling at the same time (both enter oneTBB's arena; they start together behind
+// a spin barrier), a call made from inside a chunk, and calls after the workers have gone idle:
+// every item once.
 TEST(ParallelForChunks, ConcurrentNestedAndAfterSleepCallsVisitEveryItemOnce) {
   BudgetGuard guard(2);
   auto check = [](int n, int grain) {
@@ -94,7 +95,16 @@ TEST(ParallelForChunks, ConcurrentNestedAndAfterSleepCallsVisitEveryItemOnce) {
   };
   for (int round = 0; round < 50; ++round) {
     bool a = false, b = false;
-    std::thread other([&] { b = check(4096, 16); });
+    std::atomic<int> ready{0};
+    auto together = [&] {
+      ready.fetch_add(1);
+      while (ready.load() < 2) std::this_thread::yield();
+    };
+    std::thread other([&] {
+      together();
+      b = check(4096, 16);
+    });
+    together();
     a = check(4096, 16);
     other.join();
     ASSERT_TRUE(a && b) << "round " << round;
@@ -110,7 +120,7 @@ TEST(ParallelForChunks, ConcurrentNestedAndAfterSleepCallsVisitEveryItemOnce) {
   for (int c = 0; c < 256; c += 16)
     for (int j = 0; j < 64; ++j) ASSERT_EQ(inner[size_t(c) * 64 + j].load(), 1);
   for (int round = 0; round < 3; ++round) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // well past the workers' spin
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // long enough for workers to idle
     ASSERT_TRUE(check(1000, 16)) << "after sleep " << round;
   }
 }
