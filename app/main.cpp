@@ -422,6 +422,7 @@ int cmd_bench(bool quick, const std::string& json, double seconds, bool learners
     std::vector<LearnerRow> all = lrows;
     all.insert(all.end(), trows.begin(), trows.end());
     write_file_atomic(json, bench_json(rows, machine_description(), learner_json(all)));
+    std::cout.flush();  // the table first, when both streams go to one file
     std::fprintf(stderr, "bench: wrote %s\n", json.c_str());
   }
   return 0;
