@@ -4,15 +4,20 @@
 // scaling).
 //
 //   build/bench/batchnav_chunk_times [--world W] [--rays R] [--envs N] [--threads T]
-//                                    [--steps S]
+//                                    [--steps S] [--split]
+//
+// --split compares one env stepped on T threads with T separate envs of N / T robots, one
+// thread each (separate allocations: no share boundary inside a column).
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
 #include <exception>
+#include <memory>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 #if defined(__x86_64__) || defined(__i386__)
 #include <x86intrin.h>
@@ -75,24 +80,75 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "thread budget")->check(CLI::Range(1, 64));
   app.add_option("--steps", steps, "steps timed (after 200 untimed ones)")
       ->check(CLI::Range(1, 100000));
+  bool split = false;
+  app.add_flag("--split", split,
+               "instead: robot steps/s of one env of --envs robots on 1 thread and on --threads "
+               "threads, and of --threads envs of envs/threads robots, one thread each");
   CLI11_PARSE(app, argc, argv);
   try {
-    Settings s = resolve_settings(world, "", {});
-    s.n_envs = envs;
-    s.sensor.n_rays = rays;
-    if (rays >= 360) s.sensor.fov_deg = 360.0f;
-    set_thread_budget(threads);
-    BatchEnv env(s);
-    env.reset(1);
+    auto settings = [&](int n) {
+      Settings s = resolve_settings(world, "", {});
+      s.n_envs = n;
+      s.sensor.n_rays = rays;
+      if (rays >= 360) s.sensor.fov_deg = 360.0f;
+      return s;
+    };
     // Random actions, eight blocks cycled (as `batchnav bench`).
     std::vector<float> tape(size_t(8) * size_t(envs) * 2);
     CounterRng rng(stream_key(7, uint64_t(RngPurpose::kPolicy)));
     for (size_t k = 0; k < tape.size(); k += 2)
       tape[k] = rng.uniform(), tape[k + 1] = rng.uniform(-1.0f, 1.0f);
-    auto block = [&](int k) {
-      return std::span<const float>(tape.data() + size_t(k % 8) * size_t(envs) * 2,
-                                    size_t(envs) * 2);
+    // Actions for robots [first, first + n) of step k.
+    auto actions = [&](int k, int first, int n) {
+      return std::span<const float>(
+          tape.data() + (size_t(k % 8) * size_t(envs) + size_t(first)) * 2, size_t(n) * 2);
     };
+    if (split) {
+      // Robot steps/s of `env` over `steps` steps after 200 untimed ones.
+      auto rate = [&](BatchEnv& env, int first) {
+        const int n = env.n_envs();
+        for (int k = 0; k < 200; ++k) env.step(actions(k, first, n));
+        const auto t0 = std::chrono::steady_clock::now();
+        for (int k = 0; k < steps; ++k) env.step(actions(200 + k, first, n));
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        return double(steps) * n / s;
+      };
+      set_thread_budget(1);
+      BatchEnv one(settings(envs));
+      one.reset(1);
+      const double r1 = rate(one, 0);
+      set_thread_budget(threads);
+      BatchEnv shared(settings(envs));
+      shared.reset(1);
+      const double rt = rate(shared, 0);
+      set_thread_budget(1);
+      const int part = envs / threads;
+      std::vector<std::unique_ptr<BatchEnv>> parts;
+      for (int t = 0; t < threads; ++t) {
+        parts.push_back(std::make_unique<BatchEnv>(settings(part)));
+        parts.back()->reset(uint64_t(t + 1));
+      }
+      std::vector<double> rp(static_cast<size_t>(threads), 0.0);
+      std::vector<std::thread> pool;
+      for (int t = 1; t < threads; ++t)
+        pool.emplace_back([&, t] { rp[size_t(t)] = rate(*parts[size_t(t)], t * part); });
+      rp[0] = rate(*parts[0], 0);
+      for (std::thread& th : pool) th.join();
+      double sum = 0;
+      for (double r : rp) sum += r;
+      std::printf("%s, %d rays, %d steps each, robot steps/s\n", world.c_str(), rays, steps);
+      std::printf("one env of %d robots, 1 thread:        %.3e\n", envs, r1);
+      std::printf("one env of %d robots, %d threads:       %.3e  (%.2f x)\n", envs, threads, rt,
+                  rt / r1);
+      std::printf("%d envs of %d robots, 1 thread each:   %.3e  (%.2f x)\n", threads, part, sum,
+                  sum / r1);
+      return 0;
+    }
+    set_thread_budget(threads);
+    BatchEnv env(settings(envs));
+    env.reset(1);
+    auto block = [&](int k) { return actions(k, 0, envs); };
     for (int k = 0; k < 200; ++k) env.step(block(k));
 
     // The chunk size the step picks (the first chunk's length, from one probed step).

@@ -22,3 +22,6 @@ add_test(NAME Cli.ChunkTimesOneRowPerChunk
          COMMAND sh -c "set -e; out=$('$<TARGET_FILE:batchnav_chunk_times>' --envs 1024 --threads 2 \
 --steps 30); echo \"$out\" | head -1 | grep -q '1024 robots, 2 threads (the step used 2), 30 steps'; \
 test \"$(echo \"$out\" | grep -cE '^ +[0-9]+ +[0-9]+-[0-9]+ ')\" = 16")
+add_test(NAME Cli.ChunkTimesSplit
+         COMMAND sh -c "set -e; out=$('$<TARGET_FILE:batchnav_chunk_times>' --split --envs 256 \
+--steps 20); test \"$(echo \"$out\" | grep -cE '^(one env|2 envs) .* [1-9][.][0-9]{3}e[+]0[5-9]')\" = 3")
