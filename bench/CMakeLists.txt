@@ -11,4 +11,4 @@ endif()
 
 # Per-chunk timings of the step (docs/BENCHMARKS.md, thread scaling).
 add_executable(batchnav_chunk_times chunk_times.cpp)
-target_link_libraries(batchnav_chunk_times PRIVATE batchnav_envs CLI11::CLI11)
+target_link_libraries(batchnav_chunk_times PRIVATE batchnav_bench_lib CLI11::CLI11)

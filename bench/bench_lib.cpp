@@ -17,10 +17,8 @@
 
 namespace batchnav {
 
-namespace {
-
 Settings bench_settings(const std::string& world, int n_rays, int n_envs,
-                        const std::string& broadphase = "auto") {
+                        const std::string& broadphase) {
   Settings s = resolve_settings(world, "", {"map.broadphase=" + broadphase});
   s.n_envs = n_envs;
   s.sensor.n_rays = n_rays;
@@ -28,20 +26,15 @@ Settings bench_settings(const std::string& world, int n_rays, int n_envs,
   return s;
 }
 
-// K pre-drawn random action blocks, cycled: the policy costs nothing in "env" mode.
-struct ActionTape {
-  static constexpr int kBlocks = 8;
-  std::vector<float> data;
-  int n;
-  explicit ActionTape(int n_envs) : data(size_t(kBlocks) * n_envs * 2), n(n_envs) {
-    CounterRng rng(stream_key(7, uint64_t(RngPurpose::kPolicy)));
-    for (size_t k = 0; k < data.size(); k += 2) {
-      data[k] = rng.uniform();
-      data[k + 1] = rng.uniform(-1.0f, 1.0f);
-    }
+ActionTape::ActionTape(int n_envs) : data(size_t(kBlocks) * n_envs * 2), n(n_envs) {
+  CounterRng rng(stream_key(7, uint64_t(RngPurpose::kPolicy)));
+  for (size_t k = 0; k < data.size(); k += 2) {
+    data[k] = rng.uniform();
+    data[k + 1] = rng.uniform(-1.0f, 1.0f);
   }
-  const float* block(int step) const { return data.data() + size_t(step % kBlocks) * n * 2; }
-};
+}
+
+namespace {
 
 // The env under a case (it sets the thread budget to the case's): each call runs 8 steps of
 // pre-drawn actions and returns the robot steps done.

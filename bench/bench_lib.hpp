@@ -15,6 +15,8 @@
 #include <utility>
 #include <vector>
 
+#include "envs/settings.hpp"
+
 namespace batchnav {
 
 // Units per second of work() calls (each returns the units it did) over at least `seconds`.
@@ -52,6 +54,20 @@ std::pair<double, double> best_rates_alternating(double min_seconds, A a, B b) {
   }
   return {best_a, best_b};
 }
+
+// A world preset's settings for a benchmark case: n_envs robots, n_rays rays (360 and more over
+// the full circle), map.broadphase as given.
+Settings bench_settings(const std::string& world, int n_rays, int n_envs,
+                        const std::string& broadphase = "auto");
+
+// K pre-drawn random action blocks, cycled: the policy costs nothing in "env" mode.
+struct ActionTape {
+  static constexpr int kBlocks = 8;
+  std::vector<float> data;
+  int n;
+  explicit ActionTape(int n_envs);
+  const float* block(int step) const { return data.data() + size_t(step % kBlocks) * n * 2; }
+};
 
 struct BenchCase {
   std::string world;

@@ -23,9 +23,8 @@
 #include <x86intrin.h>
 #endif
 
-#include "core/config.hpp"
+#include "bench/bench_lib.hpp"
 #include "core/parallel.hpp"
-#include "core/rng.hpp"
 #include "envs/env.hpp"
 #include "envs/settings.hpp"
 
@@ -86,22 +85,11 @@ int main(int argc, char** argv) {
                "threads, and of --threads envs of envs/threads robots, one thread each");
   CLI11_PARSE(app, argc, argv);
   try {
-    auto settings = [&](int n) {
-      Settings s = resolve_settings(world, "", {});
-      s.n_envs = n;
-      s.sensor.n_rays = rays;
-      if (rays >= 360) s.sensor.fov_deg = 360.0f;
-      return s;
-    };
-    // Random actions, eight blocks cycled (as `batchnav bench`).
-    std::vector<float> tape(size_t(8) * size_t(envs) * 2);
-    CounterRng rng(stream_key(7, uint64_t(RngPurpose::kPolicy)));
-    for (size_t k = 0; k < tape.size(); k += 2)
-      tape[k] = rng.uniform(), tape[k + 1] = rng.uniform(-1.0f, 1.0f);
+    auto settings = [&](int n) { return bench_settings(world, rays, n); };
+    const ActionTape tape(envs);  // as `batchnav bench`
     // Actions for robots [first, first + n) of step k.
     auto actions = [&](int k, int first, int n) {
-      return std::span<const float>(
-          tape.data() + (size_t(k % 8) * size_t(envs) + size_t(first)) * 2, size_t(n) * 2);
+      return std::span<const float>(tape.block(k) + size_t(first) * 2, size_t(n) * 2);
     };
     if (split) {
       // Robot steps/s of `env` over `steps` steps after 200 untimed ones.
