@@ -21,11 +21,7 @@ namespace {
 const char* kWorlds[] = {"tb3_8x8_complex", "robotis_stage4", "bench_dense64"};
 
 Settings scene(int world, int rays, int envs) {
-  Settings s = resolve_settings(kWorlds[world], "", {});
-  s.n_envs = envs;
-  s.sensor.n_rays = rays;
-  if (rays >= 360) s.sensor.fov_deg = 360.0f;
-  return s;
+  return bench_settings(kWorlds[world], rays, envs);
 }
 
 // Random poses in the free space of a world, for the LiDAR-only benchmarks.
