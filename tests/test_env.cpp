@@ -1008,10 +1008,7 @@ TEST(EnvDeterminism, SameHashForOneAndTwoThreadsAndRepeats) {
 // step(actions) copies each chunk's actions on the thread that steps it; writing the block and
 // calling step(), or passing the block itself to step(actions), must give the same states.
 TEST(EnvDeterminism, ActionsBySpanOrBlockAgree) {
-  struct Budget {  // back to 1 thread however the test ends
-    Budget() { set_thread_budget(2); }
-    ~Budget() { set_thread_budget(1); }
-  } budget;
+  tst::BudgetGuard budget(2);
   const int n = 600, steps = tst::scaled(200, 40);
   const std::vector<std::string> extra = {"run.n_envs=" + std::to_string(n)};
   auto by_span = tst::make_env("tb3_8x8_complex", extra);

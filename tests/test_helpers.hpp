@@ -13,11 +13,20 @@
 
 #include "core/batch_state.hpp"
 #include "core/map.hpp"
+#include "core/parallel.hpp"
 #include "core/rng.hpp"
 #include "envs/env.hpp"
 #include "envs/settings.hpp"
 
 namespace tst {
+
+// Sets the thread budget for a scope, back to 1 however the test leaves it.
+struct BudgetGuard {
+  explicit BudgetGuard(int n) { batchnav::set_thread_budget(n); }
+  ~BudgetGuard() { batchnav::set_thread_budget(1); }
+  BudgetGuard(const BudgetGuard&) = delete;
+  BudgetGuard& operator=(const BudgetGuard&) = delete;
+};
 
 inline constexpr double kPiD = 3.14159265358979323846;
 inline constexpr double kInfD = std::numeric_limits<double>::infinity();

@@ -9,15 +9,13 @@
 #include <vector>
 
 #include "core/parallel.hpp"
+#include "test_helpers.hpp"
 
 using namespace batchnav;
 
 namespace {
 
-struct BudgetGuard {
-  explicit BudgetGuard(int n) { set_thread_budget(n); }
-  ~BudgetGuard() { set_thread_budget(1); }
-};
+using tst::BudgetGuard;
 
 // Runs parallel_for_chunks over n items and returns how often each item was visited, and
 // (through ran_by) which thread ran each chunk.
