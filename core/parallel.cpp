@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/partitioner.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <memory>
@@ -52,9 +53,10 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx) {
   std::unique_ptr<Share[]> heap;  // more than kInline threads: the one allocation of a call
   Share* shares = inline_shares;
   if (threads > kInline) heap.reset(shares = new Share[size_t(threads)]);
+  const int per = share_chunks(chunks, threads);
   for (int t = 0; t < threads; ++t) {
-    const uint64_t lo = uint64_t(int64_t(chunks) * t / threads);
-    const uint64_t hi = uint64_t(int64_t(chunks) * (t + 1) / threads);
+    const uint64_t lo = uint64_t(std::min(chunks, per * t));
+    const uint64_t hi = uint64_t(std::min(chunks, per * (t + 1)));
     shares[t].range.store((hi << 32) | lo, std::memory_order_relaxed);
   }
   auto work = [&](int me) {

@@ -23,12 +23,23 @@ namespace detail {
 void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx);
 }
 
+// Threads parallel_for_chunks(n, grain, f, min_per_thread) runs on.
+inline int parallel_threads(int n, int grain, int min_per_thread = 1) {
+  const int chunks = (n + grain - 1) / grain;
+  return std::max(1, std::min({thread_budget(), chunks, n / std::max(1, min_per_thread)}));
+}
+
+// Chunks in each thread's share (the last share may be shorter): ceil(chunks / threads).
+inline int share_chunks(int chunks, int threads) {
+  return (chunks + threads - 1) / threads;
+}
+
 // Calls f(begin, end) for consecutive chunks of [0, n) of `grain` items, in parallel, using no
 // more threads than give each at least min_per_thread items (below that, waking a thread costs
 // more than it saves).
 //
-// Each thread owns a contiguous share of the chunks, the same share at every call, so the
-// instances it steps stay in its core's cache from one step to the next. It takes its own
+// Each thread owns a contiguous share of share_chunks() chunks, the same share at every call, so
+// the instances it steps stay in its core's cache from one step to the next. It takes its own
 // chunks from the front; when they are gone it takes the chunks that another thread has not
 // started yet from the back of that thread's share. On a shared machine a core that stalls
 // (another tenant, an interrupt) then delays the step by one chunk, not by its whole share.
@@ -38,8 +49,7 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx);
 template <class F>
 void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
   const int chunks = (n + grain - 1) / grain;
-  const int threads =
-      std::min({thread_budget(), chunks, std::max(1, n / std::max(1, min_per_thread))});
+  const int threads = parallel_threads(n, grain, min_per_thread);
   if (threads <= 1) {  // no parallel region at all: a small batch pays no fork/join
     for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
     return;

@@ -4,7 +4,9 @@
 // The observation reads the pose, the target and the last action, which the reward does not
 // change, so the scan writes it while the readings are in registers.
 // Each stage is a loop over the chunk, so a chunk's columns stay in cache between stages. The
-// step allocates nothing: scratch arrays are on the stack, sized by the chunk.
+// step allocates nothing (scratch arrays are on the stack, sized by the chunk), except in the
+// first step after the thread budget changed: the state's split columns then move to one part
+// per new thread share (BatchState::repart).
 #include "envs/env.hpp"
 
 #include <algorithm>
@@ -135,7 +137,7 @@ BatchEnv::BatchEnv(const Settings& s)
   const int obs_dim = observation_dim(s);
   try {
     state_.resize(s.n_envs, obs_dim, n_read, int(world_.moving.size()), s.target_count,
-                  s.zone_readings);
+                  s.zone_readings, rows_per_part(s.n_envs));
   } catch (const std::bad_alloc&) {
     const double floats = double(s.n_envs) * (2.0 * obs_dim + (n_read + 15) / 16 * 16 + 40 +
                                               3.0 * world_.moving.size());
@@ -152,10 +154,10 @@ BatchEnv::BatchEnv(const Settings& s)
 MovingSpan BatchEnv::moving_of(int i) const {
   const int m = state_.n_moving;
   if (m == 0) return {};
-  MovingSpan span{state_.moving_x.data() + size_t(i) * m, state_.moving_y.data() + size_t(i) * m,
+  MovingSpan span{state_.moving_x.row(size_t(i)), state_.moving_y.row(size_t(i)),
                   world_.moving_r.data(), m};
   if (world_.moving_boxes) {
-    span.angle = state_.moving_a.data() + size_t(i) * m;
+    span.angle = state_.moving_a.row(size_t(i));
     span.hx = world_.moving_hx.data();
     span.hy = world_.moving_hy.data();
   }
@@ -183,10 +185,8 @@ void BatchEnv::reset(uint64_t seed) {
 
 std::vector<std::pair<std::string, std::string>> BatchEnv::save_state() {
   std::vector<std::pair<std::string, std::string>> out;
-  state_.for_each_column([&](const char* name, const auto& c) {
-    out.emplace_back(
-        name, std::string(reinterpret_cast<const char*>(c.data()), c.size() * sizeof(c.data()[0])));
-  });
+  state_.for_each_column(
+      [&](const char* name, const auto& c) { out.emplace_back(name, column_bytes(c)); });
   return out;
 }
 
@@ -196,11 +196,10 @@ void BatchEnv::restore_state(uint64_t seed,
   state_.for_each_column([&](const char* name, auto& c) {
     for (const auto& [n, bytes] : cols)
       if (n == name) {
-        if (bytes.size() != c.size() * sizeof(c.data()[0]))
+        if (!set_column_bytes(c, bytes))
           throw std::invalid_argument(std::string("env state column '") + name + "' has " +
                                       std::to_string(bytes.size()) + " bytes, expected " +
-                                      std::to_string(c.size() * sizeof(c.data()[0])));
-        if (!bytes.empty()) std::memcpy(c.data(), bytes.data(), bytes.size());
+                                      std::to_string(c.size() * sizeof(c[0])));
         return;
       }
     throw std::invalid_argument(std::string("env state column '") + name +
@@ -451,7 +450,7 @@ void BatchEnv::sense(int i) {
   lidar_.cast(world_.map, moving_of(i), ox, oy, st.cos_yaw[i], st.sin_yaw[i], dist);
   const uint32_t word = uint32_t(mix64(noise_key_[i] ^ st.rng_counter[i]));
   ++st.rng_counter[i];
-  lidar_.to_readings_padded(dist, word, st.ranges.data() + size_t(i) * st.ranges_stride);
+  lidar_.to_readings_padded(dist, word, st.ranges.row(size_t(i)));
   if (st.zone_rows) sense_zones(i);
 }
 
@@ -461,7 +460,7 @@ void BatchEnv::sense_zones(int i) {
   const float ox = st.x[i] + settings_.sensor.offset_x * st.cos_yaw[i];
   const float oy = st.y[i] + settings_.sensor.offset_x * st.sin_yaw[i];
   zone_lidar_.cast(world_.zones, {}, ox, oy, st.cos_yaw[i], st.sin_yaw[i], dist);
-  zone_lidar_.to_readings_padded(dist, 0u, st.zone_ranges.data() + size_t(i) * st.ranges_stride);
+  zone_lidar_.to_readings_padded(dist, 0u, st.zone_ranges.row(size_t(i)));
 }
 
 // The non-range features of one observation (ref16: 6, dra14: 4). Branch-free so that
@@ -511,16 +510,16 @@ namespace {
 
 // Features of robots b..e into f[j][i - b], vectorised across robots.
 template <bool ref16, bool round_angles>
-void features_range(const BatchState& st, float inv_norm, int b, int e, float (*f)[64]) {
-  const float* __restrict x = st.x.data();
-  const float* __restrict y = st.y.data();
-  const float* __restrict yaw = st.yaw.data();
-  const float* __restrict tx = st.seen_x.data();
-  const float* __restrict ty = st.seen_y.data();
-  const float* __restrict a0 = st.prev_a0.data();
-  const float* __restrict a1 = st.prev_a1.data();
-  const float* __restrict v = st.v.data();
-  const float* __restrict w = st.w.data();
+void features_range(const BatchState& st, float inv_norm, int b, int e, int part, float (*f)[64]) {
+  const float* __restrict x = st.x.part_data(part);
+  const float* __restrict y = st.y.part_data(part);
+  const float* __restrict yaw = st.yaw.part_data(part);
+  const float* __restrict tx = st.seen_x.part_data(part);
+  const float* __restrict ty = st.seen_y.part_data(part);
+  const float* __restrict a0 = st.prev_a0.part_data(part);
+  const float* __restrict a1 = st.prev_a1.part_data(part);
+  const float* __restrict v = st.v.part_data(part);
+  const float* __restrict w = st.w.part_data(part);
   float* __restrict f0 = f[0];
   float* __restrict f1 = f[1];
   float* __restrict f2 = f[2];
@@ -538,16 +537,17 @@ void features_range(const BatchState& st, float inv_norm, int b, int e, float (*
 
 }  // namespace
 
-// The observation features of robots b..e into f[j][i - b] (vectorised across robots).
-void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
+// The observation features of robots b..e (all in part `part`) into f[j][i - b] (vectorised
+// across robots).
+void BatchEnv::features_block(int b, int e, int part, float (*f)[64]) const {
   const float inv_norm = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
   const bool round = settings_.round_angles;
   if (ref16_)
-    round ? features_range<true, true>(state_, inv_norm, b, e, f)
-          : features_range<true, false>(state_, inv_norm, b, e, f);
+    round ? features_range<true, true>(state_, inv_norm, b, e, part, f)
+          : features_range<true, false>(state_, inv_norm, b, e, part, f);
   else
-    round ? features_range<false, true>(state_, inv_norm, b, e, f)
-          : features_range<false, false>(state_, inv_norm, b, e, f);
+    round ? features_range<false, true>(state_, inv_norm, b, e, part, f)
+          : features_range<false, false>(state_, inv_norm, b, e, part, f);
 }
 
 // Scans of robots b..e, and min_reading[i - b], the smallest reading of each (the lidar rule;
@@ -557,7 +557,7 @@ void BatchEnv::features_block(int b, int e, float (*f)[64]) const {
 // (kMinRayMajor), one robot at a time. Both give the same bits
 // (EnvRayMajor.SameBitsAsOneRobotAtATime). Returns the end of the robots whose observations are
 // written.
-int BatchEnv::sense_range(int b, int e, float* min_reading) {
+int BatchEnv::sense_range(int b, int e, int part, float* min_reading) {
   assert(e - b <= kChunk);
   BatchState& st = state_;
   const int stride = st.ranges_stride;
@@ -587,15 +587,15 @@ int BatchEnv::sense_range(int b, int e, float* min_reading) {
   // detected targets (their draw follows the scan's counter) and the features.
   alignas(64) float ox[kChunk + 16], oy[kChunk + 16], cs16[kChunk + 16], sn16[kChunk + 16];
   alignas(64) uint32_t words[kChunk + 16];
-  std::copy_n(st.cos_yaw.data() + b, m, cs16);
-  std::copy_n(st.sin_yaw.data() + b, m, sn16);
+  std::copy_n(st.cos_yaw.part_data(part) + b, m, cs16);
+  std::copy_n(st.sin_yaw.part_data(part) + b, m, sn16);
   {
-    const float* __restrict x = st.x.data() + b;
-    const float* __restrict y = st.y.data() + b;
-    const float* __restrict cs = st.cos_yaw.data() + b;
-    const float* __restrict sn = st.sin_yaw.data() + b;
+    const float* __restrict x = st.x.part_data(part) + b;
+    const float* __restrict y = st.y.part_data(part) + b;
+    const float* __restrict cs = st.cos_yaw.part_data(part) + b;
+    const float* __restrict sn = st.sin_yaw.part_data(part) + b;
     const uint64_t* __restrict key = noise_key_.data() + b;
-    uint64_t* __restrict counter = st.rng_counter.data() + b;
+    uint64_t* __restrict counter = st.rng_counter.part_data(part) + b;
 #pragma omp simd
     for (int k = 0; k < m; ++k) {
       ox[k] = x[k] + off * cs[k];
@@ -608,7 +608,7 @@ int BatchEnv::sense_range(int b, int e, float* min_reading) {
   if (observe_here) {
     if (settings_.target_noise > 0.0f)
       for (int i = b; i < e_rm; ++i) see_target(i);
-    features_block(b, e_rm, f);
+    features_block(b, e_rm, part, f);
   }
   // One tile holds a robot's readings and features (ref16 and dra14 with 10 readings): one
   // transpose gives both rows, the readings scaled for the observation.
@@ -634,7 +634,7 @@ int BatchEnv::sense_range(int b, int e, float* min_reading) {
     // All 16, a short group's extra lanes past e - b but inside min_reading's kChunk floats: a
     // fixed-size copy, where a loop of `count` would become a slow `rep movs`.
     std::memcpy(min_reading + k0, mn, sizeof mn);
-    float* ranges = st.ranges.data() + size_t(i0) * stride;
+    float* ranges = st.ranges.part_data(part) + size_t(i0) * stride;
     float* obs = st.obs.data() + size_t(i0) * od;
     if (one_tile) {
       for (int j = 0; j < nf; ++j) std::copy_n(&f[j][k0], 16, cols + 16 * (n_read + j));
@@ -664,16 +664,16 @@ void BatchEnv::observe(int i, float* out) const {
   for (int k = 0; k < n; ++k) out[k] = r[k] * scale;
   int nf = n;  // where the features start
   if (st.zone_rows) {
-    const float* z = st.zone_ranges.data() + size_t(i) * st.ranges_stride;
+    const float* z = st.zone_ranges.row(size_t(i));
     for (int k = 0; k < n; ++k) out[n + k] = z[k] * scale;
     nf = 2 * n;
   }
   float f[6][kChunk];
-  features_block(i, i + 1, f);
+  features_block(i, i + 1, st.part_of(i), f);
   for (int j = 0; j < st.obs_dim - nf; ++j) out[nf + j] = f[j][0];
 }
 
-void BatchEnv::observe_range(int b, int e) {
+void BatchEnv::observe_range(int b, int e, int part) {
   BatchState& st = state_;
   const int n = st.n_readings, od = st.obs_dim, n_rows = st.zone_rows ? 2 * n : n;
   const int nf = od - n_rows;
@@ -681,13 +681,14 @@ void BatchEnv::observe_range(int b, int e) {
   // When the padded readings row fits in the observation row (ref16 with 10 or 30 rays), copy it
   // whole: the features written next overwrite the padding.
   const int width = !st.zone_rows && st.ranges_stride <= od ? st.ranges_stride : n;
+  const float* ranges = st.ranges.part_data(part);
   for (int i = b; i < e; ++i) {
-    const float* r = st.ranges_of(i);
+    const float* r = ranges + size_t(i) * st.ranges_stride;
     float* o = st.obs.data() + size_t(i) * od;
 #pragma omp simd
     for (int k = 0; k < width; ++k) o[k] = r[k] * scale;
     if (st.zone_rows) {
-      const float* z = st.zone_ranges.data() + size_t(i) * st.ranges_stride;
+      const float* z = st.zone_ranges.row(size_t(i));
       for (int k = 0; k < n; ++k) o[n + k] = z[k] * scale;
     }
   }
@@ -695,7 +696,7 @@ void BatchEnv::observe_range(int b, int e) {
     for (int i = b; i < e; ++i) see_target(i);
   static_assert(kChunk == 64);
   float f[6][kChunk];
-  features_block(b, e, f);
+  features_block(b, e, part, f);
   // The features into their rows (a fixed count, so the copies unroll).
   float* feat = st.obs.data() + size_t(b) * od + n_rows;
   if (nf == 6)
@@ -746,48 +747,62 @@ int BatchEnv::threads_for_step() const {
   return std::clamp(state_.n / min_per_thread(), 1, thread_budget());
 }
 
+// Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
+// work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
+// no FMA contraction), so the chunk size changes speed only.
+int BatchEnv::grain_for(int n) const {
+  const int threads = std::clamp(n / min_per_thread(), 1, thread_budget());
+  return std::clamp((n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
+}
+
+// One part of the split columns per thread share of the step (n: one part).
+int BatchEnv::rows_per_part(int n) const {
+  const int g = grain_for(n);
+  const int threads = parallel_threads(n, g, min_per_thread());
+  return threads <= 1 ? n : share_chunks((n + g - 1) / g, threads) * g;
+}
+
 void BatchEnv::step() {
   check_actions(state_.action.data());
   step_all(nullptr);
 }
 
 void BatchEnv::step_all(const float* actions) {
-  // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
-  // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
-  // no FMA contraction), so the chunk size changes speed only.
-  const int threads = threads_for_step();
-  const int grain = std::clamp((state_.n / (2 * threads) + 15) / 16 * 16, 16, kChunk);
+  // The split columns follow the thread shares; a new thread budget moves them once.
+  const int n = state_.n, grain = grain_for(n);
+  state_.repart(rows_per_part(n));
+  const int rows = state_.part_rows;
   parallel_for_chunks(
-      state_.n, grain,
-      [this, actions](int b, int e) {
+      n, grain,
+      [this, actions, rows](int b, int e) {
         if (probe_) probe_(probe_ctx_, b, e, false);
-        step_range(b, e, actions);
+        step_range(b, e, b / rows, actions);
         if (probe_) probe_(probe_ctx_, b, e, true);
       },
       min_per_thread());
 }
 
-void BatchEnv::step_range(int b, int e, const float* actions) {
+void BatchEnv::step_range(int b, int e, int part, const float* actions) {
   float px[kChunk], py[kChunk], min_reading[kChunk];
   uint8_t contact[kChunk], zone[kChunk];
   if (actions)
     std::copy(actions + size_t(b) * kActDim, actions + size_t(e) * kActDim,
               state_.action.data() + size_t(b) * kActDim);
-  move_robots(b, e, px, py);
-  move_obstacles(b, e);
-  resolve_contacts(b, e, px, py, contact, zone);
+  move_robots(b, e, part, px, py);
+  move_obstacles(b, e, part);
+  resolve_contacts(b, e, part, px, py, contact, zone);
   // The observation reads the pose, the target and the last action, none of which the reward
   // changes: the ray-major scan writes it straight away.
-  const int observed = sense_range(b, e, min_reading);
-  evaluate(b, e, contact, zone, min_reading);
-  if (observed < e) observe_range(observed, e);
-  auto_reset(b, e);
+  const int observed = sense_range(b, e, part, min_reading);
+  evaluate(b, e, part, contact, zone, min_reading);
+  if (observed < e) observe_range(observed, e, part);
+  auto_reset(b, e, part);
 }
 
 // Clamps each action to a0 in [0, 1], a1 in [-1, 1] (non-finite -> 0 in "zero" mode; "error"
 // mode rejected them before the step), maps it to (v, w) and integrates the motion model.
 // px, py keep the previous position.
-void BatchEnv::move_robots(int b, int e, float* px, float* py) {
+void BatchEnv::move_robots(int b, int e, int part, float* px, float* py) {
   BatchState& st = state_;
   const Settings& s = settings_;
   const float dt = s.dt / float(s.substeps), v_max = s.v_max, w_max = s.w_max;
@@ -799,16 +814,16 @@ void BatchEnv::move_robots(int b, int e, float* px, float* py) {
       a0s[i - b] = act[2 * i];
       a1s[i - b] = act[2 * i + 1];
     }
-    float* __restrict x = st.x.data();
-    float* __restrict y = st.y.data();
-    float* __restrict yaw = st.yaw.data();
-    float* __restrict cy = st.cos_yaw.data();
-    float* __restrict sy = st.sin_yaw.data();
-    float* __restrict pa0 = st.prev_a0.data();
-    float* __restrict pa1 = st.prev_a1.data();
-    float* __restrict vv = st.v.data();
-    float* __restrict ww = st.w.data();
-    float* __restrict time = st.time.data();
+    float* __restrict x = st.x.part_data(part);
+    float* __restrict y = st.y.part_data(part);
+    float* __restrict yaw = st.yaw.part_data(part);
+    float* __restrict cy = st.cos_yaw.part_data(part);
+    float* __restrict sy = st.sin_yaw.part_data(part);
+    float* __restrict pa0 = st.prev_a0.part_data(part);
+    float* __restrict pa1 = st.prev_a1.part_data(part);
+    float* __restrict vv = st.v.part_data(part);
+    float* __restrict ww = st.w.part_data(part);
+    float* __restrict time = st.time.part_data(part);
     const float dt_full = s.dt;
 #pragma omp simd
     for (int i = b; i < e; ++i) {
@@ -833,54 +848,66 @@ void BatchEnv::move_robots(int b, int e, float* px, float* py) {
     }
     return;
   }
+  float* x = st.x.part_data(part);
+  float* y = st.y.part_data(part);
+  float* yaw = st.yaw.part_data(part);
+  float* cy = st.cos_yaw.part_data(part);
+  float* sy = st.sin_yaw.part_data(part);
+  float* wl = st.wheel_l.part_data(part);
+  float* wr = st.wheel_r.part_data(part);
+  float* vv = st.v.part_data(part);
+  float* ww = st.w.part_data(part);
   for (int i = b; i < e; ++i) {
     float a0 = act[2 * i], a1 = act[2 * i + 1];
     a0 = std::isfinite(a0) ? clamp_val(a0, 0.0f, 1.0f) : 0.0f;
     a1 = std::isfinite(a1) ? clamp_val(a1, -1.0f, 1.0f) : 0.0f;
-    st.prev_a0[i] = a0;
-    st.prev_a1[i] = a1;
-    px[i - b] = st.x[i];
-    py[i - b] = st.y[i];
-    PoseCS p{st.x[i], st.y[i], st.yaw[i], st.cos_yaw[i], st.sin_yaw[i]};
+    st.prev_a0.part_data(part)[i] = a0;
+    st.prev_a1.part_data(part)[i] = a1;
+    px[i - b] = x[i];
+    py[i - b] = y[i];
+    PoseCS p{x[i], y[i], yaw[i], cy[i], sy[i]};
     for (int k = 0; k < substeps; ++k) {
       float v = a0 * v_max, w = a1 * w_max;
-      if (!unicycle_)
-        diff_drive_wheels(s.wheels, a0 * v_max, a1 * w_max, dt, st.wheel_l[i], st.wheel_r[i], v, w);
+      if (!unicycle_) diff_drive_wheels(s.wheels, a0 * v_max, a1 * w_max, dt, wl[i], wr[i], v, w);
       integrate_unicycle(p, v, w, dt);
-      st.v[i] = v;
-      st.w[i] = w;
+      vv[i] = v;
+      ww[i] = w;
     }
-    st.x[i] = p.x;
-    st.y[i] = p.y;
-    st.yaw[i] = p.yaw;
-    st.cos_yaw[i] = p.cos_yaw;
-    st.sin_yaw[i] = p.sin_yaw;
-    st.time[i] += s.dt;
+    x[i] = p.x;
+    y[i] = p.y;
+    yaw[i] = p.yaw;
+    cy[i] = p.cos_yaw;
+    sy[i] = p.sin_yaw;
+    st.time.part_data(part)[i] += s.dt;
   }
 }
 
-void BatchEnv::move_obstacles(int b, int e) {
+void BatchEnv::move_obstacles(int b, int e, int part) {
   BatchState& st = state_;
   const int m = st.n_moving;
   if (m == 0) return;
+  const float* time = st.time.part_data(part);
+  float* mx = st.moving_x.part_data(part);
+  float* my = st.moving_y.part_data(part);
+  float* ma = st.moving_a.part_data(part);
   for (int i = b; i < e; ++i)
     for (int j = 0; j < m; ++j) {
-      const Vec2 p = moving_position(world_.moving[j], st.time[i], settings_);
-      st.moving_x[size_t(i) * m + j] = p.x;
-      st.moving_y[size_t(i) * m + j] = p.y;
-      st.moving_a[size_t(i) * m + j] = moving_angle(world_.moving[j], st.time[i], settings_);
+      const Vec2 p = moving_position(world_.moving[j], time[i], settings_);
+      mx[size_t(i) * m + j] = p.x;
+      my[size_t(i) * m + j] = p.y;
+      ma[size_t(i) * m + j] = moving_angle(world_.moving[j], time[i], settings_);
     }
 }
 
 // Exact robot-disc overlap, one collider at a time over the chunk's robots (vectorised). Under
 // the lidar rule a contact does not end the episode: the robot is held at its previous
 // position, as Gazebo's physics blocks a robot whose rays missed the obstacle.
-void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
-                                uint8_t* zone) {
+void BatchEnv::resolve_contacts(int b, int e, int part, const float* px, const float* py,
+                                uint8_t* contact, uint8_t* zone) {
   BatchState& st = state_;
   const float r = settings_.radius;
-  const float* x = st.x.data();
-  const float* y = st.y.data();
+  float* x = st.x.part_data(part);
+  float* y = st.y.part_data(part);
   const int m = e - b;
   const Map& map = world_.map;
   circles_hit_map(map, x + b, y + b, m, r, contact);
@@ -902,8 +929,8 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
   if (collision_rule_ == 0) {
 #pragma omp simd
     for (int i = 0; i < m; ++i) {
-      st.x[b + i] = contact[i] ? px[i] : st.x[b + i];
-      st.y[b + i] = contact[i] ? py[i] : st.y[b + i];
+      x[b + i] = contact[i] ? px[i] : x[b + i];
+      y[b + i] = contact[i] ? py[i] : y[b + i];
     }
   }
   // Impassable zones: the robot disc overlapping one at the end of the step, or on the way
@@ -912,7 +939,7 @@ void BatchEnv::resolve_contacts(int b, int e, const float* px, const float* py, 
   if (!zones_) return;
   const int k = step_len > r ? int(std::ceil(step_len / r)) : 1;
   for (int i = 0; i < m; ++i) {
-    const float ex = st.x[b + i], ey = st.y[b + i];
+    const float ex = x[b + i], ey = y[b + i];
     zone[i] = circle_hits_map(world_.zones, ex, ey, r);
     for (int j = 1; j < k && !zone[i]; ++j) {
       const float f = float(j) / float(k);
@@ -938,7 +965,7 @@ float BatchEnv::obstacle_penalty_sum(int i, float gamma) const {
 
 // Reward terms (settings.hpp lists them with their sources) and termination, vectorised
 // across the chunk's robots.
-void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone,
+void BatchEnv::evaluate(int b, int e, int part, const uint8_t* contact, const uint8_t* zone,
                         const float* min_reading) {
   BatchState& st = state_;
   const Settings& s = settings_;
@@ -966,10 +993,10 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
         obstacle_sum[i - b] = obstacle_penalty_sum(i, rc.obstacle_gamma[i]);
   const int rule = collision_rule_, max_steps = s.max_steps;
   const bool exclusive = s.reward_exclusive;
-  const float* __restrict tx = st.target_x.data();
-  const float* __restrict ty = st.target_y.data();
-  const float* __restrict x = st.x.data();
-  const float* __restrict y = st.y.data();
+  const float* __restrict tx = st.target_x.part_data(part);
+  const float* __restrict ty = st.target_y.part_data(part);
+  const float* __restrict x = st.x.part_data(part);
+  const float* __restrict y = st.y.part_data(part);
   const float* __restrict wa = rc.arrive.data();
   const float* __restrict wc = rc.collision.data();
   const float* __restrict wp = rc.progress.data();
@@ -980,10 +1007,10 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
   const float* __restrict ws = rc.step.data();
   const float* __restrict wo = rc.obstacle.data();
   const float* __restrict wi = rc.impassable.data();
-  float* __restrict prev = st.prev_dist.data();
+  float* __restrict prev = st.prev_dist.part_data(part);
   float* __restrict rew = st.reward.data();
-  float* __restrict ret = st.segment_return.data();
-  int32_t* __restrict steps_col = st.step_count.data();
+  float* __restrict ret = st.segment_return.part_data(part);
+  int32_t* __restrict steps_col = st.step_count.part_data(part);
   int32_t code[kChunk];  // outcome, narrowed to the uint8 columns after the vector loop
 #pragma omp simd
   for (int i = b; i < e; ++i) {
@@ -1029,9 +1056,10 @@ void BatchEnv::evaluate(int b, int e, const uint8_t* contact, const uint8_t* zon
   }
 }
 
-void BatchEnv::auto_reset(int b, int e) {
+void BatchEnv::auto_reset(int b, int e, int part) {
   BatchState& st = state_;
-  std::fill(st.episode_end.data() + b, st.episode_end.data() + e, uint8_t(0));
+  uint8_t* episode_end = st.episode_end.part_data(part);
+  std::fill(episode_end + b, episode_end + e, uint8_t(0));
   // Most steps end few segments: 8 outcomes at a time, and only a group with one looks closer.
   const uint8_t* outcome = st.outcome.data();
   for (int g = b; g < e; g += 8) {

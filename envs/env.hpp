@@ -100,19 +100,22 @@ class BatchEnv {
 
  private:
   void step_all(const float* actions);  // actions: copied per chunk first (nullptr: none)
-  void step_range(int b, int e, const float* actions);
-  void move_robots(int b, int e, float* px, float* py);
-  void move_obstacles(int b, int e);
-  void resolve_contacts(int b, int e, const float* px, const float* py, uint8_t* contact,
+  // A chunk [b, e) of the robots, all in part `part` of the split columns.
+  void step_range(int b, int e, int part, const float* actions);
+  void move_robots(int b, int e, int part, float* px, float* py);
+  void move_obstacles(int b, int e, int part);
+  void resolve_contacts(int b, int e, int part, const float* px, const float* py, uint8_t* contact,
                         uint8_t* zone);
   void sense(int i);
-  int sense_range(int b, int e, float* min_reading);
-  void evaluate(int b, int e, const uint8_t* contact, const uint8_t* zone,
+  int sense_range(int b, int e, int part, float* min_reading);
+  void evaluate(int b, int e, int part, const uint8_t* contact, const uint8_t* zone,
                 const float* min_reading);
-  void observe_range(int b, int e);
+  void observe_range(int b, int e, int part);
   int min_per_thread() const;
-  void features_block(int b, int e, float (*f)[64]) const;
-  void auto_reset(int b, int e);
+  int grain_for(int n) const;
+  int rows_per_part(int n) const;
+  void features_block(int b, int e, int part, float (*f)[64]) const;
+  void auto_reset(int b, int e, int part);
   void end_segment(int i);
   void reset_instance(int i, bool full);
   Vec2 draw_target(int i, bool respawn);

@@ -1029,6 +1029,45 @@ TEST(EnvDeterminism, ActionsBySpanOrBlockAgree) {
   }
 }
 
+// The columns other than the exported blocks are split into one part per thread share
+// (core/split_column.hpp). A thread budget that changes between steps moves them to the new
+// parts; the run must go on exactly as on one thread, and a checkpoint taken on two threads must
+// restore on one.
+TEST(EnvDeterminism, SplitColumnsFollowTheThreadBudget) {
+  const int n = 1000, steps = tst::scaled(90, 30);
+  const std::vector<std::string> extra = {"run.n_envs=" + std::to_string(n), "env.max_steps=20"};
+  tst::BudgetGuard budget(1);
+  auto ref = tst::make_env("robotis_stage3", extra);
+  set_thread_budget(2);
+  auto env = tst::make_env("robotis_stage3", extra);
+  ASSERT_EQ(env->threads_for_step(), 2);
+  ASSERT_EQ(env->state().part_rows, 512);  // 16 chunks of 64, 8 per thread
+  EXPECT_EQ(env->state().x.parts(), 2u);
+  std::vector<float> a(size_t(n) * 2);
+  std::vector<std::pair<std::string, std::string>> saved;
+  for (int k = 0; k < steps; ++k) {
+    CounterRng rng(stream_key(0x5911, uint64_t(k)));
+    for (float& v : a) v = rng.uniform(-0.2f, 1.2f);
+    set_thread_budget(1);
+    ref->step(a);
+    set_thread_budget(k / 10 % 2 == 0 ? 2 : 1);  // 10 steps on two threads, 10 on one, ...
+    env->step(a);
+    EXPECT_EQ(env->state().x.parts(), k / 10 % 2 == 0 ? 2u : 1u) << "step " << k;
+    ASSERT_EQ(env->state().hash(), ref->state().hash()) << "step " << k;
+    if (k == steps / 2) {
+      set_thread_budget(2);
+      env->step(a), ref->step(a);  // on two threads: split columns
+      ASSERT_EQ(env->state().x.parts(), 2u);
+      saved = env->save_state();
+      EXPECT_EQ(saved, ref->save_state()) << "a checkpoint holds the elements, not the layout";
+    }
+  }
+  set_thread_budget(1);
+  auto restored = tst::make_env("robotis_stage3", extra);
+  restored->restore_state(env->seed(), saved);
+  EXPECT_EQ(restored->save_state(), saved);
+}
+
 TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
   // The chunk size follows the thread budget: with 360 rays, 200 instances split into chunks of
   // 64, 48 and 32 for 2, 3 and 4 threads (one thread: 64). Every split must give the same state.
