@@ -1,7 +1,10 @@
 #include "core/batch_state.hpp"
 
 #include <algorithm>
+#include <functional>
+#include <memory>
 #include <type_traits>
+#include <vector>
 
 namespace batchnav {
 
@@ -55,8 +58,16 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
 void BatchState::repart(int rows_per_part) {
   const int rows = rows_per_part > 0 && rows_per_part < n ? rows_per_part : std::max(n, 1);
   if (rows == part_rows) return;
+  // Every new column first, then the (noexcept) moves: a failed allocation leaves the state as
+  // it was.
+  std::vector<std::function<void()>> moves;
+  each_split(*this, [&](auto& c, int) {
+    using C = std::decay_t<decltype(c)>;
+    auto fresh = std::make_shared<C>(c.reparted(size_t(rows)));
+    moves.emplace_back([&c, fresh] { c = std::move(*fresh); });
+  });
+  for (auto& move : moves) move();
   part_rows = rows;
-  each_split(*this, [&](auto& c, int) { c.repart(size_t(rows)); });
 }
 
 namespace {

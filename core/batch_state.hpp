@@ -1,6 +1,6 @@
 // BatchState: everything that changes during simulation, one column per quantity, for n
 // instances (MuJoCo's mjData to the Map's mjModel). Columns are 64-byte aligned. Per-instance
-// blocks are row-major: obs is (n x obs_dim), action (n x 2), ranges (n x n_readings),
+// blocks are row-major: obs is (n x obs_dim), action (n x 2), ranges (n x ranges_stride),
 // moving_x / moving_y (n x n_moving).
 //
 // The exported blocks (obs, action, reward, terminated, truncated, final_obs, outcome) are what

@@ -29,7 +29,9 @@ inline int parallel_threads(int n, int grain, int min_per_thread = 1) {
   return std::max(1, std::min({thread_budget(), chunks, n / std::max(1, min_per_thread)}));
 }
 
-// Chunks in each thread's share (the last share may be shorter): ceil(chunks / threads).
+// Chunks in each thread's share: ceil(chunks / threads). The last shares may be shorter, or
+// empty (5 chunks on 4 threads: 2, 2, 1, 0); a thread with an empty share only takes over
+// chunks from the others. BatchState's split columns keep one part per share.
 inline int share_chunks(int chunks, int threads) {
   return (chunks + threads - 1) / threads;
 }

@@ -64,12 +64,15 @@ class SplitColumn {
   static constexpr std::size_t kGap = kPartGapBytes / sizeof(T);  // elements
 
   SplitColumn() = default;
-  SplitColumn(SplitColumn&&) noexcept = default;
+  SplitColumn(SplitColumn&& o) noexcept { *this = std::move(o); }
   SplitColumn& operator=(SplitColumn&& o) noexcept {
+    if (this == &o) return *this;
     unpoison();
     data_ = std::move(o.data_);
     rows_ = o.rows_, width_ = o.width_, part_rows_ = o.part_rows_, parts_ = o.parts_;
     div_ = o.div_, div_wide_ = o.div_wide_;
+    o.data_.clear();  // the moved-from column is empty
+    o.rows_ = o.width_ = o.part_rows_ = 0, o.parts_ = 1, o.div_wide_ = false;
     return *this;
   }
   SplitColumn(const SplitColumn& o) { *this = o; }
@@ -88,14 +91,18 @@ class SplitColumn {
     layout(rows, width, part_rows);
     for_each_part_mut([&](T* p, std::size_t count) { std::fill(p, p + count, value); });
   }
-  // The same elements in parts of part_rows rows.
-  void repart(std::size_t part_rows) {
-    if (normal(part_rows) == part_rows_) return;
-    SplitColumn old = std::move(*this);
-    layout(old.rows_, old.width_, part_rows);
-    for_each_part([&](const T*, std::size_t count, std::size_t first) {
-      old.copy_range(first, count, part_begin(first));
+  // The same elements in parts of part_rows rows. reparted() leaves this column as it is (and
+  // throws std::bad_alloc if the new one cannot be allocated).
+  SplitColumn reparted(std::size_t part_rows) const {
+    SplitColumn out;
+    out.layout(rows_, width_, part_rows);
+    out.for_each_part([&](const T*, std::size_t count, std::size_t first) {
+      copy_range(first, count, out.part_begin(first));
     });
+    return out;
+  }
+  void repart(std::size_t part_rows) {
+    if (normal(part_rows) != part_rows_) *this = reparted(part_rows);
   }
 
   std::size_t size() const { return rows_ * width_; }  // elements
@@ -110,9 +117,11 @@ class SplitColumn {
   // Row r's width elements, contiguous.
   T* row(std::size_t r) { return data_.data() + r * width_ + gap_before(r * width_); }
   const T* row(std::size_t r) const { return data_.data() + r * width_ + gap_before(r * width_); }
-  // p with p[k] = element k for every element k of part `part`.
-  T* part_data(std::size_t part) { return data_.data() + part * kGap; }
-  const T* part_data(std::size_t part) const { return data_.data() + part * kGap; }
+  // p with p[k] = element k for every element k of part `part` (an empty column has one part).
+  T* part_data(std::size_t part) { return data_.data() + (part < parts_ ? part * kGap : 0); }
+  const T* part_data(std::size_t part) const {
+    return data_.data() + (part < parts_ ? part * kGap : 0);
+  }
 
   void fill(T value) {
     for_each_part_mut([&](T* p, std::size_t count) { std::fill(p, p + count, value); });
@@ -166,7 +175,8 @@ class SplitColumn {
     unpoison();
     rows_ = rows, width_ = width;
     part_rows_ = normal(part_rows);
-    parts_ = rows_ == 0 ? 1 : (rows_ + part_rows_ - 1) / part_rows_;
+    // An empty column (width 0: no moving obstacles, stages or zones) keeps no gaps.
+    parts_ = size() == 0 ? 1 : (rows_ + part_rows_ - 1) / part_rows_;
     const std::size_t per = part_rows_ * width_;
     div_wide_ =
         size() > std::numeric_limits<uint32_t>::max() || per > std::numeric_limits<uint32_t>::max();

@@ -5,8 +5,9 @@
 // change, so the scan writes it while the readings are in registers.
 // Each stage is a loop over the chunk, so a chunk's columns stay in cache between stages. The
 // step allocates nothing (scratch arrays are on the stack, sized by the chunk), except in the
-// first step after the thread budget changed: the state's split columns then move to one part
-// per new thread share (BatchState::repart).
+// first step after the thread budget changed, when the state's split columns move to one part
+// per new thread share (BatchState::repart), and on more than 8 threads (the shares' counters;
+// core/parallel.cpp).
 #include "envs/env.hpp"
 
 #include <algorithm>
@@ -744,7 +745,7 @@ int BatchEnv::min_per_thread() const {
 }
 
 int BatchEnv::threads_for_step() const {
-  return std::clamp(state_.n / min_per_thread(), 1, thread_budget());
+  return parallel_threads(state_.n, grain_for(state_.n), min_per_thread());
 }
 
 // Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/rng.hpp"
@@ -85,6 +86,14 @@ void check_layout(size_t rows, size_t width, size_t part_rows) {
   }
   const SplitColumn<T> copy = c;
   for (size_t k = 0; k < want.size(); ++k) ASSERT_EQ(copy[k], want[k]) << at << " (copy)";
+  // reparted() leaves its source as it was; a moved-from column is empty.
+  const size_t parts_before = c.parts();
+  SplitColumn<T> other = c.reparted(c.parts() > 1 ? 0 : 1);
+  EXPECT_EQ(c.parts(), parts_before) << at;
+  for (size_t k = 0; k < want.size(); ++k) ASSERT_EQ(other[k], want[k]) << at << " (reparted)";
+  SplitColumn<T> moved = std::move(other);
+  EXPECT_TRUE(other.empty()) << at;
+  EXPECT_EQ(moved.size(), want.size()) << at;
   c.fill(T(2));
   for (size_t k = 0; k < want.size(); ++k) ASSERT_EQ(c[k], T(2)) << at;
 }
@@ -111,6 +120,9 @@ TEST(SplitColumn, PartsCoverTheRows) {
   EXPECT_EQ(c.parts(), 1u);
   EXPECT_EQ(c.part_rows(), 200u);
   c.assign(0, 4, 16, 0.0f);
+  EXPECT_TRUE(c.empty());
+  EXPECT_EQ(c.parts(), 1u);
+  c.assign(200, 0, 64, 0.0f);  // width 0 (a world without moving obstacles): no gaps
   EXPECT_TRUE(c.empty());
   EXPECT_EQ(c.parts(), 1u);
   c.for_each_part([](const float*, size_t count, size_t) { EXPECT_EQ(count, 0u); });
