@@ -117,11 +117,10 @@ class SplitColumn {
   // Row r's width elements, contiguous.
   T* row(std::size_t r) { return data_.data() + r * width_ + gap_before(r * width_); }
   const T* row(std::size_t r) const { return data_.data() + r * width_ + gap_before(r * width_); }
-  // p with p[k] = element k for every element k of part `part` (an empty column has one part).
-  T* part_data(std::size_t part) { return data_.data() + (part < parts_ ? part * kGap : 0); }
-  const T* part_data(std::size_t part) const {
-    return data_.data() + (part < parts_ ? part * kGap : 0);
-  }
+  // p with p[k] = element k for every element k of part `part`. (No bounds check: a branch here
+  // keeps GCC from vectorising the reward loop.)
+  T* part_data(std::size_t part) { return data_.data() + part * kGap; }
+  const T* part_data(std::size_t part) const { return data_.data() + part * kGap; }
 
   void fill(T value) {
     for_each_part_mut([&](T* p, std::size_t count) { std::fill(p, p + count, value); });
@@ -175,8 +174,9 @@ class SplitColumn {
     unpoison();
     rows_ = rows, width_ = width;
     part_rows_ = normal(part_rows);
-    // An empty column (width 0: no moving obstacles, stages or zones) keeps no gaps.
-    parts_ = size() == 0 ? 1 : (rows_ + part_rows_ - 1) / part_rows_;
+    // A column of width 0 (no moving obstacles, stages or zones) keeps its gaps too, so that
+    // part_data(part) is inside the allocation for every part.
+    parts_ = rows_ == 0 ? 1 : (rows_ + part_rows_ - 1) / part_rows_;
     const std::size_t per = part_rows_ * width_;
     div_wide_ =
         size() > std::numeric_limits<uint32_t>::max() || per > std::numeric_limits<uint32_t>::max();

@@ -122,8 +122,9 @@ TEST(SplitColumn, PartsCoverTheRows) {
   c.assign(0, 4, 16, 0.0f);
   EXPECT_TRUE(c.empty());
   EXPECT_EQ(c.parts(), 1u);
-  c.assign(200, 0, 64, 0.0f);  // width 0 (a world without moving obstacles): no gaps
+  c.assign(200, 0, 64, 0.0f);  // width 0 (a world without moving obstacles): still 4 parts
   EXPECT_TRUE(c.empty());
-  EXPECT_EQ(c.parts(), 1u);
+  EXPECT_EQ(c.parts(), 4u);
+  c.for_each_part([](const float*, size_t, size_t) { ADD_FAILURE() << "no elements"; });
   c.for_each_part([](const float*, size_t count, size_t) { EXPECT_EQ(count, 0u); });
 }
