@@ -9,13 +9,25 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
+#include <exception>
 #include <memory>
 #include <thread>
 #include <vector>
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
 
 namespace batchnav {
 
 namespace {
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  _mm_pause();
+#else
+  std::this_thread::yield();
+#endif
+}
+
 int g_budget = 1;
 std::unique_ptr<tbb::global_control> g_tbb_limit;
 thread_local int t_worker = 0;
@@ -46,7 +58,8 @@ int worker_index() {
 
 namespace detail {
 
-void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx) {
+void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, void (*first)(void*),
+                void* first_ctx) {
   // Per call, on the caller's stack: calls on different threads, or nested ones, do not meet.
   constexpr int kInline = 8;
   Share inline_shares[kInline];
@@ -59,7 +72,32 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx) {
     const uint64_t hi = uint64_t(std::min(chunks, per * (t + 1)));
     shares[t].range.store((hi << 32) | lo, std::memory_order_relaxed);
   }
+  // first(): claimed by the first thread to start; the others wait until it has run.
+  enum : int { kUnclaimed, kRunning, kDone, kFailed };
+  struct alignas(64) FirstState {
+    std::atomic<int> stage;
+  } first_state{first ? kUnclaimed : kDone};
+  std::exception_ptr first_error;
+  auto run_first = [&]() {
+    std::atomic<int>& stage = first_state.stage;
+    int at = stage.load(std::memory_order_acquire);
+    if (at == kUnclaimed &&
+        stage.compare_exchange_strong(at, kRunning, std::memory_order_acq_rel)) {
+      try {
+        first(first_ctx);
+        stage.store(kDone, std::memory_order_release);
+      } catch (...) {
+        first_error = std::current_exception();
+        stage.store(kFailed, std::memory_order_release);
+      }
+      return stage.load(std::memory_order_relaxed) == kDone;
+    }
+    while ((at = stage.load(std::memory_order_acquire)) == kRunning || at == kUnclaimed)
+      cpu_relax();
+    return at == kDone;
+  };
   auto work = [&](int me) {
+    if (first && !run_first()) return;
     const int saved = t_worker;
     t_worker = me;
     for (int q = 0; q < threads; ++q) {
@@ -87,6 +125,7 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx) {
         for (int me = r.begin(); me < r.end(); ++me) work(me);
       },
       tbb::static_partitioner());
+  if (first_error) std::rethrow_exception(first_error);
 }
 
 }  // namespace detail

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <algorithm>
+#include <type_traits>
 
 namespace batchnav {
 
@@ -20,8 +21,10 @@ int thread_budget();
 int worker_index();
 
 namespace detail {
-void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx);
-}
+// first (may be nullptr): run once, before any chunk, by the first thread to start.
+void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx,
+                void (*first)(void*) = nullptr, void* first_ctx = nullptr);
+}  // namespace detail
 
 // Threads parallel_for_chunks(n, grain, f, min_per_thread) runs on.
 inline int parallel_threads(int n, int grain, int min_per_thread = 1) {
@@ -48,6 +51,32 @@ inline int share_chunks(int chunks, int threads) {
 // Which thread runs a chunk never changes its result. The threads are oneTBB's, one task per
 // share with its static partitioner: about 0.8 us to start and join two of them, against about
 // 3 us for an OpenMP parallel region on the same machine (bench: BM_ParallelChunks/2/2).
+// As parallel_for_chunks, with first() called once before any chunk runs: on the calling thread
+// when the loop runs on one thread, else by whichever thread starts first while the others wait
+// for it, so that it overlaps with their start-up (BatchEnv::step checks the actions this way).
+// If first() throws, no chunk runs and the exception reaches the caller.
+template <class First, class F>
+void parallel_for_chunks_after(First&& first, int n, int grain, F&& f, int min_per_thread = 1) {
+  const int chunks = (n + grain - 1) / grain;
+  const int threads = parallel_threads(n, grain, min_per_thread);
+  if (threads <= 1) {  // no parallel region at all: a small batch pays no fork/join
+    first();
+    for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
+    return;
+  }
+  struct Ctx {
+    F* f;
+    int n, grain;
+  } ctx{&f, n, grain};
+  detail::run_chunks(
+      chunks, threads,
+      [](void* p, int c) {
+        const Ctx& x = *static_cast<const Ctx*>(p);
+        (*x.f)(c * x.grain, std::min(x.n, (c + 1) * x.grain));
+      },
+      &ctx, [](void* p) { (*static_cast<std::remove_reference_t<First>*>(p))(); }, &first);
+}
+
 template <class F>
 void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
   const int chunks = (n + grain - 1) / grain;

@@ -713,8 +713,7 @@ void BatchEnv::step(std::span<const float> actions) {
   if (actions.size() != want)
     throw std::invalid_argument("step: got " + std::to_string(actions.size()) +
                                 " action values, expected n_envs x 2 = " + std::to_string(want));
-  check_actions(actions.data());  // before the copy: a rejected step changes nothing
-  step_all(actions.data() == state_.action.data() ? nullptr : actions.data());
+  step_all(actions.data(), actions.data() == state_.action.data() ? nullptr : actions.data());
 }
 
 void BatchEnv::check_actions(const float* a) const {
@@ -764,23 +763,23 @@ int BatchEnv::rows_per_part(int n) const {
 }
 
 void BatchEnv::step() {
-  check_actions(state_.action.data());
-  step_all(nullptr);
+  step_all(state_.action.data(), nullptr);
 }
 
-void BatchEnv::step_all(const float* actions) {
+void BatchEnv::step_all(const float* checked, const float* actions) {
   // The split columns follow the thread shares; a new thread budget moves them once.
   const int n = state_.n, grain = grain_for(n);
   state_.repart(rows_per_part(n));
   const int rows = state_.part_rows;
-  parallel_for_chunks(
-      n, grain,
-      [this, actions, rows](int b, int e) {
-        if (probe_) probe_(probe_ctx_, b, e, false);
-        step_range(b, e, b / rows, actions);
-        if (probe_) probe_(probe_ctx_, b, e, true);
-      },
-      min_per_thread());
+  // The actions are checked before any robot moves, so a rejected step changes nothing; on two
+  // or more threads by the first thread to start, while the others are still starting up.
+  parallel_for_chunks_after([this, checked] { check_actions(checked); }, n, grain,
+                            [this, actions, rows](int b, int e) {
+                              if (probe_) probe_(probe_ctx_, b, e, false);
+                              step_range(b, e, b / rows, actions);
+                              if (probe_) probe_(probe_ctx_, b, e, true);
+                            },
+                            min_per_thread());
 }
 
 void BatchEnv::step_range(int b, int e, int part, const float* actions) {

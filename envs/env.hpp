@@ -64,8 +64,10 @@ class BatchEnv {
   // Copies n_envs x 2 actions into the action block, then steps. Throws std::invalid_argument
   // on a wrong count, or on a NaN / infinite action when env.nonfinite_action = error (the state
   // is then left as it was). The copy is part of the parallel step: each thread copies the
-  // actions of the robots it steps, so the block stays in that thread's cache. `actions` may
-  // be action_block() itself, but no other memory the env writes (obs, rewards, ...).
+  // actions of the robots it steps, so the block stays in that thread's cache; the check runs
+  // inside the parallel step too, on the first thread to start and before any robot moves.
+  // `actions` may be action_block() itself, but no other memory the env writes (obs, rewards,
+  // ...).
   void step(std::span<const float> actions);
   // Steps with the actions already written into action_block().
   void step();
@@ -99,7 +101,9 @@ class BatchEnv {
   void set_chunk_probe(ChunkProbe probe, void* ctx) { probe_ = probe, probe_ctx_ = ctx; }
 
  private:
-  void step_all(const float* actions);  // actions: copied per chunk first (nullptr: none)
+  // Checks the actions at `checked`, then steps; `actions`: copied per chunk first (nullptr:
+  // the action block already holds them).
+  void step_all(const float* checked, const float* actions);
   // A chunk [b, e) of the robots, all in part `part` of the split columns.
   void step_range(int b, int e, int part, const float* actions);
   void move_robots(int b, int e, int part, float* px, float* py);

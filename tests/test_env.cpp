@@ -1195,6 +1195,36 @@ TEST(EnvDeterminism, InstancesAreIndependentOfBatchSize) {
 // --------------------------------------------------------------------------------------------
 // Bad inputs.
 
+// On two threads the check runs inside the parallel step (the first thread to start checks the
+// whole block, the other waits): a non-finite action anywhere, in either thread's share, must
+// still stop the step before any robot moves.
+TEST(EnvBadInput, NonFiniteActionOnTwoThreadsLeavesStateUnchanged) {
+  tst::BudgetGuard budget(2);
+  const int n = 1000;
+  auto env = tst::make_env("tb3_8x8_complex", {"run.n_envs=" + std::to_string(n)});
+  ASSERT_EQ(env->threads_for_step(), 2);
+  std::vector<float> a(size_t(n) * 2, 0.5f);
+  env->step(a);
+  const uint64_t before = env->state().hash();
+  for (int bad_env : {0, 511, 512, 999}) {
+    std::vector<float> b = a;
+    b[size_t(bad_env) * 2] = std::numeric_limits<float>::infinity();
+    for (int round = 0; round < 20; ++round) {
+      try {
+        env->step(b);
+        ADD_FAILURE() << "no exception for env " << bad_env;
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("action[" + std::to_string(bad_env) + "]"),
+                  std::string::npos)
+            << e.what();
+      }
+      ASSERT_EQ(env->state().hash(), before) << "env " << bad_env << ", round " << round;
+    }
+  }
+  env->step(a);
+  EXPECT_EQ(env->state().step_count[0], 2);
+}
+
 TEST(EnvBadInput, NonFiniteActionThrowsAndLeavesStateUnchanged) {
   auto env = tst::make_env("tb3_8x8_simple", {"run.n_envs=8"});
   tst::step_all(*env, 0.5f, 0.1f);

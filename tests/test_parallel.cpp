@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
@@ -120,5 +121,38 @@ TEST(ParallelForChunks, ConcurrentNestedAndAfterSleepCallsVisitEveryItemOnce) {
   for (int round = 0; round < 3; ++round) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));  // long enough for workers to idle
     ASSERT_TRUE(check(1000, 16)) << "after sleep " << round;
+  }
+}
+
+// parallel_for_chunks_after: first() runs once, before any chunk, on one thread or two; when it
+// throws, no chunk runs and the caller gets the exception.
+TEST(ParallelForChunks, FirstRunsOnceBeforeAnyChunk) {
+  for (int threads : {1, 2}) {
+    BudgetGuard guard(threads);
+    for (int round = 0; round < 200; ++round) {
+      std::atomic<int> first_calls{0}, early{0}, items{0};
+      parallel_for_chunks_after(
+          [&] {
+            std::this_thread::yield();
+            first_calls.fetch_add(1);
+          },
+          1024, 16,
+          [&](int b, int e) {
+            if (first_calls.load() != 1) early.fetch_add(1);
+            items.fetch_add(e - b);
+          });
+      ASSERT_EQ(first_calls.load(), 1) << threads << " threads, round " << round;
+      ASSERT_EQ(early.load(), 0) << "a chunk ran before first(), round " << round;
+      ASSERT_EQ(items.load(), 1024);
+      std::atomic<int> ran{0};
+      try {
+        parallel_for_chunks_after([] { throw std::invalid_argument("bad"); }, 1024, 16,
+                                  [&](int, int) { ran.fetch_add(1); });
+        ADD_FAILURE() << "no exception";
+      } catch (const std::invalid_argument& e) {
+        EXPECT_STREQ(e.what(), "bad");
+      }
+      ASSERT_EQ(ran.load(), 0) << threads << " threads, round " << round;
+    }
   }
 }
