@@ -92,8 +92,14 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, v
       }
       return stage.load(std::memory_order_relaxed) == kDone;
     }
-    while ((at = stage.load(std::memory_order_acquire)) == kRunning || at == kUnclaimed)
-      cpu_relax();
+    // Spin while the thread that claimed it runs it (a few microseconds); yield now and then, in
+    // case that thread lost its core.
+    for (int spins = 1; (at = stage.load(std::memory_order_acquire)) == kRunning; ++spins) {
+      if (spins % 4096 == 0)
+        std::this_thread::yield();
+      else
+        cpu_relax();
+    }
     return at == kDone;
   };
   auto work = [&](int me) {

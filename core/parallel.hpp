@@ -8,6 +8,7 @@
 #pragma once
 
 #include <algorithm>
+#include <memory>
 #include <type_traits>
 
 namespace batchnav {
@@ -39,6 +40,30 @@ inline int share_chunks(int chunks, int threads) {
   return (chunks + threads - 1) / threads;
 }
 
+namespace detail {
+template <class F>
+void for_chunks(int n, int grain, F& f, int min_per_thread, void (*first)(void*), void* first_ctx) {
+  const int chunks = (n + grain - 1) / grain;
+  const int threads = parallel_threads(n, grain, min_per_thread);
+  if (threads <= 1) {  // no parallel region at all: a small batch pays no fork/join
+    if (first) first(first_ctx);
+    for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
+    return;
+  }
+  struct Ctx {
+    F* f;
+    int n, grain;
+  } ctx{&f, n, grain};
+  run_chunks(
+      chunks, threads,
+      [](void* p, int c) {
+        const Ctx& x = *static_cast<const Ctx*>(p);
+        (*x.f)(c * x.grain, std::min(x.n, (c + 1) * x.grain));
+      },
+      &ctx, first, first_ctx);
+}
+}  // namespace detail
+
 // Calls f(begin, end) for consecutive chunks of [0, n) of `grain` items, in parallel, using no
 // more threads than give each at least min_per_thread items (below that, waking a thread costs
 // more than it saves).
@@ -51,51 +76,23 @@ inline int share_chunks(int chunks, int threads) {
 // Which thread runs a chunk never changes its result. The threads are oneTBB's, one task per
 // share with its static partitioner: about 0.8 us to start and join two of them, against about
 // 3 us for an OpenMP parallel region on the same machine (bench: BM_ParallelChunks/2/2).
+template <class F>
+void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
+  detail::for_chunks(n, grain, f, min_per_thread, nullptr, nullptr);
+}
+
 // As parallel_for_chunks, with first() called once before any chunk runs: on the calling thread
 // when the loop runs on one thread, else by whichever thread starts first while the others wait
 // for it, so that it overlaps with their start-up (BatchEnv::step checks the actions this way).
-// If first() throws, no chunk runs and the exception reaches the caller.
+// If first() throws, no chunk runs and the exception reaches the caller. first() must not use
+// oneTBB or wait for another thread (a thread waiting inside it could take up a task of this
+// loop that waits for first() in turn).
 template <class First, class F>
 void parallel_for_chunks_after(First&& first, int n, int grain, F&& f, int min_per_thread = 1) {
-  const int chunks = (n + grain - 1) / grain;
-  const int threads = parallel_threads(n, grain, min_per_thread);
-  if (threads <= 1) {  // no parallel region at all: a small batch pays no fork/join
-    first();
-    for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
-    return;
-  }
-  struct Ctx {
-    F* f;
-    int n, grain;
-  } ctx{&f, n, grain};
-  detail::run_chunks(
-      chunks, threads,
-      [](void* p, int c) {
-        const Ctx& x = *static_cast<const Ctx*>(p);
-        (*x.f)(c * x.grain, std::min(x.n, (c + 1) * x.grain));
-      },
-      &ctx, [](void* p) { (*static_cast<std::remove_reference_t<First>*>(p))(); }, &first);
-}
-
-template <class F>
-void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
-  const int chunks = (n + grain - 1) / grain;
-  const int threads = parallel_threads(n, grain, min_per_thread);
-  if (threads <= 1) {  // no parallel region at all: a small batch pays no fork/join
-    for (int c = 0; c < chunks; ++c) f(c * grain, std::min(n, (c + 1) * grain));
-    return;
-  }
-  struct Ctx {
-    F* f;
-    int n, grain;
-  } ctx{&f, n, grain};
-  detail::run_chunks(
-      chunks, threads,
-      [](void* p, int c) {
-        const Ctx& x = *static_cast<const Ctx*>(p);
-        (*x.f)(c * x.grain, std::min(x.n, (c + 1) * x.grain));
-      },
-      &ctx);
+  using Fn = std::remove_reference_t<First>;
+  detail::for_chunks(
+      n, grain, f, min_per_thread, [](void* p) { (*static_cast<Fn*>(p))(); },
+      const_cast<void*>(static_cast<const void*>(std::addressof(first))));
 }
 
 }  // namespace batchnav

@@ -767,18 +767,24 @@ void BatchEnv::step() {
 }
 
 void BatchEnv::step_all(const float* checked, const float* actions) {
-  // The split columns follow the thread shares; a new thread budget moves them once.
-  const int n = state_.n, grain = grain_for(n);
-  state_.repart(rows_per_part(n));
-  const int rows = state_.part_rows;
-  // The actions are checked before any robot moves, so a rejected step changes nothing; on two
-  // or more threads by the first thread to start, while the others are still starting up.
-  parallel_for_chunks_after([this, checked] { check_actions(checked); }, n, grain,
-                            [this, actions, rows](int b, int e) {
-                              if (probe_) probe_(probe_ctx_, b, e, false);
-                              step_range(b, e, b / rows, actions);
-                              if (probe_) probe_(probe_ctx_, b, e, true);
-                            },
+  const int n = state_.n, grain = grain_for(n), rows = std::max(1, rows_per_part(n));
+  auto chunk = [this, actions, rows](int b, int e) {
+    if (probe_) probe_(probe_ctx_, b, e, false);
+    step_range(b, e, b / rows, actions);
+    if (probe_) probe_(probe_ctx_, b, e, true);
+  };
+  // The actions are checked before anything changes, so a rejected step changes nothing.
+  if (rows != state_.part_rows) {
+    // The first step after a new thread budget: check, then move the split columns to one part
+    // per new thread share, then step.
+    check_actions(checked);
+    state_.repart(rows);
+    parallel_for_chunks(n, grain, chunk, min_per_thread());
+    return;
+  }
+  // Otherwise the check runs inside the parallel step, on the first thread to start, while the
+  // others are still starting up; no robot moves before it has passed.
+  parallel_for_chunks_after([this, checked] { check_actions(checked); }, n, grain, chunk,
                             min_per_thread());
 }
 

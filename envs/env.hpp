@@ -65,7 +65,9 @@ class BatchEnv {
   // on a wrong count, or on a NaN / infinite action when env.nonfinite_action = error (the state
   // is then left as it was). The copy is part of the parallel step: each thread copies the
   // actions of the robots it steps, so the block stays in that thread's cache; the check runs
-  // inside the parallel step too, on the first thread to start and before any robot moves.
+  // inside the parallel step too, on the first thread to start and before any robot moves (in
+  // the first step after a new thread budget, on the calling thread before the state's split
+  // columns move to the new thread shares).
   // `actions` may be action_block() itself, but no other memory the env writes (obs, rewards,
   // ...).
   void step(std::span<const float> actions);

@@ -1223,6 +1223,18 @@ TEST(EnvBadInput, NonFiniteActionOnTwoThreadsLeavesStateUnchanged) {
   }
   env->step(a);
   EXPECT_EQ(env->state().step_count[0], 2);
+  // The first step after a new thread budget moves the split columns to the new parts; a
+  // rejected one must not (the check comes first there).
+  set_thread_budget(1);
+  const uint64_t on_two = env->state().hash();
+  ASSERT_EQ(env->state().part_rows, 512);
+  std::vector<float> b = a;
+  b[7] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(env->step(b), std::invalid_argument);
+  EXPECT_EQ(env->state().part_rows, 512) << "a rejected step moved the columns";
+  EXPECT_EQ(env->state().hash(), on_two);
+  env->step(a);
+  EXPECT_EQ(env->state().part_rows, n);
 }
 
 TEST(EnvBadInput, NonFiniteActionThrowsAndLeavesStateUnchanged) {
