@@ -29,7 +29,7 @@ namespace batchnav {
 
 namespace {
 
-constexpr int kChunk = 64;
+constexpr int kChunk = BatchEnv::kChunk;
 static_assert(kChunk % 16 == 0, "sense_range writes min_reading in groups of 16");
 // A ray-major group with fewer robots than this is cast one robot at a time instead: below it,
 // the idle lanes cost more than the one-robot kernel (measured: 10, 30 and 360 rays).
@@ -511,7 +511,8 @@ namespace {
 
 // Features of robots b..e into f[j][i - b], vectorised across robots.
 template <bool ref16, bool round_angles>
-void features_range(const BatchState& st, float inv_norm, int b, int e, int part, float (*f)[64]) {
+void features_range(const BatchState& st, float inv_norm, int b, int e, int part,
+                    float (*f)[kChunk]) {
   const float* __restrict x = st.x.part_data(part);
   const float* __restrict y = st.y.part_data(part);
   const float* __restrict yaw = st.yaw.part_data(part);
@@ -540,7 +541,7 @@ void features_range(const BatchState& st, float inv_norm, int b, int e, int part
 
 // The observation features of robots b..e (all in part `part`) into f[j][i - b] (vectorised
 // across robots).
-void BatchEnv::features_block(int b, int e, int part, float (*f)[64]) const {
+void BatchEnv::features_block(int b, int e, int part, float (*f)[kChunk]) const {
   const float inv_norm = 1.0f / (ref16_ ? settings_.distance_norm : settings_.dra_distance_norm);
   const bool round = settings_.round_angles;
   if (ref16_)
@@ -695,7 +696,6 @@ void BatchEnv::observe_range(int b, int e, int part) {
   }
   if (settings_.target_noise > 0.0f)
     for (int i = b; i < e; ++i) see_target(i);
-  static_assert(kChunk == 64);
   float f[6][kChunk];
   features_block(b, e, part, f);
   // The features into their rows (a fixed count, so the copies unroll).
@@ -747,7 +747,7 @@ int BatchEnv::threads_for_step() const {
   return parallel_threads(state_.n, grain_for(state_.n), min_per_thread());
 }
 
-// Chunks of up to 64 robots; smaller ones when that is what it takes to give every thread
+// Chunks of up to kChunk (128) robots; smaller ones when that is what it takes to give every thread
 // work. Every robot's result is the same whatever chunk it lands in (no cross-robot state,
 // no FMA contraction), so the chunk size changes speed only.
 int BatchEnv::grain_for(int n) const {

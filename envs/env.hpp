@@ -54,6 +54,9 @@ class BatchEnv {
  public:
   static constexpr int kMaxStages = 64;  // target.count
   static constexpr int kActDim = BatchState::kActDim;
+  // Robots per chunk of the step, at most (128 steps 5-8 % faster than 64 on one or two threads;
+  // docs/BENCHMARKS.md).
+  static constexpr int kChunk = 128;
 
   explicit BatchEnv(const Settings& s);  // throws ConfigError / std::invalid_argument
 
@@ -120,7 +123,7 @@ class BatchEnv {
   int min_per_thread() const;
   int grain_for(int n) const;
   int rows_per_part(int n) const;
-  void features_block(int b, int e, int part, float (*f)[64]) const;
+  void features_block(int b, int e, int part, float (*f)[kChunk]) const;
   void auto_reset(int b, int e, int part);
   void end_segment(int i);
   void reset_instance(int i, bool full);

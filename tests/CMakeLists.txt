@@ -16,12 +16,12 @@ if grep -q '\"steps_per_s\": 0,' \"$f\"; then exit 1; fi")
 add_test(NAME Cli.BenchUnknownWorld
          COMMAND sh -c "if out=$('$<TARGET_FILE:batchnav>' bench --world nope 2>&1); then exit 1; fi; \
 echo \"$out\" | grep -q \"unknown world 'nope'\"")
-# The per-chunk timing tool: one row per chunk (1024 robots in chunks of 64, on 2 threads); it
+# The per-chunk timing tool: one row per chunk (1024 robots in chunks of 128, on 2 threads); it
 # exits non-zero if the probe missed a chunk in any step.
 add_test(NAME Cli.ChunkTimesOneRowPerChunk
          COMMAND sh -c "set -e; out=$('$<TARGET_FILE:batchnav_chunk_times>' --envs 1024 --threads 2 \
 --steps 30); echo \"$out\" | head -1 | grep -q '1024 robots, 2 threads (the step used 2), 30 steps'; \
-test \"$(echo \"$out\" | grep -cE '^ +[0-9]+ +[0-9]+-[0-9]+ ')\" = 16")
+test \"$(echo \"$out\" | grep -cE '^ +[0-9]+ +[0-9]+-[0-9]+ ')\" = 8")
 add_test(NAME Cli.ChunkTimesSplit
          COMMAND sh -c "set -e; out=$('$<TARGET_FILE:batchnav_chunk_times>' --split --envs 256 \
 --steps 20); test \"$(echo \"$out\" | grep -cE '^(one env|2 envs) .* [1-9][.][0-9]{3}e[+]0[5-9]')\" = 3")

@@ -1041,7 +1041,7 @@ TEST(EnvDeterminism, SplitColumnsFollowTheThreadBudget) {
   set_thread_budget(2);
   auto env = tst::make_env("robotis_stage3", extra);
   ASSERT_EQ(env->threads_for_step(), 2);
-  ASSERT_EQ(env->state().part_rows, 512);  // 16 chunks of 64, 8 per thread
+  ASSERT_EQ(env->state().part_rows, 512);  // 8 chunks of 128, 4 per thread
   EXPECT_EQ(env->state().x.parts(), 2u);
   std::vector<float> a(size_t(n) * 2);
   std::vector<std::pair<std::string, std::string>> saved;
@@ -1070,7 +1070,7 @@ TEST(EnvDeterminism, SplitColumnsFollowTheThreadBudget) {
 
 TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
   // The chunk size follows the thread budget: with 360 rays, 200 instances split into chunks of
-  // 64, 48 and 32 for 2, 3 and 4 threads (one thread: 64). Every split must give the same state.
+  // 64, 48 and 32 for 2, 3 and 4 threads (one thread: 112). Every split must give the same state.
   const int steps = tst::scaled(150, 40);
   const std::vector<std::string> rays360 = {"sensor.n_rays=360", "sensor.fov_deg=360"};
   for (const char* world : {"robotis_stage3_boxes", "robotis_stage4", "tb3_4x4_complex"}) {
