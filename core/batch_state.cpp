@@ -9,6 +9,11 @@
 namespace batchnav {
 
 namespace {
+// Instances per part for a request of rows_per_part (0, or n and more: one part of n).
+int normal_part_rows(int rows_per_part, int n) {
+  return rows_per_part > 0 && rows_per_part < n ? rows_per_part : std::max(n, 1);
+}
+
 // Calls f(column, width) for every split column (width: elements per instance).
 template <class S, class F>
 void each_split(S& s, F&& f) {
@@ -41,7 +46,7 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
   ranges_stride = (readings + 15) / 16 * 16;
   n_stages = stages;
   zone_rows = zones;
-  part_rows = rows_per_part > 0 && rows_per_part < n ? rows_per_part : std::max(n, 1);
+  part_rows = normal_part_rows(rows_per_part, n);
   const size_t N = size_t(n);
   each_split(*this, [&](auto& c, int width) {
     c.assign(N, size_t(width), size_t(part_rows), typename std::decay_t<decltype(c)>::value_type{});
@@ -56,7 +61,7 @@ void BatchState::resize(int n_instances, int obs_width, int readings, int moving
 }
 
 void BatchState::repart(int rows_per_part) {
-  const int rows = rows_per_part > 0 && rows_per_part < n ? rows_per_part : std::max(n, 1);
+  const int rows = normal_part_rows(rows_per_part, n);
   if (rows == part_rows) return;
   // Every new column first, then the (noexcept) moves: a failed allocation leaves the state as
   // it was.

@@ -77,11 +77,7 @@ class SplitColumn {
   }
   SplitColumn(const SplitColumn& o) { *this = o; }
   SplitColumn& operator=(const SplitColumn& o) {
-    if (this == &o) return *this;
-    layout(o.rows_, o.width_, o.part_rows_);
-    o.for_each_part([&](const T* p, std::size_t count, std::size_t first) {
-      std::memcpy(part_begin(first), p, count * sizeof(T));
-    });
+    if (this != &o) *this = o.reparted(o.part_rows_);
     return *this;
   }
   ~SplitColumn() { unpoison(); }
@@ -107,8 +103,6 @@ class SplitColumn {
 
   std::size_t size() const { return rows_ * width_; }  // elements
   bool empty() const { return size() == 0; }
-  std::size_t rows() const { return rows_; }
-  std::size_t width() const { return width_; }
   std::size_t part_rows() const { return part_rows_; }
   std::size_t parts() const { return parts_; }
 

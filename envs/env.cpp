@@ -863,12 +863,15 @@ void BatchEnv::move_robots(int b, int e, int part, float* px, float* py) {
   float* wr = st.wheel_r.part_data(part);
   float* vv = st.v.part_data(part);
   float* ww = st.w.part_data(part);
+  float* pa0 = st.prev_a0.part_data(part);
+  float* pa1 = st.prev_a1.part_data(part);
+  float* time = st.time.part_data(part);
   for (int i = b; i < e; ++i) {
     float a0 = act[2 * i], a1 = act[2 * i + 1];
     a0 = std::isfinite(a0) ? clamp_val(a0, 0.0f, 1.0f) : 0.0f;
     a1 = std::isfinite(a1) ? clamp_val(a1, -1.0f, 1.0f) : 0.0f;
-    st.prev_a0.part_data(part)[i] = a0;
-    st.prev_a1.part_data(part)[i] = a1;
+    pa0[i] = a0;
+    pa1[i] = a1;
     px[i - b] = x[i];
     py[i - b] = y[i];
     PoseCS p{x[i], y[i], yaw[i], cy[i], sy[i]};
@@ -884,7 +887,7 @@ void BatchEnv::move_robots(int b, int e, int part, float* px, float* py) {
     yaw[i] = p.yaw;
     cy[i] = p.cos_yaw;
     sy[i] = p.sin_yaw;
-    st.time.part_data(part)[i] += s.dt;
+    time[i] += s.dt;
   }
 }
 
