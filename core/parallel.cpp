@@ -8,9 +8,12 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <exception>
 #include <memory>
+#include <mutex>
 #include <thread>
 #include <vector>
 #if defined(__x86_64__) || defined(__i386__)
@@ -31,11 +34,147 @@ inline void cpu_relax() {
 int g_budget = 1;
 std::unique_ptr<tbb::global_control> g_tbb_limit;
 thread_local int t_worker = 0;
+thread_local bool t_in_pool = false;  // inside a call that the pool runs
 
 // Share t is chunks [lo, hi), packed into one word so that front and back claims never
 // overlap: (hi << 32) | lo. One cache line each.
 struct alignas(64) Share {
   std::atomic<uint64_t> range;
+};
+
+// The step's own workers: budget - 1 threads that, after each call, spin on the pool's state for
+// a while (kSpinFor) before they sleep on it, so that the next call, typically 20-100 us later,
+// starts them in well under a microsecond. oneTBB's workers leave the arena when its work runs
+// out and come back through its market, about 2.5 us after the call on this machine
+// (docs/BENCHMARKS.md, "Our own workers"). Only one call at a time uses the pool; a call made
+// while it is busy (from another thread, or from inside a chunk) goes to oneTBB instead.
+class Pool {
+ public:
+  static Pool& get() {
+    static Pool pool;
+    return pool;
+  }
+  ~Pool() { resize(0); }
+
+  // Runs job(ctx, me) for me = 0 (on the caller) and on every worker below `threads` that
+  // starts before the caller has finished its own part; returns when those have left. false:
+  // the pool is in use, nothing ran.
+  bool run(int threads, void (*job)(void*, int), void* ctx) {
+    if (t_in_pool || busy_.exchange(true, std::memory_order_acquire)) return false;
+    if (int(workers_.size()) < threads - 1) resize(threads - 1);
+    job_ = job;
+    ctx_ = ctx;
+    threads_ = threads;
+    error_ = nullptr;
+    epoch_ = uint32_t(epoch_ + 1);
+    state_.store(uint64_t(epoch_) << 32, std::memory_order_seq_cst);
+    if (sleepers_.load(std::memory_order_seq_cst) > 0) wake_all();
+    std::exception_ptr mine;
+    t_in_pool = true;
+    try {
+      job(ctx, 0);
+    } catch (...) {
+      mine = std::current_exception();
+    }
+    t_in_pool = false;
+    // Close the call: workers that have not entered yet stay out; wait for those inside.
+    state_.fetch_or(kClosed, std::memory_order_acq_rel);
+    for (int spins = 1; (state_.load(std::memory_order_acquire) & kCount) != 0; ++spins) {
+      if (spins % 4096 == 0)
+        std::this_thread::yield();
+      else
+        cpu_relax();
+    }
+    std::exception_ptr theirs = error_;
+    busy_.store(false, std::memory_order_release);
+    if (mine) std::rethrow_exception(mine);
+    if (theirs) std::rethrow_exception(theirs);
+    return true;
+  }
+
+  // Called with the pool idle (by set_thread_budget, or by run() holding busy_).
+  void resize(int workers) {
+    if (int(workers_.size()) == workers) return;
+    stop_.store(true, std::memory_order_relaxed);
+    epoch_ = uint32_t(epoch_ + 1);
+    state_.store((uint64_t(epoch_) << 32) | kClosed, std::memory_order_seq_cst);
+    wake_all();
+    for (std::thread& t : workers_) t.join();
+    workers_.clear();
+    stop_.store(false, std::memory_order_relaxed);
+    // Each worker starts from the epoch now in force, however late its thread gets going.
+    for (int w = 0; w < workers; ++w)
+      workers_.emplace_back([this, w, at = epoch_] { loop(w + 1, at); });
+  }
+
+  // A smaller budget lets the workers above it go (a larger one starts them in the next call).
+  void shrink(int workers) {
+    while (busy_.exchange(true, std::memory_order_acquire)) std::this_thread::yield();
+    if (int(workers_.size()) > workers) resize(workers);
+    busy_.store(false, std::memory_order_release);
+  }
+
+ private:
+  static constexpr uint64_t kClosed = uint64_t(1) << 31, kCount = kClosed - 1;
+  static constexpr auto kSpinFor = std::chrono::microseconds(200);
+
+  void wake_all() {
+    { std::lock_guard<std::mutex> lock(sleep_mutex_); }  // a sleeper is either in wait() or
+    wake_.notify_all();                                  // will see the new state
+  }
+
+  void loop(int me, uint32_t seen) {
+    t_in_pool = true;
+    for (;;) {
+      uint64_t s = state_.load(std::memory_order_acquire);
+      if ((s >> 32) == seen) {
+        auto until = std::chrono::steady_clock::now() + kSpinFor;
+        for (int spins = 1; ((s = state_.load(std::memory_order_acquire)) >> 32) == seen; ++spins) {
+          if (spins % 256 == 0 && std::chrono::steady_clock::now() > until) {
+            std::unique_lock<std::mutex> lock(sleep_mutex_);
+            sleepers_.fetch_add(1, std::memory_order_seq_cst);
+            while ((state_.load(std::memory_order_seq_cst) >> 32) == seen) wake_.wait(lock);
+            sleepers_.fetch_sub(1, std::memory_order_relaxed);
+            until = std::chrono::steady_clock::now() + kSpinFor;
+          } else {
+            cpu_relax();
+          }
+        }
+      }
+      seen = s >> 32;
+      if (stop_.load(std::memory_order_relaxed)) return;
+      // Enter, unless the call is closed or a newer one has begun.
+      bool in = false;
+      while ((s >> 32) == seen && !(s & kClosed))
+        if (state_.compare_exchange_weak(s, s + 1, std::memory_order_acquire)) {
+          in = true;
+          break;
+        }
+      if (!in) continue;
+      if (me < threads_) {
+        try {
+          job_(ctx_, me);
+        } catch (...) {
+          std::lock_guard<std::mutex> lock(error_mutex_);
+          if (!error_) error_ = std::current_exception();
+        }
+      }
+      state_.fetch_sub(1, std::memory_order_release);
+    }
+  }
+
+  alignas(64) std::atomic<uint64_t> state_{0};  // (epoch << 32) | closed | workers inside
+  alignas(64) std::atomic<int> sleepers_{0};
+  alignas(64) std::atomic<bool> busy_{false};
+  std::atomic<bool> stop_{false};
+  uint32_t epoch_ = 0;
+  void (*job_)(void*, int) = nullptr;
+  void* ctx_ = nullptr;
+  int threads_ = 0;
+  std::exception_ptr error_;
+  std::mutex error_mutex_, sleep_mutex_;
+  std::condition_variable wake_;
+  std::vector<std::thread> workers_;
 };
 }  // namespace
 
@@ -43,6 +182,7 @@ int set_thread_budget(int n) {
   if (n <= 0) n = int(std::max(1u, std::thread::hardware_concurrency()));
   g_budget = n;
   omp_set_num_threads(n);
+  Pool::get().shrink(n - 1);
   g_tbb_limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                       size_t(n));
   return g_budget;
@@ -104,7 +244,10 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, v
   };
   auto work = [&](int me) {
     if (first && !run_first()) return;
-    const int saved = t_worker;
+    struct Index {  // worker_index() is me inside this call, even if a chunk throws
+      int saved = t_worker;
+      ~Index() { t_worker = saved; }
+    } index;
     t_worker = me;
     for (int q = 0; q < threads; ++q) {
       const int t = (me + q) % threads;
@@ -120,11 +263,18 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, v
         cur = r.load(std::memory_order_relaxed);
       }
     }
-    t_worker = saved;
   };
   // One task per share; the static partitioner spreads them over the threads without
   // rebalancing (the shares do that: a thread that gets two tasks, or starts late, finds the
   // chunks it could not take already done).
+  struct Work {
+    decltype(work)* f;
+  } w{&work};
+  if (Pool::get().run(
+          threads, [](void* p, int me) { (*static_cast<Work*>(p)->f)(me); }, &w)) {
+    if (first_error) std::rethrow_exception(first_error);
+    return;
+  }
   tbb::parallel_for(
       tbb::blocked_range<int>(0, threads, 1),
       [&](const tbb::blocked_range<int>& r) {

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -153,6 +154,43 @@ TEST(ParallelForChunks, FirstRunsOnceBeforeAnyChunk) {
         EXPECT_STREQ(e.what(), "bad");
       }
       ASSERT_EQ(ran.load(), 0) << threads << " threads, round " << round;
+    }
+  }
+}
+
+// The pool's workers come and go with the budget: a smaller budget lets the extra ones go, a
+// larger one starts them in its first call. Changing it between calls, up and down, in any
+// order, neither hangs nor loses a chunk (a worker thread that starts late must still see the
+// pool's current call, or its stop, and not wait for a call that has gone by).
+TEST(ParallelForChunks, BudgetChangesBetweenCallsVisitEveryItemOnce) {
+  BudgetGuard guard(1);
+  const int budgets[] = {2, 1, 3, 2, 4, 1, 4, 2, 2, 3, 1, 1, 2};
+  for (int round = 0; round < tst::scaled(40, 8); ++round)
+    for (int b : budgets) {
+      set_thread_budget(b);
+      const std::vector<int> v = visits(1000, 16, b, nullptr, -1);
+      for (int i = 0; i < 1000; ++i)
+        ASSERT_EQ(v[i], 1) << "item " << i << ", budget " << b << ", round " << round;
+    }
+}
+
+// A chunk that throws, on whichever thread runs it: the caller gets the exception once every
+// thread has left the call (the chunks not yet started when it was thrown may or may not run),
+// and the next call works as before.
+TEST(ParallelForChunks, AChunksExceptionReachesTheCaller) {
+  BudgetGuard guard(2);
+  for (int bad : {0, 40, 63}) {
+    for (int round = 0; round < 50; ++round) {
+      try {
+        parallel_for_chunks(64 * 16, 16, [&](int b, int) {
+          if (b / 16 == bad) throw std::runtime_error("chunk " + std::to_string(bad));
+        });
+        ADD_FAILURE() << "no exception";
+      } catch (const std::runtime_error& e) {
+        EXPECT_EQ(std::string(e.what()), "chunk " + std::to_string(bad)) << "round " << round;
+      }
+      const std::vector<int> v = visits(1000, 16, 2, nullptr, -1);
+      for (int i = 0; i < 1000; ++i) ASSERT_EQ(v[i], 1) << "item " << i << " after the throw";
     }
   }
 }
