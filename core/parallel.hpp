@@ -1,6 +1,7 @@
-// One thread budget for the whole process. oneTBB runs the simulator's parallel loop
-// (parallel_for_chunks); OpenMP (Eigen) is capped to the same number so that no two pools
-// oversubscribe the cores.
+// One thread budget for the whole process. A pool of budget - 1 workers runs the simulator's
+// parallel loop (parallel_for_chunks; oneTBB takes a call made while the pool is busy); OpenMP is
+// capped to the same number, and the pool's workers sleep 200 us after a call, so that the pools
+// do not oversubscribe the cores for long.
 //
 // Work is split into fixed chunks of instances and every instance's update depends only on its
 // own state and its own counter-based random stream, so results are bit-identical for any
@@ -73,9 +74,11 @@ void for_chunks(int n, int grain, F& f, int min_per_thread, void (*first)(void*)
 // chunks from the front; when they are gone it takes the chunks that another thread has not
 // started yet from the back of that thread's share. On a shared machine a core that stalls
 // (another tenant, an interrupt) then delays the step by one chunk, not by its whole share.
-// Which thread runs a chunk never changes its result. The threads are oneTBB's, one task per
-// share with its static partitioner: about 0.8 us to start and join two of them, against about
-// 3 us for an OpenMP parallel region on the same machine (bench: BM_ParallelChunks/2/2).
+// Which thread runs a chunk never changes its result. The threads are the pool's (core/
+// parallel.cpp): its workers spin for a while after each call, so the next one starts them
+// within about a microsecond (bench: BM_ParallelChunks/2/2; docs/BENCHMARKS.md, "Our own
+// workers"). A call made while the pool is in use, from another thread or from inside a
+// chunk, runs on oneTBB, one task per share.
 template <class F>
 void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
   detail::for_chunks(n, grain, f, min_per_thread, nullptr, nullptr);
