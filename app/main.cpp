@@ -369,11 +369,10 @@ int cmd_bench(bool quick, const std::string& json, double seconds, bool learners
     BenchRow row;
     row.c = c;
     row.seconds = seconds;
-    if (baseline)
-      std::tie(row.steps_per_s, row.box2d_steps_per_s) =
-          measure_env_and_box2d(c, seconds, &row.colliders, &row.tree);
-    else
-      row.steps_per_s = measure_env(c, seconds, &row.colliders, &row.tree);
+    const EnvRates r = measure_env_rates(c, seconds, baseline, true, &row.colliders, &row.tree);
+    row.steps_per_s = r.env;
+    row.box2d_steps_per_s = r.box2d;
+    row.one_thread_steps_per_s = r.one_thread;
     rows.push_back(row);
     std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
   }

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <thread>
 
@@ -53,6 +54,12 @@ class EnvRun {
     return 8L * c_.n_envs;
   }
   const BatchEnv& env() const { return env_; }
+  // Before a window: this case's thread budget, and one step that is not counted (the first
+  // step under a new budget can move the split columns; this one also warms the caches).
+  void prepare() {
+    set_thread_budget(c_.threads);
+    step_once(int(steps_++));
+  }
 
  private:
   void step_once(int k) { env_.step({tape_.block(k), size_t(c_.n_envs) * 2}); }
@@ -141,13 +148,34 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
   return best_rate(min_seconds, [&] { return run(); });
 }
 
-std::pair<double, double> measure_env_and_box2d(const BenchCase& c, double min_seconds,
-                                                int* colliders, bool* tree) {
+EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, bool one_thread,
+                           int* colliders, bool* tree) {
+  one_thread = one_thread && c.threads > 1;
+  std::unique_ptr<EnvRun> single;
+  if (one_thread) {
+    BenchCase c1 = c;
+    c1.threads = 1;
+    single = std::make_unique<EnvRun>(c1);
+  }
   EnvRun env(c);
   describe(env.env(), colliders, tree);
-  Box2DRun box2d(c.world, c.n_rays, 64);
-  return best_rates_alternating(
-      min_seconds, [&] { return env(); }, [&] { return box2d(); });
+  std::unique_ptr<Box2DRun> base;
+  if (box2d) base = std::make_unique<Box2DRun>(c.world, c.n_rays, 64);
+  EnvRates out;
+  auto env_work = [&] { return env(); };
+  auto single_work = [&] { return (*single)(); };
+  auto base_work = [&] { return (*base)(); };
+  for (int k = 0; k < 3; ++k) {
+    env.prepare();
+    out.env = std::max(out.env, window_rate(min_seconds / 3.0, env_work));
+    if (base) out.box2d = std::max(out.box2d, window_rate(min_seconds / 3.0, base_work));
+    if (single) {
+      single->prepare();
+      out.one_thread = std::max(out.one_thread, window_rate(min_seconds / 3.0, single_work));
+    }
+  }
+  set_thread_budget(c.threads);
+  return out;
 }
 
 std::vector<BenchCase> bench_grid(bool quick) {
@@ -184,20 +212,23 @@ std::string machine_description() {
 std::string bench_table(const std::vector<BenchRow>& rows) {
   std::ostringstream os;
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %13s %5s %5s %14s %14s %8s  %s\n", "world",
+  std::snprintf(buf, sizeof buf, "%-16s %5s %7s %7s %13s %5s %5s %14s %14s %8s %11s  %s\n", "world",
                 "rays", "n_envs", "threads", "mode", "coll", "tree", "steps/s", "box2d steps/s",
-                "x box2d", "preset");
+                "x box2d", "x 1 thread", "preset");
   os << buf;
   for (const auto& r : rows) {
     // Rows without a baseline (policy modes, --no-baseline) show "-" in its two columns.
-    char b2d[32] = "-", ratio[32] = "-";
+    char b2d[32] = "-", ratio[32] = "-", scaling[32] = "-";
     if (r.box2d_steps_per_s > 0) {
       std::snprintf(b2d, sizeof b2d, "%.4g", r.box2d_steps_per_s);
       std::snprintf(ratio, sizeof ratio, "%.1f", r.steps_per_s / r.box2d_steps_per_s);
     }
-    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14s %8s  %s\n",
+    if (r.one_thread_steps_per_s > 0)
+      std::snprintf(scaling, sizeof scaling, "%.2f", r.steps_per_s / r.one_thread_steps_per_s);
+    std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14s %8s %11s  %s\n",
                   r.c.world.c_str(), r.c.n_rays, r.c.n_envs, r.c.threads, r.mode.c_str(),
-                  r.colliders, r.tree ? "yes" : "no", r.steps_per_s, b2d, ratio, r.preset.c_str());
+                  r.colliders, r.tree ? "yes" : "no", r.steps_per_s, b2d, ratio, scaling,
+                  r.preset.c_str());
     os << buf;
   }
   return os.str();
@@ -217,6 +248,9 @@ std::string bench_json(const std::vector<BenchRow>& rows, const std::string& mac
        << ", \"steps_per_s\": " << r.steps_per_s
        << ", \"box2d_steps_per_s\": " << r.box2d_steps_per_s << ", \"speedup_vs_box2d\": "
        << (r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)
+       << ", \"one_thread_steps_per_s\": " << r.one_thread_steps_per_s
+       << ", \"speedup_vs_1_thread\": "
+       << (r.one_thread_steps_per_s > 0 ? r.steps_per_s / r.one_thread_steps_per_s : 0.0)
        << ", \"seconds\": " << r.seconds;
     if (!r.preset.empty()) os << ", \"preset\": \"" << r.preset << "\"";
     os << "}" << (i + 1 < rows.size() ? "," : "") << "\n";

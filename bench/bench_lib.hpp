@@ -12,7 +12,6 @@
 #include <algorithm>
 #include <chrono>
 #include <string>
-#include <utility>
 #include <vector>
 
 #include "envs/settings.hpp"
@@ -42,19 +41,6 @@ double best_rate(double min_seconds, Work work) {
   return best;
 }
 
-// The same for two kinds of work measured side by side: their windows alternate (a, b, a, b,
-// a, b), so both see the same machine (on a shared host the two cores and the hours differ by
-// up to 30 %, and a thread can be moved between cores between two measurements).
-template <class A, class B>
-std::pair<double, double> best_rates_alternating(double min_seconds, A a, B b) {
-  double best_a = 0.0, best_b = 0.0;
-  for (int k = 0; k < 3; ++k) {
-    best_a = std::max(best_a, window_rate(min_seconds / 3.0, a));
-    best_b = std::max(best_b, window_rate(min_seconds / 3.0, b));
-  }
-  return {best_a, best_b};
-}
-
 // A world preset's settings for a benchmark case: n_envs robots, n_rays rays (360 and more over
 // the full circle), map.broadphase as given.
 Settings bench_settings(const std::string& world, int n_rays, int n_envs,
@@ -82,10 +68,11 @@ struct BenchRow {
   std::string mode = "env";  // env | env+inference | env+training
   std::string preset;        // env+training: the training preset run
   int colliders = 0;
-  bool tree = false;               // the broad-phase tree was used
-  double steps_per_s = 0.0;        // robot steps per second
-  double box2d_steps_per_s = 0.0;  // the naive baseline, same scene, one thread
-  double seconds = 0.0;            // time measured for steps_per_s
+  bool tree = false;                    // the broad-phase tree was used
+  double steps_per_s = 0.0;             // robot steps per second
+  double box2d_steps_per_s = 0.0;       // the naive baseline, same scene, one thread
+  double one_thread_steps_per_s = 0.0;  // threads > 1: the same case on 1 thread, side by side
+  double seconds = 0.0;                 // time measured for steps_per_s
 };
 
 // Robot steps per second of BatchEnv for a case, measured for at least min_seconds.
@@ -96,10 +83,19 @@ double measure_env(const BenchCase& c, double min_seconds, int* colliders = null
 double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots,
                               double min_seconds);
 
-// Both for one case, their windows alternating (best_rates_alternating): {env, Box2D}. The
-// baseline steps 64 robots on the case's world and ray count.
-std::pair<double, double> measure_env_and_box2d(const BenchCase& c, double min_seconds,
-                                                int* colliders = nullptr, bool* tree = nullptr);
+// A case's figures with their windows interleaved (env, Box2D, env on one thread; three
+// times; each figure the best of its three windows, as best_rate), so that all of them see the
+// same machine (on a shared host the two cores and the hours differ by up to 30 %, and a thread
+// can be moved between cores between two measurements): the env on c.threads threads; the
+// Box2D baseline beside it (box2d; 64 robots on the case's world and ray count); and, when
+// c.threads > 1, a second env of the same case on one thread (one_thread), so that the gain from
+// the threads is measured side by side as well, in the same phases of the machine. Each window
+// starts after its thread budget is set and one untimed step. 0 for what was not measured.
+struct EnvRates {
+  double env = 0.0, box2d = 0.0, one_thread = 0.0;
+};
+EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, bool one_thread,
+                           int* colliders = nullptr, bool* tree = nullptr);
 
 // The benchmark grid; quick = the subset that finishes within a minute on 2 cores.
 std::vector<BenchCase> bench_grid(bool quick);
