@@ -15,6 +15,7 @@
 #include <memory>
 #include <mutex>
 #include <thread>
+#include <utility>
 #include <vector>
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
@@ -31,7 +32,7 @@ inline void cpu_relax() {
 #endif
 }
 
-int g_budget = 1;
+std::atomic<int> g_budget{1};  // set between loops, from one thread at a time
 std::unique_ptr<tbb::global_control> g_tbb_limit;
 thread_local int t_worker = 0;
 thread_local bool t_in_pool = false;  // inside a call that the pool runs
@@ -50,18 +51,26 @@ struct alignas(64) Share {
 // while it is busy (from another thread, or from inside a chunk) goes to oneTBB instead.
 class Pool {
  public:
+  // Never destroyed: its workers sleep (or spin out their 200 us) until the process ends, so
+  // that exit() from any thread, a worker's included, joins nothing.
   static Pool& get() {
-    static Pool pool;
-    return pool;
+    static Pool* pool = new Pool;
+    return *pool;
   }
-  ~Pool() { resize(0); }
 
   // Runs job(ctx, me) for me = 0 (on the caller) and on every worker below `threads` that
   // starts before the caller has finished its own part; returns when those have left. false:
   // the pool is in use, nothing ran.
   bool run(int threads, void (*job)(void*, int), void* ctx) {
     if (t_in_pool || busy_.exchange(true, std::memory_order_acquire)) return false;
-    if (int(workers_.size()) < threads - 1) resize(threads - 1);
+    if (int(workers_.size()) < threads - 1) {
+      try {
+        resize(threads - 1);  // std::thread can throw (no more threads): leave the pool usable
+      } catch (...) {
+        busy_.store(false, std::memory_order_release);
+        throw;
+      }
+    }
     job_ = job;
     ctx_ = ctx;
     threads_ = threads;
@@ -85,7 +94,7 @@ class Pool {
       else
         cpu_relax();
     }
-    std::exception_ptr theirs = error_;
+    std::exception_ptr theirs = std::exchange(error_, nullptr);
     busy_.store(false, std::memory_order_release);
     if (mine) std::rethrow_exception(mine);
     if (theirs) std::rethrow_exception(theirs);
@@ -108,10 +117,16 @@ class Pool {
   }
 
   // A smaller budget lets the workers above it go (a larger one starts them in the next call).
+  // Called from inside a call (a chunk setting the budget), it leaves them: they take no part in
+  // calls with fewer threads, and the next budget set outside a call lets them go.
   void shrink(int workers) {
+    if (t_in_pool) return;
     while (busy_.exchange(true, std::memory_order_acquire)) std::this_thread::yield();
+    struct Release {
+      std::atomic<bool>& busy;
+      ~Release() { busy.store(false, std::memory_order_release); }
+    } release{busy_};
     if (int(workers_.size()) > workers) resize(workers);
-    busy_.store(false, std::memory_order_release);
   }
 
  private:
@@ -180,16 +195,16 @@ class Pool {
 
 int set_thread_budget(int n) {
   if (n <= 0) n = int(std::max(1u, std::thread::hardware_concurrency()));
-  g_budget = n;
+  g_budget.store(n, std::memory_order_relaxed);
   omp_set_num_threads(n);
   Pool::get().shrink(n - 1);
   g_tbb_limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                       size_t(n));
-  return g_budget;
+  return n;
 }
 
 int thread_budget() {
-  return g_budget;
+  return g_budget.load(std::memory_order_relaxed);
 }
 
 int worker_index() {

@@ -1,6 +1,7 @@
 // One thread budget for the whole process. A pool of budget - 1 workers runs the simulator's
-// parallel loop (parallel_for_chunks; oneTBB takes a call made while the pool is busy); OpenMP is
-// capped to the same number, and the pool's workers sleep 200 us after a call, so that the pools
+// parallel loop (parallel_for_chunks; oneTBB takes a call made while the pool is busy); OpenMP
+// (set on the thread that sets the budget) and oneTBB are capped to the same number, and the
+// pool's workers spin for 200 us after a call, then sleep until the next one, so that the pools
 // do not oversubscribe the cores for long.
 //
 // Work is split into fixed chunks of instances and every instance's update depends only on its
@@ -14,12 +15,14 @@
 
 namespace batchnav {
 
-// n <= 0 selects the number of hardware threads. Returns the budget in force.
+// n <= 0 selects the number of hardware threads. Returns the budget in force. Set it between
+// parallel loops, from one thread at a time (loops running on other threads read it).
 int set_thread_budget(int n);
 int thread_budget();
 
-// Index of the calling thread within a parallel_for_chunks call (0 for the caller itself), for
-// tests and diagnostics.
+// Index of the share the calling thread started from within a parallel_for_chunks call, for
+// tests and diagnostics: on the pool, 0 for the caller and 1, 2, ... for its workers; on the
+// oneTBB fallback, whichever share oneTBB gave the thread. 0 outside a call.
 int worker_index();
 
 namespace detail {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -20,10 +21,12 @@ namespace {
 using tst::BudgetGuard;
 
 // Runs parallel_for_chunks over n items and returns how often each item was visited, and
-// (through ran_by) which thread ran each chunk.
+// (through ran_by) which thread ran each chunk. threads > 0: under that budget (1 again after);
+// 0: under the budget in force, left as it is.
 std::vector<int> visits(int n, int grain, int threads, std::vector<int>* ran_by, int stall_thread,
                         std::vector<int>* order = nullptr) {
-  BudgetGuard guard(threads);
+  std::optional<BudgetGuard> guard;
+  if (threads > 0) guard.emplace(threads);
   std::vector<std::atomic<int>> count(n);
   const int chunks = (n + grain - 1) / grain;
   std::vector<int> by(chunks, -1), seq(chunks, -1);
@@ -59,8 +62,10 @@ TEST(ParallelForChunks, EveryItemOnceForAnyThreadCountAndGrain) {
 // thread 0's from the back. Every chunk still runs once, and in each share the owner's chunks
 // are a run at the front and the helper's a run at the back (no chunk is taken from the middle).
 TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
+  BudgetGuard guard(2);
+  parallel_for_chunks(64 * 16, 16, [](int, int) {});  // the worker is up before the timed call
   std::vector<int> by, seq;
-  const std::vector<int> v = visits(64 * 16, 16, 2, &by, 0, &seq);
+  const std::vector<int> v = visits(64 * 16, 16, 0, &by, 0, &seq);
   for (int i = 0; i < 64 * 16; ++i) ASSERT_EQ(v[i], 1) << "item " << i;
   if (std::count(by.begin(), by.end(), 1) == 0) GTEST_SKIP() << "no second thread ran";
   for (int owner : {0, 1}) {
@@ -79,9 +84,9 @@ TEST(ParallelForChunks, AStalledThreadsChunksAreTakenOverOnce) {
     }
 }
 
-// Two threads calling at the same time (both enter oneTBB's arena; they start together behind
-// a spin barrier), a call made from inside a chunk, and calls after the workers have gone idle:
-// every item once.
+// Two threads calling at the same time (they start together behind a spin barrier; one gets the
+// pool, the other, finding it busy, oneTBB), a call made from inside a chunk, and calls after the
+// workers have gone idle: every item once.
 TEST(ParallelForChunks, ConcurrentNestedAndAfterSleepCallsVisitEveryItemOnce) {
   BudgetGuard guard(2);
   auto check = [](int n, int grain) {
@@ -168,7 +173,7 @@ TEST(ParallelForChunks, BudgetChangesBetweenCallsVisitEveryItemOnce) {
   for (int round = 0; round < tst::scaled(40, 8); ++round)
     for (int b : budgets) {
       set_thread_budget(b);
-      const std::vector<int> v = visits(1000, 16, b, nullptr, -1);
+      const std::vector<int> v = visits(1000, 16, 0, nullptr, -1);
       for (int i = 0; i < 1000; ++i)
         ASSERT_EQ(v[i], 1) << "item " << i << ", budget " << b << ", round " << round;
     }
@@ -189,7 +194,8 @@ TEST(ParallelForChunks, AChunksExceptionReachesTheCaller) {
       } catch (const std::runtime_error& e) {
         EXPECT_EQ(std::string(e.what()), "chunk " + std::to_string(bad)) << "round " << round;
       }
-      const std::vector<int> v = visits(1000, 16, 2, nullptr, -1);
+      ASSERT_EQ(thread_budget(), 2);
+      const std::vector<int> v = visits(1000, 16, 0, nullptr, -1);
       for (int i = 0; i < 1000; ++i) ASSERT_EQ(v[i], 1) << "item " << i << " after the throw";
     }
   }
