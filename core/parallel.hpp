@@ -81,7 +81,9 @@ void for_chunks(int n, int grain, F& f, int min_per_thread, void (*first)(void*)
 // parallel.cpp): its workers spin for a while after each call, so the next one starts them
 // within about a microsecond (bench: BM_ParallelChunks/2/2; docs/BENCHMARKS.md, "Our own
 // workers"). A call made while the pool is in use, from another thread or from inside a
-// chunk, runs on oneTBB, one task per share.
+// chunk, runs on oneTBB, one task per share. oneTBB's workers are capped at the budget too, but
+// apart from the pool's: two threads stepping envs at the same time can have up to
+// 2 x (budget - 1) workers besides themselves.
 template <class F>
 void parallel_for_chunks(int n, int grain, F&& f, int min_per_thread = 1) {
   detail::for_chunks(n, grain, f, min_per_thread, nullptr, nullptr);
