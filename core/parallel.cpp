@@ -32,6 +32,18 @@ inline void cpu_relax() {
 #endif
 }
 
+// Waits while busy() holds: pause, and yield now and then in case the thread being waited for
+// lost its core.
+template <class Busy>
+void spin_while(Busy busy) {
+  for (int spins = 1; busy(); ++spins) {
+    if (spins % 4096 == 0)
+      std::this_thread::yield();
+    else
+      cpu_relax();
+  }
+}
+
 std::atomic<int> g_budget{1};  // set between loops, from one thread at a time
 std::unique_ptr<tbb::global_control> g_tbb_limit;
 thread_local int t_worker = 0;
@@ -63,14 +75,8 @@ class Pool {
   // the pool is in use, nothing ran.
   bool run(int threads, void (*job)(void*, int), void* ctx) {
     if (t_in_pool || busy_.exchange(true, std::memory_order_acquire)) return false;
-    if (int(workers_.size()) < threads - 1) {
-      try {
-        resize(threads - 1);  // std::thread can throw (no more threads): leave the pool usable
-      } catch (...) {
-        busy_.store(false, std::memory_order_release);
-        throw;
-      }
-    }
+    Release release{busy_};  // also if starting a worker throws (no more threads)
+    if (int(workers_.size()) < threads - 1) resize(threads - 1);
     job_ = job;
     ctx_ = ctx;
     threads_ = threads;
@@ -88,20 +94,14 @@ class Pool {
     t_in_pool = false;
     // Close the call: workers that have not entered yet stay out; wait for those inside.
     state_.fetch_or(kClosed, std::memory_order_acq_rel);
-    for (int spins = 1; (state_.load(std::memory_order_acquire) & kCount) != 0; ++spins) {
-      if (spins % 4096 == 0)
-        std::this_thread::yield();
-      else
-        cpu_relax();
-    }
+    spin_while([&] { return (state_.load(std::memory_order_acquire) & kCount) != 0; });
     std::exception_ptr theirs = std::exchange(error_, nullptr);
-    busy_.store(false, std::memory_order_release);
     if (mine) std::rethrow_exception(mine);
     if (theirs) std::rethrow_exception(theirs);
     return true;
   }
 
-  // Called with the pool idle (by set_thread_budget, or by run() holding busy_).
+  // Called with the pool idle and held (by shrink() or run()).
   void resize(int workers) {
     if (int(workers_.size()) == workers) return;
     stop_.store(true, std::memory_order_relaxed);
@@ -122,14 +122,15 @@ class Pool {
   void shrink(int workers) {
     if (t_in_pool) return;
     while (busy_.exchange(true, std::memory_order_acquire)) std::this_thread::yield();
-    struct Release {
-      std::atomic<bool>& busy;
-      ~Release() { busy.store(false, std::memory_order_release); }
-    } release{busy_};
+    Release release{busy_};
     if (int(workers_.size()) > workers) resize(workers);
   }
 
  private:
+  struct Release {  // gives the pool back at the end of the scope that took it
+    std::atomic<bool>& busy;
+    ~Release() { busy.store(false, std::memory_order_release); }
+  };
   static constexpr uint64_t kClosed = uint64_t(1) << 31, kCount = kClosed - 1;
   static constexpr auto kSpinFor = std::chrono::microseconds(200);
 
@@ -247,14 +248,8 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, v
       }
       return stage.load(std::memory_order_relaxed) == kDone;
     }
-    // Spin while the thread that claimed it runs it (a few microseconds); yield now and then, in
-    // case that thread lost its core.
-    for (int spins = 1; (at = stage.load(std::memory_order_acquire)) == kRunning; ++spins) {
-      if (spins % 4096 == 0)
-        std::this_thread::yield();
-      else
-        cpu_relax();
-    }
+    // Wait while the thread that claimed it runs it (a few microseconds).
+    spin_while([&] { return (at = stage.load(std::memory_order_acquire)) == kRunning; });
     return at == kDone;
   };
   auto work = [&](int me) {
@@ -279,23 +274,21 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, v
       }
     }
   };
-  // One task per share; the static partitioner spreads them over the threads without
-  // rebalancing (the shares do that: a thread that gets two tasks, or starts late, finds the
-  // chunks it could not take already done).
+  // On the pool: share me on its thread me. If the pool is busy, on oneTBB: one task per share;
+  // the static partitioner spreads them over the threads without rebalancing (the shares do
+  // that: a thread that gets two tasks, or starts late, finds the chunks it could not take
+  // already done).
   struct Work {
     decltype(work)* f;
   } w{&work};
-  if (Pool::get().run(
-          threads, [](void* p, int me) { (*static_cast<Work*>(p)->f)(me); }, &w)) {
-    if (first_error) std::rethrow_exception(first_error);
-    return;
-  }
-  tbb::parallel_for(
-      tbb::blocked_range<int>(0, threads, 1),
-      [&](const tbb::blocked_range<int>& r) {
-        for (int me = r.begin(); me < r.end(); ++me) work(me);
-      },
-      tbb::static_partitioner());
+  if (!Pool::get().run(
+          threads, [](void* p, int me) { (*static_cast<Work*>(p)->f)(me); }, &w))
+    tbb::parallel_for(
+        tbb::blocked_range<int>(0, threads, 1),
+        [&](const tbb::blocked_range<int>& r) {
+          for (int me = r.begin(); me < r.end(); ++me) work(me);
+        },
+        tbb::static_partitioner());
   if (first_error) std::rethrow_exception(first_error);
 }
 
