@@ -4,10 +4,16 @@
 // scaling).
 //
 //   build/bench/batchnav_chunk_times [--world W] [--rays R] [--envs N] [--threads T]
-//                                    [--steps S] [--split]
+//                                    [--steps S] [--split | --step-times]
 //
 // --split compares one env stepped on T threads with T separate envs of N / T robots, one
 // thread each (separate allocations: no share boundary inside a column).
+//
+// --step-times times every step() call of two envs of the same case, one on 1 thread and one on
+// T threads, in 10 interleaved rounds of S / 10 steps each, and prints the spread of the step's
+// wall time for each with the ratios of their minima, 10th percentiles and medians: on a
+// shared machine a step waits for the slower of its T cores, so the tail shows what the host
+// does and the low percentiles what the code does (docs/BENCHMARKS.md, thread scaling).
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -83,6 +89,11 @@ int main(int argc, char** argv) {
   app.add_flag("--split", split,
                "instead: robot steps/s of one env of --envs robots on 1 thread and on --threads "
                "threads, and of --threads envs of envs/threads robots, one thread each");
+  bool step_times = false;
+  app.add_flag("--step-times", step_times,
+               "instead: the spread of one step's wall time on 1 thread and on --threads threads "
+               "(10 interleaved rounds of --steps / 10 steps each)")
+      ->excludes("--split");
   CLI11_PARSE(app, argc, argv);
   try {
     auto settings = [&](int n) { return bench_settings(world, rays, n); };
@@ -131,6 +142,52 @@ int main(int argc, char** argv) {
                   rt / r1);
       std::printf("%d envs of %d robots, 1 thread each:   %.3e  (%.2f x)\n", threads, part, sum,
                   sum / r1);
+      return 0;
+    }
+    if (step_times) {
+      constexpr int kRounds = 10;
+      const int per_round = std::max(1, steps / kRounds);
+      struct Run {
+        int threads;
+        std::unique_ptr<BatchEnv> env;
+        std::vector<double> us;
+        int k = 0;
+      };
+      std::vector<Run> runs;
+      for (int t : {1, threads}) {
+        set_thread_budget(t);
+        runs.push_back({t, std::make_unique<BatchEnv>(settings(envs)), {}});
+        runs.back().env->reset(1);
+      }
+      for (int round = 0; round < kRounds; ++round)
+        for (Run& r : runs) {
+          set_thread_budget(r.threads);
+          for (int k = 0; k < 20; ++k) r.env->step(actions(r.k++, 0, envs));  // untimed
+          for (int k = 0; k < per_round; ++k) {
+            const auto t0 = std::chrono::steady_clock::now();
+            r.env->step(actions(r.k++, 0, envs));
+            r.us.push_back(
+                std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0)
+                    .count());
+          }
+        }
+      std::printf("%s, %d rays, %d robots, %d rounds of %d steps; wall time of one step, us\n",
+                  world.c_str(), rays, envs, kRounds, per_round);
+      std::printf("threads      min      p10   median      p90      p99     mean  robot steps/s\n");
+      std::vector<std::vector<double>> q;
+      for (Run& r : runs) {
+        std::vector<double> s = r.us;
+        std::sort(s.begin(), s.end());
+        auto at = [&](double f) { return s[std::min(s.size() - 1, size_t(f * double(s.size())))]; };
+        double sum = 0;
+        for (double u : s) sum += u;
+        const double mean = sum / double(s.size());
+        q.push_back({s.front(), at(0.1), at(0.5)});
+        std::printf("%7d %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f  %13.4g\n", r.threads, s.front(),
+                    at(0.1), at(0.5), at(0.9), at(0.99), mean, envs / mean * 1e6);
+      }
+      std::printf("1 thread over %d threads: min %.2f x, p10 %.2f x, median %.2f x\n", threads,
+                  q[0][0] / q[1][0], q[0][1] / q[1][1], q[0][2] / q[1][2]);
       return 0;
     }
     set_thread_budget(threads);
