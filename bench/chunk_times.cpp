@@ -7,7 +7,8 @@
 //                                    [--steps S] [--split | --step-times]
 //
 // --split compares one env stepped on T threads with T separate envs of N / T robots, one
-// thread each (separate allocations: no share boundary inside a column).
+// thread each (separate allocations: no share boundary inside a column), running freely and
+// meeting after every step at a spin barrier, as a synchronous step must.
 //
 // --step-times times every step() call of two envs of the same case, one on 1 thread and one on
 // T threads, in 10 interleaved rounds of S / 10 steps each, and prints the spread of the step's
@@ -16,6 +17,7 @@
 // does and the low percentiles what the code does (docs/BENCHMARKS.md, thread scaling).
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
@@ -59,6 +61,31 @@ struct Log {
 };
 
 thread_local uint64_t t_begin = 0;
+
+// The least a synchronous step can do to join its threads: each one spins until all have
+// arrived (no sleeping, no work handed out).
+class SpinBarrier {
+ public:
+  explicit SpinBarrier(int n) : n_(n) {}
+  void wait() {
+    const int phase = phase_.load(std::memory_order_acquire);
+    if (arrived_.fetch_add(1, std::memory_order_acq_rel) == n_ - 1) {
+      arrived_.store(0, std::memory_order_relaxed);
+      phase_.store(phase + 1, std::memory_order_release);
+      return;
+    }
+    while (phase_.load(std::memory_order_acquire) == phase) {
+#if defined(__x86_64__) || defined(__i386__)
+      _mm_pause();
+#endif
+    }
+  }
+
+ private:
+  const int n_;
+  alignas(64) std::atomic<int> arrived_{0};
+  alignas(64) std::atomic<int> phase_{0};
+};
 
 void probe(void* ctx, int b, int, bool done) {
   if (!done) {
@@ -104,11 +131,19 @@ int main(int argc, char** argv) {
     };
     if (split) {
       // Robot steps/s of `env` over `steps` steps after 200 untimed ones.
+      // With a barrier, the thread waits after every step until all have made it.
+      SpinBarrier* lockstep = nullptr;
       auto rate = [&](BatchEnv& env, int first) {
         const int n = env.n_envs();
-        for (int k = 0; k < 200; ++k) env.step(actions(k, first, n));
+        for (int k = 0; k < 200; ++k) {
+          env.step(actions(k, first, n));
+          if (lockstep) lockstep->wait();
+        }
         const auto t0 = std::chrono::steady_clock::now();
-        for (int k = 0; k < steps; ++k) env.step(actions(200 + k, first, n));
+        for (int k = 0; k < steps; ++k) {
+          env.step(actions(200 + k, first, n));
+          if (lockstep) lockstep->wait();
+        }
         const double s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         return double(steps) * n / s;
@@ -128,20 +163,30 @@ int main(int argc, char** argv) {
         parts.push_back(std::make_unique<BatchEnv>(settings(part)));
         parts.back()->reset(uint64_t(t + 1));
       }
-      std::vector<double> rp(static_cast<size_t>(threads), 0.0);
-      std::vector<std::thread> pool;
-      for (int t = 1; t < threads; ++t)
-        pool.emplace_back([&, t] { rp[size_t(t)] = rate(*parts[size_t(t)], t * part); });
-      rp[0] = rate(*parts[0], 0);
-      for (std::thread& th : pool) th.join();
-      double sum = 0;
-      for (double r : rp) sum += r;
+      // The sum of the envs' rates, each on its own thread (the one barrier's threads meet
+      // after every step: each step then takes as long as the slowest env's).
+      auto together = [&](SpinBarrier* barrier) {
+        lockstep = barrier;
+        std::vector<double> rp(static_cast<size_t>(threads), 0.0);
+        std::vector<std::thread> pool;
+        for (int t = 1; t < threads; ++t)
+          pool.emplace_back([&, t] { rp[size_t(t)] = rate(*parts[size_t(t)], t * part); });
+        rp[0] = rate(*parts[0], 0);
+        for (std::thread& th : pool) th.join();
+        double sum = 0;
+        for (double r : rp) sum += r;
+        return sum;
+      };
+      const double sum = together(nullptr);
+      SpinBarrier barrier(threads);
+      const double met = together(&barrier);
       std::printf("%s, %d rays, %d steps each, robot steps/s\n", world.c_str(), rays, steps);
       std::printf("one env of %d robots, 1 thread:        %.3e\n", envs, r1);
       std::printf("one env of %d robots, %d threads:       %.3e  (%.2f x)\n", envs, threads, rt,
                   rt / r1);
       std::printf("%d envs of %d robots, 1 thread each:   %.3e  (%.2f x)\n", threads, part, sum,
                   sum / r1);
+      std::printf("the same, meeting after every step:   %.3e  (%.2f x)\n", met, met / r1);
       return 0;
     }
     if (step_times) {
