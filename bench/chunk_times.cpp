@@ -115,7 +115,8 @@ int main(int argc, char** argv) {
   bool split = false;
   app.add_flag("--split", split,
                "instead: robot steps/s of one env of --envs robots on 1 thread and on --threads "
-               "threads, and of --threads envs of envs/threads robots, one thread each");
+               "threads, and of --threads envs of envs/threads robots, one thread each, running "
+               "freely and meeting after every step");
   bool step_times = false;
   app.add_flag("--step-times", step_times,
                "instead: the spread of one step's wall time on 1 thread and on --threads threads "
