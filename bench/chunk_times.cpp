@@ -219,7 +219,8 @@ int main(int argc, char** argv) {
         }
       std::printf("%s, %d rays, %d robots, %d rounds of %d steps; wall time of one step, us\n",
                   world.c_str(), rays, envs, kRounds, per_round);
-      std::printf("threads      min      p10   median      p90      p99     mean  robot steps/s\n");
+      std::printf(
+          "threads  used      min      p10   median      p90      p99     mean  robot steps/s\n");
       std::vector<std::vector<double>> q;
       for (Run& r : runs) {
         std::vector<double> s = r.us;
@@ -229,8 +230,10 @@ int main(int argc, char** argv) {
         for (double u : s) sum += u;
         const double mean = sum / double(s.size());
         q.push_back({s.front(), at(0.1), at(0.5)});
-        std::printf("%7d %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f  %13.4g\n", r.threads, s.front(),
-                    at(0.1), at(0.5), at(0.9), at(0.99), mean, envs / mean * 1e6);
+        set_thread_budget(r.threads);  // "used": the threads the step ran on with that budget
+        std::printf("%7d %5d %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f  %13.4g\n", r.threads,
+                    r.env->threads_for_step(), s.front(), at(0.1), at(0.5), at(0.9), at(0.99), mean,
+                    envs / mean * 1e6);
       }
       std::printf("1 thread over %d threads: min %.2f x, p10 %.2f x, median %.2f x\n", threads,
                   q[0][0] / q[1][0], q[0][1] / q[1][1], q[0][2] / q[1][2]);

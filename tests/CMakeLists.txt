@@ -27,4 +27,11 @@ add_test(NAME Cli.ChunkTimesOneRowPerChunk
 test \"$(echo \"$out\" | grep -cE '^ +[0-9]+ +[0-9]+-[0-9]+ ')\" = 8")
 add_test(NAME Cli.ChunkTimesSplit
          COMMAND sh -c "set -e; out=$('$<TARGET_FILE:batchnav_chunk_times>' --split --envs 256 \
---steps 20); test \"$(echo \"$out\" | grep -cE '^(one env|2 envs) .* [1-9][.][0-9]{3}e[+]0[5-9]')\" = 3")
+--steps 20); test \"$(echo \"$out\" | grep -cE '^(one env|2 envs|the same, meeting) .* [1-9][.][0-9]{3}e[+]0[5-9]')\" = 4")
+# --step-times: a row of step times for 1 and for 2 threads, then their ratios.
+add_test(NAME Cli.ChunkTimesStepTimes
+         COMMAND sh -c "set -e; out=$('$<TARGET_FILE:batchnav_chunk_times>' --step-times --envs 256 \
+--steps 40); echo \"$out\" | head -1 | grep -q '256 robots, 10 rounds of 4 steps'; \
+test \"$(echo \"$out\" | grep -cE '^ +([12]) +[12]( +[0-9]+[.][0-9]){6} +[1-9][.0-9]*e[+]0[5-9]$')\" = 2; \
+echo \"$out\" | grep -qE '^ +2 +1 '; \
+echo \"$out\" | tail -1 | grep -qE '^1 thread over 2 threads: min [0-9.]+ x, p10 [0-9.]+ x, median [0-9.]+ x$'")
