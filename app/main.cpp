@@ -373,6 +373,7 @@ int cmd_bench(bool quick, const std::string& json, double seconds, bool learners
     row.steps_per_s = r.env;
     row.box2d_steps_per_s = r.box2d;
     row.one_thread_steps_per_s = r.one_thread;
+    row.one_thread_per_cpu = r.one_thread_per_cpu;
     rows.push_back(row);
     std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
   }

@@ -9,6 +9,9 @@
 #include <memory>
 #include <sstream>
 #include <thread>
+#if defined(__linux__)
+#include <sched.h>
+#endif
 
 #include "core/box2d_bridge.hpp"
 #include "core/kinematics.hpp"
@@ -148,6 +151,58 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
   return best_rate(min_seconds, [&] { return run(); });
 }
 
+namespace {
+
+#if defined(__linux__)
+// Pins the calling thread to one CPU for its lifetime, then gives it back the CPUs it had.
+class PinnedTo {
+ public:
+  explicit PinnedTo(int cpu) {
+    if (sched_getaffinity(0, sizeof saved_, &saved_) != 0) return;
+    cpu_set_t one;
+    CPU_ZERO(&one);
+    CPU_SET(cpu, &one);
+    ok_ = sched_setaffinity(0, sizeof one, &one) == 0;
+  }
+  ~PinnedTo() {
+    if (ok_) sched_setaffinity(0, sizeof saved_, &saved_);
+  }
+  PinnedTo(const PinnedTo&) = delete;
+  PinnedTo& operator=(const PinnedTo&) = delete;
+  bool ok() const { return ok_; }
+
+ private:
+  cpu_set_t saved_{};
+  bool ok_ = false;
+};
+
+// Up to `most` of the CPUs this thread may run on, spread over them; empty if there are fewer
+// than two or the thread cannot be pinned.
+std::vector<int> cpus_to_pin(int most) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) != 0) return {};
+  std::vector<int> all;
+  for (int c = 0; c < CPU_SETSIZE; ++c)
+    if (CPU_ISSET(c, &set)) all.push_back(c);
+  if (all.size() < 2) return {};
+  std::vector<int> out;
+  const size_t n = std::min(all.size(), size_t(most));
+  for (size_t i = 0; i < n; ++i) out.push_back(all[i * all.size() / n]);
+  if (!PinnedTo(out[0]).ok()) return {};
+  return out;
+}
+#else
+struct PinnedTo {
+  explicit PinnedTo(int) {}
+};
+std::vector<int> cpus_to_pin(int) {
+  return {};
+}
+#endif
+
+}  // namespace
+
 EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, bool one_thread,
                            int* colliders, bool* tree) {
   one_thread = one_thread && c.threads > 1;
@@ -162,17 +217,33 @@ EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, b
   std::unique_ptr<Box2DRun> base;
   if (box2d) base = std::make_unique<Box2DRun>(c.world, c.n_rays, 64);
   EnvRates out;
+  // The 1-thread windows: one per core in turn, pinned (-1: unpinned, where it cannot be done).
+  std::vector<int> cpus = one_thread ? cpus_to_pin(kMaxPinnedCpus) : std::vector<int>{};
+  if (cpus.empty()) cpus = {-1};
+  std::vector<double> best(cpus.size(), 0.0);
   auto env_work = [&] { return env(); };
   auto single_work = [&] { return (*single)(); };
   auto base_work = [&] { return (*base)(); };
   for (int k = 0; k < 3; ++k) {
-    env.prepare();
+    env.prepare();  // unpinned: the calling thread has all its CPUs back
     out.env = std::max(out.env, window_rate(min_seconds / 3.0, env_work));
     if (base) out.box2d = std::max(out.box2d, window_rate(min_seconds / 3.0, base_work));
-    if (single) {
-      single->prepare();
-      out.one_thread = std::max(out.one_thread, window_rate(min_seconds / 3.0, single_work));
+    if (single)
+      for (size_t i = 0; i < cpus.size(); ++i) {
+        std::unique_ptr<PinnedTo> pin;
+        if (cpus[i] >= 0) pin = std::make_unique<PinnedTo>(cpus[i]);
+        single->prepare();  // budget 1: the pool's workers have gone, none starts pinned
+        best[i] =
+            std::max(best[i], window_rate(min_seconds / 3.0 / double(cpus.size()), single_work));
+      }
+  }
+  if (single) {
+    double sum = 0.0;
+    for (size_t i = 0; i < cpus.size(); ++i) {
+      sum += best[i];
+      if (cpus[i] >= 0) out.one_thread_per_cpu.push_back({cpus[i], best[i]});
     }
+    out.one_thread = sum / double(cpus.size());
   }
   set_thread_budget(c.threads);
   return out;
@@ -231,6 +302,24 @@ std::string bench_table(const std::vector<BenchRow>& rows) {
                   r.preset.c_str());
     os << buf;
   }
+  // How far apart the cores' 1-thread figures were, over the rows that measured them per core.
+  double spread = 1.0;
+  std::string cores;
+  for (const auto& r : rows) {
+    if (r.one_thread_per_cpu.size() < 2) continue;
+    double lo = r.one_thread_per_cpu[0].second, hi = lo;
+    for (const auto& [cpu, rate] : r.one_thread_per_cpu)
+      lo = std::min(lo, rate), hi = std::max(hi, rate);
+    if (lo > 0) spread = std::max(spread, hi / lo);
+    if (cores.empty())
+      for (const auto& [cpu, rate] : r.one_thread_per_cpu)
+        cores += (cores.empty() ? "" : ", ") + std::to_string(cpu);
+  }
+  if (!cores.empty()) {
+    std::snprintf(buf, sizeof buf, "%.0f", 100.0 * (spread - 1.0));
+    os << "(x 1 thread: the row over the mean of its 1-thread windows, pinned to CPU " << cores
+       << " in turn; in this run one CPU's figure was up to " << buf << " % above another's)\n";
+  }
   return os.str();
 }
 
@@ -251,7 +340,11 @@ std::string bench_json(const std::vector<BenchRow>& rows, const std::string& mac
        << ", \"one_thread_steps_per_s\": " << r.one_thread_steps_per_s
        << ", \"speedup_vs_1_thread\": "
        << (r.one_thread_steps_per_s > 0 ? r.steps_per_s / r.one_thread_steps_per_s : 0.0)
-       << ", \"seconds\": " << r.seconds;
+       << ", \"one_thread_per_cpu\": [";
+    for (size_t j = 0; j < r.one_thread_per_cpu.size(); ++j)
+      os << (j ? ", " : "") << "{\"cpu\": " << r.one_thread_per_cpu[j].first
+         << ", \"steps_per_s\": " << r.one_thread_per_cpu[j].second << "}";
+    os << "], \"seconds\": " << r.seconds;
     if (!r.preset.empty()) os << ", \"preset\": \"" << r.preset << "\"";
     os << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
   }

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <chrono>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "envs/settings.hpp"
@@ -72,7 +73,9 @@ struct BenchRow {
   double steps_per_s = 0.0;             // robot steps per second
   double box2d_steps_per_s = 0.0;       // the naive baseline, same scene, one thread
   double one_thread_steps_per_s = 0.0;  // threads > 1: the same case on 1 thread, side by side
-  double seconds = 0.0;                 // time measured for steps_per_s
+                                        // (the mean over the CPUs of one_thread_per_cpu)
+  std::vector<std::pair<int, double>> one_thread_per_cpu;  // (CPU, robot steps/s)
+  double seconds = 0.0;                                    // time measured for steps_per_s
 };
 
 // Robot steps per second of BatchEnv for a case, measured for at least min_seconds.
@@ -91,8 +94,18 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
 // c.threads > 1, a second env of the same case on one thread (one_thread), so that the gain from
 // the threads is measured side by side as well, in the same phases of the machine. Each window
 // starts after its thread budget is set and one untimed step. 0 for what was not measured.
+//
+// The 1-thread windows are split between the CPUs the calling thread may run on (up to
+// kMaxPinnedCpus of them, spread over the set), the thread pinned to each in turn, and
+// one_thread is the mean of the CPUs' figures (each the best of its three windows), with every
+// CPU's figure in one_thread_per_cpu. On a host whose cores run at different speeds, the
+// figure of one unpinned thread depends on which core it happened to get; the mean is what
+// one thread gets on these cores, on average. Where the thread cannot be pinned (one CPU, or
+// no permission) the windows run unpinned and one_thread_per_cpu stays empty.
+inline constexpr int kMaxPinnedCpus = 4;
 struct EnvRates {
   double env = 0.0, box2d = 0.0, one_thread = 0.0;
+  std::vector<std::pair<int, double>> one_thread_per_cpu;  // (CPU, robot steps/s)
 };
 EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, bool one_thread,
                            int* colliders = nullptr, bool* tree = nullptr);

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Turns `batchnav bench --json FILE` output into the Markdown tables of docs/BENCHMARKS.md:
 the simulator rows (mode `env`, with the Box2D baseline of the same run and, for rows on more
-than one thread, the gain over the same case on one thread measured beside it), then the rows with a
+than one thread, the gain over the same case on one thread measured beside it, and that 1-thread
+figure on each CPU it was pinned to in turn), then the rows with a
 policy in the loop (modes `env+inference` and `env+training`) beside the `env` row they compare
 with."""
 import json
@@ -16,16 +17,17 @@ def main() -> int:
         data = json.load(f)
     rows = data["rows"]
     print(f"Machine: {data['machine']}\n")
-    print("| world | rays | n_envs | threads | colliders | tree | robot steps/s | Box2D baseline steps/s | x Box2D | x 1 thread, side by side |")
-    print("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|")
+    print("| world | rays | n_envs | threads | colliders | tree | robot steps/s | Box2D baseline steps/s | x Box2D | x 1 thread, side by side | 1 thread per CPU |")
+    print("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---|")
     for r in rows:
         if r["mode"] != "env" or r["box2d_steps_per_s"] <= 0:
             continue
         scaling = r.get("speedup_vs_1_thread", 0)
+        per_cpu = ", ".join(f"CPU {x['cpu']}: {x['steps_per_s']:.3g}" for x in r.get("one_thread_per_cpu", []))
         print(f"| {r['world']} | {r['n_rays']} | {r['n_envs']} | {r['threads']} | {r['colliders']} | "
               f"{'yes' if r.get('broadphase') else 'no'} | {r['steps_per_s']:.3g} | "
               f"{r['box2d_steps_per_s']:.3g} | {r['speedup_vs_box2d']:.1f} | "
-              f"{f'{scaling:.2f}' if scaling > 0 else '-'} |")
+              f"{f'{scaling:.2f}' if scaling > 0 else '-'} | {per_cpu or '-'} |")
     policy = [r for r in rows if r["mode"] != "env" or r["box2d_steps_per_s"] <= 0]
     if policy:
         print()

@@ -6,8 +6,8 @@ target_link_libraries(batchnav_tests PRIVATE batchnav_learners GTest::gtest_main
 gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60)
 
 # The program's bench command on named cases: one JSON row per case, each with its Box2D figure,
-# and the 2-thread row (only it) with its side-by-side 1-thread figure; an unknown world is an
-# error that names it.
+# and the 2-thread row (only it) with its side-by-side 1-thread figure, measured on each CPU in
+# turn where there are two or more; an unknown world is an error that names it.
 add_test(NAME Cli.BenchNamedCases
          COMMAND sh -c "set -e; f='${CMAKE_CURRENT_BINARY_DIR}/bench_cases.json'; rm -f \"$f\"; \
 '$<TARGET_FILE:batchnav>' bench --world tb3_4x4_simple --envs 64 --threads 1 2 --seconds 0.06 \
@@ -15,7 +15,10 @@ add_test(NAME Cli.BenchNamedCases
 if grep -q '\"box2d_steps_per_s\": 0,' \"$f\"; then exit 1; fi; \
 if grep -q '\"steps_per_s\": 0,' \"$f\"; then exit 1; fi; \
 test \"$(grep -c '\"one_thread_steps_per_s\": 0,' \"$f\")\" = 1; \
-grep '\"threads\": 2,' \"$f\" | grep -q '\"one_thread_steps_per_s\": [1-9]'")
+grep '\"threads\": 2,' \"$f\" | grep -q '\"one_thread_steps_per_s\": [1-9]'; \
+grep '\"threads\": 1,' \"$f\" | grep -qF '\"one_thread_per_cpu\": [],'; \
+[ \"$(nproc)\" -lt 2 ] || grep '\"threads\": 2,' \"$f\" | \
+grep -qE '\"one_thread_per_cpu\": .[{]\"cpu\": [0-9]+, \"steps_per_s\": [1-9][^}]*[}], [{]\"cpu\": '")
 add_test(NAME Cli.BenchUnknownWorld
          COMMAND sh -c "if out=$('$<TARGET_FILE:batchnav>' bench --world nope 2>&1); then exit 1; fi; \
 echo \"$out\" | grep -q \"unknown world 'nope'\"")
