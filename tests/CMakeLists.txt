@@ -19,6 +19,14 @@ grep '\"threads\": 2,' \"$f\" | grep -q '\"one_thread_steps_per_s\": [1-9]'; \
 grep '\"threads\": 1,' \"$f\" | grep -qF '\"one_thread_per_cpu\": [],'; \
 [ \"$(nproc)\" -lt 2 ] || grep '\"threads\": 2,' \"$f\" | \
 grep -qE '\"one_thread_per_cpu\": .[{]\"cpu\": [0-9]+, \"steps_per_s\": [1-9][^}]*[}], [{]\"cpu\": '")
+# docs/BENCHMARKS.md's table from the JSON: the 2-thread row with its gain over 1 thread and,
+# with two CPUs or more, the 1-thread figure of each.
+add_test(NAME Cli.BenchMarkdown
+         COMMAND sh -c "set -e; f='${CMAKE_CURRENT_BINARY_DIR}/bench_markdown.json'; rm -f \"$f\"; \
+'$<TARGET_FILE:batchnav>' bench --world tb3_4x4_simple --envs 64 --threads 2 --seconds 0.03 \
+--json \"$f\" >/dev/null; out=$(python3 '${PROJECT_SOURCE_DIR}/scripts/bench_markdown.py' \"$f\"); \
+echo \"$out\" | grep -qE '^[|] tb3_4x4_simple [|] 10 [|] 64 [|] 2 [|] .* [|] [0-9]+[.][0-9]{2} [|] '; \
+[ \"$(nproc)\" -lt 2 ] || echo \"$out\" | grep -qE '[|] CPU [0-9]+: [0-9.e+]+, CPU [0-9]+: [0-9.e+]+ [|]$'")
 add_test(NAME Cli.BenchUnknownWorld
          COMMAND sh -c "if out=$('$<TARGET_FILE:batchnav>' bench --world nope 2>&1); then exit 1; fi; \
 echo \"$out\" | grep -q \"unknown world 'nope'\"")
