@@ -195,6 +195,7 @@ std::vector<int> cpus_to_pin(int most) {
 #else
 struct PinnedTo {
   explicit PinnedTo(int) {}
+  bool ok() const { return false; }
 };
 std::vector<int> cpus_to_pin(int) {
   return {};
@@ -221,6 +222,7 @@ EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, b
   std::vector<int> cpus = one_thread ? cpus_to_pin(kMaxPinnedCpus) : std::vector<int>{};
   if (cpus.empty()) cpus = {-1};
   std::vector<double> best(cpus.size(), 0.0);
+  bool pinned = true;
   auto env_work = [&] { return env(); };
   auto single_work = [&] { return (*single)(); };
   auto base_work = [&] { return (*base)(); };
@@ -231,17 +233,21 @@ EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, b
     if (single)
       for (size_t i = 0; i < cpus.size(); ++i) {
         std::unique_ptr<PinnedTo> pin;
-        if (cpus[i] >= 0) pin = std::make_unique<PinnedTo>(cpus[i]);
+        if (cpus[i] >= 0) {
+          pin = std::make_unique<PinnedTo>(cpus[i]);
+          pinned = pinned && pin->ok();
+        }
         single->prepare();  // budget 1: the pool's workers have gone, none starts pinned
-        best[i] =
-            std::max(best[i], window_rate(min_seconds / 3.0 / double(cpus.size()), single_work));
+        best[i] = std::max(best[i], window_rate(min_seconds / 3.0, single_work));
       }
   }
   if (single) {
     double sum = 0.0;
     for (size_t i = 0; i < cpus.size(); ++i) {
       sum += best[i];
-      if (cpus[i] >= 0) out.one_thread_per_cpu.push_back({cpus[i], best[i]});
+      // A pin that failed (a CPU gone offline in between): the windows ran unpinned, and no
+      // figure is put down to a CPU.
+      if (cpus[i] >= 0 && pinned) out.one_thread_per_cpu.push_back({cpus[i], best[i]});
     }
     out.one_thread = sum / double(cpus.size());
   }

@@ -95,13 +95,14 @@ double measure_box2d_baseline(const std::string& world, int n_rays, int n_robots
 // the threads is measured side by side as well, in the same phases of the machine. Each window
 // starts after its thread budget is set and one untimed step. 0 for what was not measured.
 //
-// The 1-thread windows are split between the CPUs the calling thread may run on (up to
-// kMaxPinnedCpus of them, spread over the set), the thread pinned to each in turn, and
-// one_thread is the mean of the CPUs' figures (each the best of its three windows), with every
-// CPU's figure in one_thread_per_cpu. On a host whose cores run at different speeds, the
-// figure of one unpinned thread depends on which core it happened to get; the mean is what
-// one thread gets on these cores, on average. Where the thread cannot be pinned (one CPU, or
-// no permission) the windows run unpinned and one_thread_per_cpu stays empty.
+// The 1-thread env gets one window per CPU the calling thread may run on (up to
+// kMaxPinnedCpus of them, spread over the set) in each of the three rounds, each window as long
+// as the row's, the thread pinned to that CPU; one_thread is the mean of the CPUs' figures (each
+// the best of its three windows), with every CPU's figure in one_thread_per_cpu. On a host whose
+// cores run at different speeds the figure of one unpinned thread depends on which core it
+// happened to get; the mean is what one thread gets on these cores, on average. Where the
+// thread cannot be pinned (one CPU, no permission, a pin that failed) the windows run unpinned
+// and one_thread_per_cpu stays empty.
 inline constexpr int kMaxPinnedCpus = 4;
 struct EnvRates {
   double env = 0.0, box2d = 0.0, one_thread = 0.0;

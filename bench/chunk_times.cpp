@@ -74,9 +74,13 @@ class SpinBarrier {
       phase_.store(phase + 1, std::memory_order_release);
       return;
     }
-    while (phase_.load(std::memory_order_acquire) == phase) {
+    // Yield now and then, in case the thread waited for has lost its core (more threads than
+    // CPUs), as the pool's own waits do.
+    for (int spins = 1; phase_.load(std::memory_order_acquire) == phase; ++spins) {
+      if (spins % 4096 == 0) std::this_thread::yield();
 #if defined(__x86_64__) || defined(__i386__)
-      _mm_pause();
+      else
+        _mm_pause();
 #endif
     }
   }
@@ -235,8 +239,8 @@ int main(int argc, char** argv) {
                     r.env->threads_for_step(), s.front(), at(0.1), at(0.5), at(0.9), at(0.99), mean,
                     envs / mean * 1e6);
       }
-      std::printf("1 thread over %d threads: min %.2f x, p10 %.2f x, median %.2f x\n", threads,
-                  q[0][0] / q[1][0], q[0][1] / q[1][1], q[0][2] / q[1][2]);
+      std::printf("1 thread over %d thread%s: min %.2f x, p10 %.2f x, median %.2f x\n", threads,
+                  threads == 1 ? "" : "s", q[0][0] / q[1][0], q[0][1] / q[1][1], q[0][2] / q[1][2]);
       return 0;
     }
     set_thread_budget(threads);
