@@ -74,15 +74,7 @@ class SpinBarrier {
       phase_.store(phase + 1, std::memory_order_release);
       return;
     }
-    // Yield now and then, in case the thread waited for has lost its core (more threads than
-    // CPUs), as the pool's own waits do.
-    for (int spins = 1; phase_.load(std::memory_order_acquire) == phase; ++spins) {
-      if (spins % 4096 == 0) std::this_thread::yield();
-#if defined(__x86_64__) || defined(__i386__)
-      else
-        _mm_pause();
-#endif
-    }
+    spin_while([&] { return phase_.load(std::memory_order_acquire) == phase; });
   }
 
  private:

@@ -17,33 +17,9 @@
 #include <thread>
 #include <utility>
 #include <vector>
-#if defined(__x86_64__) || defined(__i386__)
-#include <immintrin.h>
-#endif
-
 namespace batchnav {
 
 namespace {
-inline void cpu_relax() {
-#if defined(__x86_64__) || defined(__i386__)
-  _mm_pause();
-#else
-  std::this_thread::yield();
-#endif
-}
-
-// Waits while busy() holds: pause, and yield now and then in case the thread being waited for
-// lost its core.
-template <class Busy>
-void spin_while(Busy busy) {
-  for (int spins = 1; busy(); ++spins) {
-    if (spins % 4096 == 0)
-      std::this_thread::yield();
-    else
-      cpu_relax();
-  }
-}
-
 std::atomic<int> g_budget{1};  // set between loops, from one thread at a time
 std::unique_ptr<tbb::global_control> g_tbb_limit;
 thread_local int t_worker = 0;

@@ -11,9 +11,34 @@
 
 #include <algorithm>
 #include <memory>
+#include <thread>
 #include <type_traits>
+#if defined(__x86_64__) || defined(__i386__)
+#include <emmintrin.h>
+#endif
 
 namespace batchnav {
+
+// One step of a busy wait: `pause` on x86 (a yield elsewhere).
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  _mm_pause();
+#else
+  std::this_thread::yield();
+#endif
+}
+
+// Waits while busy() holds, for waits of microseconds: pause, and yield now and then in case the
+// thread being waited for lost its core (more threads than CPUs).
+template <class Busy>
+void spin_while(Busy busy) {
+  for (int spins = 1; busy(); ++spins) {
+    if (spins % 4096 == 0)
+      std::this_thread::yield();
+    else
+      cpu_relax();
+  }
+}
 
 // n <= 0 selects the number of hardware threads. Returns the budget in force. Set it between
 // parallel loops, from one thread at a time (loops running on other threads read it).
