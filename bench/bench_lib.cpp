@@ -7,6 +7,7 @@
 #include <cstring>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <thread>
 #if defined(__linux__)
@@ -232,11 +233,8 @@ EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, b
     if (base) out.box2d = std::max(out.box2d, window_rate(min_seconds / 3.0, base_work));
     if (single)
       for (size_t i = 0; i < cpus.size(); ++i) {
-        std::unique_ptr<PinnedTo> pin;
-        if (cpus[i] >= 0) {
-          pin = std::make_unique<PinnedTo>(cpus[i]);
-          pinned = pinned && pin->ok();
-        }
+        std::optional<PinnedTo> pin;
+        if (cpus[i] >= 0) pinned = pin.emplace(cpus[i]).ok() && pinned;
         single->prepare();  // budget 1: the pool's workers have gone, none starts pinned
         best[i] = std::max(best[i], window_rate(min_seconds / 3.0, single_work));
       }
