@@ -1,5 +1,5 @@
 // batchnav_chunk_times: how long each chunk of BatchEnv::step takes, by its place in the batch
-// and by the thread that ran it (BatchEnv::set_chunk_probe). On two threads it shows the
+// and by the thread that ran it (EnvDiagnostics::set_chunk_probe). On two threads it shows the
 // chunks next to the boundary between the threads' shares (docs/BENCHMARKS.md, thread
 // scaling).
 //
@@ -33,6 +33,7 @@
 
 #include "bench/bench_lib.hpp"
 #include "core/parallel.hpp"
+#include "envs/diagnostics.hpp"
 #include "envs/env.hpp"
 #include "envs/settings.hpp"
 
@@ -243,7 +244,8 @@ int main(int argc, char** argv) {
 
     // The chunk size the step picks (the first chunk's length, from one probed step).
     int first_end = envs;
-    env.set_chunk_probe(
+    EnvDiagnostics::set_chunk_probe(
+        env,
         [](void* ctx, int b, int e, bool done) {
           if (done && b == 0) *static_cast<int*>(ctx) = e;
         },
@@ -256,14 +258,14 @@ int main(int argc, char** argv) {
     for (ThreadSums& t : log.threads)
       t.ticks.assign(size_t(chunks), 0), t.runs.assign(size_t(chunks), 0);
 
-    env.set_chunk_probe(probe, &log);
+    EnvDiagnostics::set_chunk_probe(env, probe, &log);
     const auto w0 = std::chrono::steady_clock::now();
     const uint64_t c0 = ticks();
     for (int k = 0; k < steps; ++k) env.step(block(201 + k));
     const uint64_t c1 = ticks();
     const double wall_us =
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - w0).count();
-    env.set_chunk_probe(nullptr, nullptr);
+    EnvDiagnostics::set_chunk_probe(env, nullptr, nullptr);
     const double us_per_tick = wall_us / double(c1 - c0);
 
     std::vector<double> mean(size_t(chunks), 0.0);

@@ -1,23 +1,159 @@
 // BatchState: everything that changes during simulation, one column per quantity, for n
-// instances (MuJoCo's mjData to the Map's mjModel). Columns are 64-byte aligned. Per-instance
-// blocks are row-major: obs is (n x obs_dim), action (n x 2), ranges (n x ranges_stride),
-// moving_x / moving_y (n x n_moving).
+// instances (MuJoCo's mjData to the step model's mjModel). Every column is listed once, in
+// BATCHNAV_STATE_COLUMNS below, with its element type, its width per instance and its flags;
+// resize, repart, the state hash, checkpoint save and restore (for_each_column) and any export
+// list are generated from that table, so a new column is one new line.
 //
-// The exported blocks (obs, action, reward, terminated, truncated, final_obs, outcome) are what
+// Columns are 64-byte aligned. Per-instance blocks are row-major: obs is (n x obs_dim), action
+// (n x 2), ranges (n x ranges_stride), moving_x / moving_y (n x n_moving), stage_x (n x
+// n_stages).
+//
+// The exported blocks (obs, final_obs, action, reward, terminated, truncated, outcome) are what
 // learners read and write in place: plain contiguous Columns. Every other column is a
 // SplitColumn, stored in parts of part_rows instances (one per thread share of the step, with a
-// gap after each; core/split_column.hpp): index them with [] or row(), or, in a loop over the
-// instances of one part, through part_data(part).
+// gap after each; core/split_column.hpp). Index either kind with [] or row(); a stage working
+// on the instances of one part takes view(column, range), a pointer p with p[i] = element i for
+// every i of that part, whichever kind the column is.
 #pragma once
 
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <type_traits>
 
 #include "core/aligned.hpp"
 #include "core/split_column.hpp"
 
 namespace batchnav {
+
+// Instances [begin, end) of the step, all in part `part` of the split columns.
+struct Range {
+  int begin = 0, end = 0, part = 0;
+  int size() const { return end - begin; }
+};
+
+// Column flags.
+inline constexpr unsigned kExported = 1;   // a plain Column that learners read or write in place
+inline constexpr unsigned kHashed = 2;     // part of BatchState::hash() (the simulated state)
+inline constexpr unsigned kSaved = 4;      // written to checkpoints, required on restore
+inline constexpr unsigned kParameter = 8;  // a per-instance parameter, set when the env is
+                                           // built: saved, optional on restore (an older
+                                           // checkpoint keeps the configured value)
+
+// Elements per instance of a column.
+enum class Width : uint8_t {
+  kOne,     // 1
+  kAct,     // kActDim
+  kObs,     // obs_dim
+  kRanges,  // ranges_stride
+  kZones,   // ranges_stride where zone_rows, else 0
+  kMoving,  // n_moving
+  kStages,  // n_stages
+};
+
+// The table: X(name, element type, width, flags). Hashed columns come first, in the order the
+// hash has always used (determinism hashes stay comparable across versions).
+#define BATCHNAV_STATE_COLUMNS(X)                                                          \
+  /* pose of the robot centre; yaw in [-pi, pi) */                                         \
+  X(x, float, kOne, kHashed | kSaved)                                                      \
+  X(y, float, kOne, kHashed | kSaved)                                                      \
+  X(yaw, float, kOne, kHashed | kSaved)                                                    \
+  X(cos_yaw, float, kOne, kHashed | kSaved)                                                \
+  X(sin_yaw, float, kOne, kHashed | kSaved)                                                \
+  /* body velocities applied in the last step; wheel speeds (rad/s, differential drive) */ \
+  X(v, float, kOne, kHashed | kSaved)                                                      \
+  X(w, float, kOne, kHashed | kSaved)                                                      \
+  X(wheel_l, float, kOne, kHashed | kSaved)                                                \
+  X(wheel_r, float, kOne, kHashed | kSaved)                                                \
+  /* last clamped action (policy units) */                                                 \
+  X(prev_a0, float, kOne, kHashed | kSaved)                                                \
+  X(prev_a1, float, kOne, kHashed | kSaved)                                                \
+  /* the segment: target, distance to it at the last step, return so far, episode time */  \
+  X(target_x, float, kOne, kHashed | kSaved)                                               \
+  X(target_y, float, kOne, kHashed | kSaved)                                               \
+  X(prev_dist, float, kOne, kHashed | kSaved)                                              \
+  X(segment_return, float, kOne, kHashed | kSaved)                                         \
+  X(time, float, kOne, kHashed | kSaved)                                                   \
+  /* moving obstacles: centre and rotation */                                              \
+  X(moving_x, float, kMoving, kHashed | kSaved)                                            \
+  X(moving_y, float, kMoving, kHashed | kSaved)                                            \
+  X(moving_a, float, kMoving, kHashed | kSaved)                                            \
+  /* sensor readings (m): a row's first n_readings floats, then no_return padding */       \
+  X(ranges, float, kRanges, kHashed | kSaved)                                              \
+  /* after the step (and any auto-reset); final_obs valid where terminated or truncated */ \
+  X(obs, float, kObs, kExported | kHashed | kSaved)                                        \
+  X(final_obs, float, kObs, kExported | kHashed | kSaved)                                  \
+  X(reward, float, kOne, kExported | kHashed | kSaved)                                     \
+  /* multi-stage episodes: the targets in visiting order, the target as observed */        \
+  X(stage_x, float, kStages, kHashed | kSaved)                                             \
+  X(stage_y, float, kStages, kHashed | kSaved)                                             \
+  X(seen_x, float, kOne, kHashed | kSaved)                                                 \
+  X(seen_y, float, kOne, kHashed | kSaved)                                                 \
+  /* readings of the impassable zones (obs.zone_readings) */                               \
+  X(zone_ranges, float, kZones, kHashed | kSaved)                                          \
+  /* where a segment ended this step: the robot's position then */                         \
+  X(end_x, float, kOne, kHashed | kSaved)                                                  \
+  X(end_y, float, kOne, kHashed | kSaved)                                                  \
+  /* the current stage; the stage of a segment that ended this step; episode ended too */  \
+  X(stage, int32_t, kOne, kHashed | kSaved)                                                \
+  X(ended_stage, int32_t, kOne, kHashed | kSaved)                                          \
+  X(episode_end, uint8_t, kOne, kHashed | kSaved)                                          \
+  /* steps in the segment; the goal-list index of the target (-1: none) */                 \
+  X(step_count, int32_t, kOne, kHashed | kSaved)                                           \
+  X(target_index, int32_t, kOne, kHashed | kSaved)                                         \
+  /* episodes and segments ended so far; scans taken (keys the sensor noise) */            \
+  X(episode, uint32_t, kOne, kHashed | kSaved)                                             \
+  X(segment, uint32_t, kOne, kHashed | kSaved)                                             \
+  X(rng_counter, uint64_t, kOne, kHashed | kSaved)                                         \
+  /* 1 where the segment ended this step: arrival, collision or zone / timeout */          \
+  X(terminated, uint8_t, kOne, kExported | kHashed | kSaved)                               \
+  X(truncated, uint8_t, kOne, kExported | kHashed | kSaved)                                \
+  /* 0 none, 1 arrival, 2 collision, 3 timeout, 4 impassable */                            \
+  X(outcome, uint8_t, kOne, kExported | kHashed | kSaved)                                  \
+  /* written by the caller before step() */                                                \
+  X(action, float, kAct, kExported | kSaved)                                               \
+  /* reward weights (envs/settings.hpp RewardWeights): one batch can hold many */          \
+  X(w_arrive, float, kOne, kParameter)                                                     \
+  X(w_collision, float, kOne, kParameter)                                                  \
+  X(w_progress, float, kOne, kParameter)                                                   \
+  X(w_regress, float, kOne, kParameter)                                                    \
+  X(w_regress_const, float, kOne, kParameter)                                              \
+  X(w_g_dis, float, kOne, kParameter)                                                      \
+  X(w_distance, float, kOne, kParameter)                                                   \
+  X(w_obstacle, float, kOne, kParameter)                                                   \
+  X(w_obstacle_gamma, float, kOne, kParameter)                                             \
+  X(w_step, float, kOne, kParameter)                                                       \
+  X(w_impassable, float, kOne, kParameter)                                                 \
+  /* the key of each instance's sensor-noise stream, derived from the seed at reset */     \
+  X(noise_key, uint64_t, kOne, 0)
+
+template <class T, unsigned Flags>
+using StateColumn = std::conditional_t<(Flags & kExported) != 0, Column<T>, SplitColumn<T>>;
+
+// A column's rows in `r`'s part: p[i] is element i for every i of the part.
+template <class T>
+T* view(SplitColumn<T>& c, const Range& r) {
+  return c.part_data(size_t(r.part));
+}
+template <class T>
+const T* view(const SplitColumn<T>& c, const Range& r) {
+  return c.part_data(size_t(r.part));
+}
+template <class T>
+T* view(Column<T>& c, const Range&) {
+  return c.data();
+}
+template <class T>
+const T* view(const Column<T>& c, const Range&) {
+  return c.data();
+}
+
+// What for_each_column passes along with each column.
+struct ColumnInfo {
+  const char* name;
+  unsigned flags;
+  Width width;
+};
 
 struct BatchState {
   int n = 0;               // instances
@@ -27,44 +163,12 @@ struct BatchState {
   int ranges_stride = 0;   // floats per row of `ranges` (n_readings rounded up to 16)
   int n_stages = 0;        // targets per episode (multi-stage episodes; 0: endless)
   bool zone_rows = false;  // `zone_ranges` holds readings of the impassable zones
+  uint64_t seed = 0;       // the seed of the last reset (keys every random stream)
   static constexpr int kActDim = 2;
 
-  // Hot, per step (n).
-  SplitColumn<float> x, y, yaw, cos_yaw, sin_yaw;  // pose of the robot centre; yaw in [-pi, pi)
-  SplitColumn<float> v, w;                         // body velocities applied in the last step
-  SplitColumn<float> wheel_l, wheel_r;             // wheel speeds (rad/s), differential drive only
-  SplitColumn<float> prev_a0, prev_a1;             // last clamped action (policy units)
-
-  // Per segment / episode (n). A segment ends at arrival, collision or timeout; an episode
-  // ends at collision or timeout (the robot goes back to the start pose).
-  SplitColumn<float> target_x, target_y, prev_dist, segment_return, time;
-  SplitColumn<int32_t> step_count, target_index;
-  SplitColumn<uint32_t> episode, segment;
-  SplitColumn<uint64_t> rng_counter;  // scans taken by this instance (keys its sensor noise)
-  // Multi-stage episodes: the episode's targets in visiting order (n x n_stages), the index of
-  // the current one, and the target as the observation sees it (detector error included).
-  SplitColumn<float> stage_x, stage_y, seen_x, seen_y;
-  SplitColumn<int32_t> stage;
-  // Set where a segment ended this step: the stage index of that segment, and whether the
-  // episode ended with it (the robot went back to the start pose).
-  SplitColumn<int32_t> ended_stage;
-  SplitColumn<float> end_x, end_y;  // the robot's position at the end of that segment
-  SplitColumn<uint8_t> episode_end;
-
-  // Moving obstacles (n x n_moving): centre and rotation.
-  SplitColumn<float> moving_x, moving_y, moving_a;
-
-  // Sensor (n x ranges_stride), metres: row i's first n_readings floats are its readings.
-  SplitColumn<float> ranges;
-  SplitColumn<float> zone_ranges;  // (n x ranges_stride) when zone_rows, else empty
-
-  // Exported blocks.
-  Column<float> obs;        // (n x obs_dim), after the step (and after any auto-reset)
-  Column<float> final_obs;  // (n x obs_dim), valid where terminated or truncated
-  Column<float> action;     // (n x 2), written by the caller before step()
-  Column<float> reward;     // (n)
-  Column<uint8_t> terminated, truncated;  // (n)
-  Column<uint8_t> outcome;  // (n) 0 none, 1 arrival, 2 collision, 3 timeout, 4 impassable
+#define BATCHNAV_DECLARE_COLUMN(name, type, width, flags) StateColumn<type, flags> name;
+  BATCHNAV_STATE_COLUMNS(BATCHNAV_DECLARE_COLUMN)
+#undef BATCHNAV_DECLARE_COLUMN
 
   // Instances per part of the split columns (n: one part).
   int part_rows = 0;
@@ -73,30 +177,34 @@ struct BatchState {
               bool zones = false, int rows_per_part = 0);
   // The same contents in parts of rows_per_part instances (0: one part).
   void repart(int rows_per_part);
-  int part_of(int i) const { return i / part_rows; }
-  const float* ranges_of(int i) const { return ranges.row(size_t(i)); }
+  int part_of(int i) const {
+    return i / part_rows;
+  }
+  // The range of one instance.
+  Range one(int i) const {
+    return {i, i + 1, part_of(i)};
+  }
+  const float* ranges_of(int i) const {
+    return ranges.row(size_t(i));
+  }
+  int width(Width w) const;
 
-  // FNV-1a over every column's bytes, in index order (the same for any parts; determinism
-  // tests).
+  // FNV-1a over the bytes of every kHashed column, in table order and index order (the same
+  // for any parts; determinism tests).
   uint64_t hash() const;
 
-  // Calls f(name, column) for every column (checkpoints save and restore them all; a column is
-  // a Column or a SplitColumn: column_bytes and set_column_bytes take either).
+  // Calls f(info, column) for every column in table order (a column is a Column or a
+  // SplitColumn: column_bytes and set_column_bytes take either).
   template <class F>
   void for_each_column(F&& f) {
-    f("x", x), f("y", y), f("yaw", yaw), f("cos_yaw", cos_yaw), f("sin_yaw", sin_yaw);
-    f("v", v), f("w", w), f("wheel_l", wheel_l), f("wheel_r", wheel_r);
-    f("prev_a0", prev_a0), f("prev_a1", prev_a1), f("target_x", target_x);
-    f("target_y", target_y), f("prev_dist", prev_dist), f("segment_return", segment_return);
-    f("time", time), f("step_count", step_count), f("target_index", target_index);
-    f("episode", episode), f("segment", segment), f("rng_counter", rng_counter);
-    f("moving_x", moving_x), f("moving_y", moving_y), f("moving_a", moving_a);
-    f("ranges", ranges), f("obs", obs), f("final_obs", final_obs), f("action", action);
-    f("reward", reward), f("terminated", terminated), f("truncated", truncated);
-    f("outcome", outcome), f("stage_x", stage_x), f("stage_y", stage_y), f("seen_x", seen_x);
-    f("seen_y", seen_y), f("stage", stage), f("ended_stage", ended_stage);
-    f("episode_end", episode_end), f("zone_ranges", zone_ranges), f("end_x", end_x);
-    f("end_y", end_y);
+#define BATCHNAV_VISIT_COLUMN(name, type, width, flags) \
+  f(ColumnInfo{#name, flags, Width::width}, name);
+    BATCHNAV_STATE_COLUMNS(BATCHNAV_VISIT_COLUMN)
+  }
+  template <class F>
+  void for_each_column(F&& f) const {
+    BATCHNAV_STATE_COLUMNS(BATCHNAV_VISIT_COLUMN)
+#undef BATCHNAV_VISIT_COLUMN
   }
 };
 

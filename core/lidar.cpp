@@ -13,6 +13,7 @@
 #include "core/box2d_bridge.hpp"
 #include "core/fastmath.hpp"
 #include "core/rng.hpp"
+#include "core/simd16.hpp"
 
 namespace batchnav {
 
@@ -69,12 +70,9 @@ Lidar::Lidar(const LidarSpec& spec) : spec_(spec) {
 
 namespace {
 
-// 16 float lanes as a GCC/Clang vector type: one AVX-512 register, two AVX2 ones, or four SSE
-// ones on a portable build. A block of up to four such vectors stays in registers across the
-// whole loop over colliders, so the running minimum never goes through memory.
-typedef float V16 __attribute__((vector_size(64)));
-typedef int32_t V16I __attribute__((vector_size(64)));
-typedef uint32_t V16U __attribute__((vector_size(64)));
+// A block of up to four V16 vectors (core/simd16.hpp) stays in registers across the whole loop
+// over colliders, so the running minimum never goes through memory.
+using namespace simd;
 
 // noise_normal (rng.hpp) for 16 words at once, the same operations lane by lane.
 inline V16 noise_normal16(V16U x) {
@@ -95,20 +93,6 @@ inline V16 noise_normal16(V16U x) {
   return (sum - 510.0f) * 0.006765875086793228f;
 }
 
-inline V16 splat(float x) {
-  return V16{} + x;
-}
-inline V16 vmin(V16 a, V16 b) {
-  return a < b ? a : b;
-}
-inline V16 vmax(V16 a, V16 b) {
-  return a > b ? a : b;
-}
-inline V16 load16(const float* p) {
-  V16 v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
 inline V16 vsqrt(V16 v) {
   for (int l = 0; l < 16; ++l) v[l] = std::sqrt(v[l]);
   return v;
@@ -453,59 +437,6 @@ void Lidar::readings_ray_major(const float* __restrict dist, const uint32_t* wor
     for (int q = 1; q < p; ++q)
       v = vmin(reading(j * p + q), v);  // std::min(v, u), as to_readings_padded pools
     std::memcpy(out + 16 * j, &v, sizeof v);
-  }
-}
-
-namespace {
-
-// 16 vectors m[r] (row r, lane c) become their transpose in place: four rounds of the perfect
-// shuffle, each rotating the 8-bit (row, lane) address left by one bit.
-inline void transpose16(V16* m) {
-  const V16I lo = {0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23};
-  const V16I hi = {8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
-  V16 t[16];
-  auto round = [&](const V16* in, V16* out) {
-    for (int i = 0; i < 8; ++i) {
-      out[2 * i] = __builtin_shuffle(in[i], in[i + 8], lo);
-      out[2 * i + 1] = __builtin_shuffle(in[i], in[i + 8], hi);
-    }
-  };
-  round(m, t);
-  round(t, m);
-  round(m, t);
-  round(t, m);
-}
-
-// The first n (1..16) floats of v to p: one masked store (a scalar loop would become a
-// `rep movs`, tens of cycles to start).
-inline void store_first(float* p, V16 v, int n) {
-  if (n == 16) {
-    std::memcpy(p, &v, sizeof v);
-    return;
-  }
-#if defined(__AVX512F__)
-  _mm512_mask_storeu_ps(p, __mmask16((1u << n) - 1u), __m512(v));
-#else
-  float tmp[16];
-  std::memcpy(tmp, &v, sizeof v);
-  for (int k = 0; k < n; ++k) p[k] = tmp[k];
-#endif
-}
-
-}  // namespace
-
-void tile_rows(const float* cols, int n_read, float none, float scale, int od, int count,
-               float* ranges, float* obs) {
-  V16 m[16];
-  for (int r = 0; r < 16; ++r) m[r] = load16(cols + 16 * r);
-  transpose16(m);
-  const V16I lane = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
-  const auto is_reading = lane < n_read;
-  const V16 vnone = splat(none), vscale = is_reading ? splat(scale) : splat(1.0f);
-  for (int g = 0; g < count; ++g) {
-    const V16 r = is_reading ? m[g] : vnone, o = m[g] * vscale;
-    std::memcpy(ranges + 16 * size_t(g), &r, sizeof r);
-    store_first(obs + size_t(g) * od, o, od);
   }
 }
 

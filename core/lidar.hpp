@@ -98,12 +98,6 @@ class Lidar {
 // robots back into per-robot rows (16 x 16 tiles transposed in registers).
 void transpose_to_rows(const float* cols, int ncols, int count, float* rows, size_t stride);
 
-// One 16 x 16 tile, cols[16 * k + g] = robot g's column k (its n_read readings, then the rest of
-// its observation), into the rows of the first `count` robots: ranges (stride 16: the readings,
-// then `none`) and obs (stride od <= 16: the readings x scale, then the rest as they are).
-void tile_rows(const float* cols, int n_read, float none, float scale, int od, int count,
-               float* ranges, float* obs);
-
 // Brute-force scalar reference in double precision (a test oracle): distance from (ox, oy)
 // along the unit direction (dx, dy) to the first collider surface, +inf if none within max_range.
 double cast_ray_reference(const Map& map, const MovingSpan& moving, double ox, double oy, double dx,

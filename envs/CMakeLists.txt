@@ -1,2 +1,3 @@
-add_library(batchnav_envs env.cpp settings.cpp worlds.cpp)
+add_library(batchnav_envs contacts.cpp env.cpp model.cpp motion.cpp observation.cpp reset.cpp
+  rewards.cpp sensing.cpp settings.cpp targets.cpp worlds.cpp)
 target_link_libraries(batchnav_envs PUBLIC batchnav_core)

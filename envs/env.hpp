@@ -1,6 +1,8 @@
 // BatchEnv: n instances of one world stepped together, with the exported blocks learners read
 // in place (BatchState::obs, reward, terminated, truncated, final_obs) and the action block they
-// write (BatchState::action, n x 2).
+// write (BatchState::action, n x 2). It holds the const StepModel (envs/model.hpp) and the
+// BatchState, and runs the stages of envs/pipeline.hpp over chunks of robots on the process's
+// thread budget.
 //
 // Auto-reset semantics (as the reference PPO code; docs/ENVS.md has the full table):
 //  - arrival (d_t <= env.arrival_radius): terminated = 1, outcome = 1. The robot keeps its pose,
@@ -23,40 +25,17 @@
 #include <vector>
 
 #include "core/batch_state.hpp"
-#include "core/lidar.hpp"
-#include "core/rng.hpp"
+#include "envs/model.hpp"
+#include "envs/pipeline.hpp"
 #include "envs/settings.hpp"
-#include "envs/worlds.hpp"
 
 namespace batchnav {
 
-enum Outcome : uint8_t {
-  kNoOutcome = 0,
-  kArrival = 1,
-  kCollision = 2,
-  kTimeout = 3,
-  kImpassable = 4,
-};
-
-// Reward weights as per-instance columns, so one batch can hold many reward configurations.
-struct RewardColumns {
-  Column<float> arrive, collision, progress, regress, regress_const, g_dis, distance, obstacle,
-      obstacle_gamma, step, impassable;
-  void assign(int n, const RewardWeights& w);
-  void set(int i, const RewardWeights& w);
-  RewardWeights get(int i) const;
-};
-
-// Width of the observation the settings give (LiDAR readings, zone readings, features).
-int observation_dim(const Settings& s);
-
 class BatchEnv {
  public:
-  static constexpr int kMaxStages = 64;  // target.count
+  static constexpr int kMaxStages = batchnav::kMaxStages;  // target.count
   static constexpr int kActDim = BatchState::kActDim;
-  // Robots per chunk of the step, at most (128 steps 5-8 % faster than 64 on one or two threads;
-  // docs/BENCHMARKS.md).
-  static constexpr int kChunk = 128;
+  static constexpr int kChunk = batchnav::kChunk;  // robots per chunk of the step, at most
 
   explicit BatchEnv(const Settings& s);  // throws ConfigError / std::invalid_argument
 
@@ -84,80 +63,45 @@ class BatchEnv {
   int obs_dim() const { return state_.obs_dim; }
   float* action_block() { return state_.action.data(); }
   const BatchState& state() const { return state_; }
-  RewardColumns& reward_weights() { return rewards_; }
-  const World& world() const { return world_; }
-  const Lidar& lidar() const { return lidar_; }
+  const StepModel& model() const { return model_; }
+  const World& world() const { return model_.world; }
+  const Lidar& lidar() const { return model_.lidar; }
   const Settings& settings() const { return settings_; }
-  uint64_t seed() const { return seed_; }
+  uint64_t seed() const { return state_.seed; }
 
-  // Checkpoints: every state column as raw bytes, by name, and back. restore() needs an env
-  // built from the same settings; it throws std::invalid_argument on a missing or resized
-  // column.
+  // Per-instance reward weights (all instances start with the settings' reward.*).
+  void set_reward_weights(int i, const RewardWeights& w) {
+    batchnav::set_reward_weights(state_, i, w);
+  }
+  RewardWeights reward_weights(int i) const { return batchnav::reward_weights(state_, i); }
+
+  // Checkpoints: every saved state column as raw bytes, by name, and back. restore() needs an
+  // env built from the same settings; it throws std::invalid_argument on a missing or resized
+  // column, or on a value that is out of range where the step uses it as an index or a count.
   std::vector<std::pair<std::string, std::string>> save_state();
   void restore_state(uint64_t seed, const std::vector<std::pair<std::string, std::string>>& cols);
 
   // Observation of instance i computed from its current state into out (obs_dim floats).
-  void observe(int i, float* out) const;
-
-  // Diagnostics (bench/chunk_times.cpp): when set, the step calls probe(ctx, b, e, false)
-  // before and probe(ctx, b, e, true) after each chunk [b, e), on the thread that steps it.
-  // nullptr (the default) turns it off.
-  using ChunkProbe = void (*)(void* ctx, int begin, int end, bool done);
-  void set_chunk_probe(ChunkProbe probe, void* ctx) { probe_ = probe, probe_ctx_ = ctx; }
+  void observe(int i, float* out) const { observe_one(model_, state_, i, out); }
 
  private:
+  friend struct EnvDiagnostics;  // bench/: per-chunk timings (envs/diagnostics.hpp)
+  using ChunkProbe = void (*)(void* ctx, int begin, int end, bool done);
+
   // Checks the actions at `checked`, then steps; `actions`: copied per chunk first (nullptr:
   // the action block already holds them).
   void step_all(const float* checked, const float* actions);
-  // A chunk [b, e) of the robots, all in part `part` of the split columns.
-  void step_range(int b, int e, int part, const float* actions);
-  void move_robots(int b, int e, int part, float* px, float* py);
-  void move_obstacles(int b, int e, int part);
-  void resolve_contacts(int b, int e, int part, const float* px, const float* py, uint8_t* contact,
-                        uint8_t* zone);
-  void sense(int i);
-  int sense_range(int b, int e, int part, float* min_reading);
-  void evaluate(int b, int e, int part, const uint8_t* contact, const uint8_t* zone,
-                const float* min_reading);
-  void observe_range(int b, int e, int part);
-  int min_per_thread() const;
+  void step_chunk(Range r, const float* actions);
+  void check_actions(const float* a) const;
+  void check_restored() const;
   int grain_for(int n) const;
   int rows_per_part(int n) const;
-  void features_block(int b, int e, int part, float (*f)[kChunk]) const;
-  void auto_reset(int b, int e, int part);
-  void end_segment(int i);
-  void reset_instance(int i, bool full);
-  Vec2 draw_target(int i, bool respawn);
-  void draw_stages(int i);
-  bool draw_stage_set(CounterRng& rng, Vec2* pts) const;
-  void sense_zones(int i);
-  void see_target(int i);
-  Vec2 target_candidate(CounterRng& rng) const;
-  bool target_acceptable(Vec2 p, bool respawn, Vec2 prev) const;
-  void check_target_region() const;
-  void check_start_pose() const;
-  void check_actions(const float* a) const;
-  float obstacle_penalty_sum(int i, float gamma) const;
-  MovingSpan moving_of(int i) const;
 
   Settings settings_;
-  World world_;
-  Lidar lidar_;
-  Lidar zone_lidar_;  // the same rays against the impassable zones (obs.zone_readings)
+  const StepModel model_;
   BatchState state_;
-  RewardColumns rewards_;
-  Column<uint64_t> noise_key_;
-  uint64_t seed_ = 0;
   ChunkProbe probe_ = nullptr;
   void* probe_ctx_ = nullptr;
-  bool unicycle_ = true;
-  int collision_rule_ = 0;  // 0 lidar, 1 contact, 2 either
-  bool ref16_ = true;
-  bool nonfinite_zero_ = false;
-  bool zones_ = false;  // the world has impassable zones
-  int n_stages_ = 0;    // target.count
-  enum class TargetMode { kUniform, kGrid, kList } target_mode_ = TargetMode::kUniform;
-  enum class Reject { kNone, kNavBars, kRobotis } reject_ = Reject::kNone;
 };
 
 }  // namespace batchnav

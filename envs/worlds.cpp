@@ -351,20 +351,20 @@ World build_world(const Settings& s) {
   return w;
 }
 
-float moving_angle(const MovingObstacle& m, float t, const Settings& s) {
-  return wrap_angle(m.rotating ? m.angle0 + s.moving_omega * t : m.angle0);
+float moving_angle(const MovingObstacle& m, float t, float omega) {
+  return wrap_angle(m.rotating ? m.angle0 + omega * t : m.angle0);
 }
 
-Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s) {
+Vec2 moving_position(const MovingObstacle& m, float t, float omega, float speed) {
   if (m.rotating) {
     float c, sn;
-    fast_sincos(wrap_angle(s.moving_omega * t), sn, c);
+    fast_sincos(wrap_angle(omega * t), sn, c);
     const float rx = m.x0 - m.cx, ry = m.y0 - m.cy;
     return {m.cx + c * rx - sn * ry, m.cy + sn * rx + c * ry};
   }
   const size_t n = m.loop.size();
-  if (n == 1 || s.moving_speed == 0.0f || m.loop_len <= 0.0f) return m.loop[0];
-  float d = std::fmod(s.moving_speed * t, m.loop_len);
+  if (n == 1 || speed == 0.0f || m.loop_len <= 0.0f) return m.loop[0];
+  float d = std::fmod(speed * t, m.loop_len);
   if (d < 0.0f) d += m.loop_len;
   for (size_t i = 0; i < n; ++i) {
     const float seg = m.seg_len[i];

@@ -55,8 +55,15 @@ std::vector<std::string> world_names();
 // Builds the world named by s.world. Throws ConfigError for an unknown name.
 World build_world(const Settings& s);
 
-// Where moving obstacle `m` is at time t (s since the episode began), and its rotation.
-Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s);
-float moving_angle(const MovingObstacle& m, float t, const Settings& s);
+// Where moving obstacle `m` is at time t (s since the episode began), and its rotation, for
+// the rotation rate omega (moving.omega, rad/s) and the loop speed (moving.speed, m/s).
+Vec2 moving_position(const MovingObstacle& m, float t, float omega, float speed);
+float moving_angle(const MovingObstacle& m, float t, float omega);
+inline Vec2 moving_position(const MovingObstacle& m, float t, const Settings& s) {
+  return moving_position(m, t, s.moving_omega, s.moving_speed);
+}
+inline float moving_angle(const MovingObstacle& m, float t, const Settings& s) {
+  return moving_angle(m, t, s.moving_omega);
+}
 
 }  // namespace batchnav

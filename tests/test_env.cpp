@@ -529,12 +529,12 @@ TEST(EnvReward, PerInstanceRewardColumns) {
   w2.step = -7.0f;
   RewardWeights w3;
   w3.g_dis = 4.0f;
-  env->reward_weights().set(1, w1);
-  env->reward_weights().set(2, w2);
-  env->reward_weights().set(3, w3);
-  EXPECT_FLOAT_EQ(env->reward_weights().get(1).progress, 1000.0f);
-  EXPECT_FLOAT_EQ(env->reward_weights().get(2).step, -7.0f);
-  EXPECT_FLOAT_EQ(env->reward_weights().get(0).progress, 500.0f);
+  env->set_reward_weights(1, w1);
+  env->set_reward_weights(2, w2);
+  env->set_reward_weights(3, w3);
+  EXPECT_FLOAT_EQ(env->reward_weights(1).progress, 1000.0f);
+  EXPECT_FLOAT_EQ(env->reward_weights(2).step, -7.0f);
+  EXPECT_FLOAT_EQ(env->reward_weights(0).progress, 500.0f);
   tst::step_all(*env, 1.0f, 0.0f);
   const BatchState& st = env->state();
   EXPECT_NEAR(st.reward[0], 25.0, 2e-3);
@@ -546,7 +546,7 @@ TEST(EnvReward, PerInstanceRewardColumns) {
       tst::make_env("tb3_8x8_simple", with_target({"run.n_envs=2", "sensor.noise=0"}, 0.22, 0.0));
   RewardWeights big;
   big.arrive = 1000.0f;
-  arr->reward_weights().set(1, big);
+  arr->set_reward_weights(1, big);
   tst::step_all(*arr, 1.0f, 0.0f);
   EXPECT_FLOAT_EQ(arr->state().reward[0], 120.0f);
   EXPECT_FLOAT_EQ(arr->state().reward[1], 1000.0f);
