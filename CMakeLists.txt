@@ -20,14 +20,15 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 find_package(box2d 2.4 REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
-find_package(OpenMP REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 
 # Warnings on; results must not depend on the compiler fusing multiply-adds.
 # -fno-trapping-math and -fno-math-errno change no result; they let the compiler if-convert
-# and vectorise branch-free float code and inline sqrt.
-add_compile_options(-Wall -Wextra -ffp-contract=off -fno-trapping-math -fno-math-errno)
+# and vectorise branch-free float code and inline sqrt. -fopenmp-simd reads the `omp simd`
+# loop hints and nothing else: the threads are core/parallel's, no OpenMP runtime is linked.
+add_compile_options(-Wall -Wextra -ffp-contract=off -fno-trapping-math -fno-math-errno
+  -fopenmp-simd)
 if(NOT BATCHNAV_COLUMN_GUARD)
   add_compile_definitions(BATCHNAV_NO_COLUMN_GUARD)
 endif()

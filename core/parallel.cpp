@@ -1,6 +1,5 @@
 #include "core/parallel.hpp"
 
-#include <omp.h>
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
@@ -173,7 +172,6 @@ class Pool {
 int set_thread_budget(int n) {
   if (n <= 0) n = int(std::max(1u, std::thread::hardware_concurrency()));
   g_budget.store(n, std::memory_order_relaxed);
-  omp_set_num_threads(n);
   Pool::get().shrink(n - 1);
   g_tbb_limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                       size_t(n));
