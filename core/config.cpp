@@ -169,18 +169,36 @@ void ConfigSchema::set_override(const std::string& assignment) const {
 
 namespace {
 
+// `seen`: the dotted keys set so far and the line of each, so that a key given twice (the same
+// name twice in one map, or `reward: {arrive: ..}` beside `reward.arrive: ..`) is an error
+// rather than the last one silently winning.
 void walk_yaml(const ConfigSchema& schema, const YAML::Node& node, const std::string& prefix,
-               const std::string& path) {
-  const std::string where = path + ":" + std::to_string(node.Mark().line + 1);
+               const std::string& path, std::map<std::string, int>& seen) {
+  const int line = node.Mark().line + 1;
+  const std::string where = path + ":" + std::to_string(line);
   if (node.IsMap()) {
+    std::map<std::string, int> names;  // this map's own keys (a map given twice, too)
     for (const auto& kv : node) {
+      const int key_line = kv.first.Mark().line + 1;
       if (!kv.first.IsScalar())
-        throw ConfigError(path + ":" + std::to_string(kv.first.Mark().line + 1) +
-                          ": a key must be a plain name");
+        throw ConfigError(path + ":" + std::to_string(key_line) + ": a key must be a plain name");
       const std::string key = kv.first.Scalar();
-      walk_yaml(schema, kv.second, prefix.empty() ? key : prefix + "." + key, path);
+      const auto [it, fresh] = names.emplace(key, key_line);
+      if (!fresh)
+        throw ConfigError(path + ":" + std::to_string(key_line) + ": key '" +
+                          (prefix.empty() ? key : prefix + "." + key) +
+                          "' is given twice (also at line " + std::to_string(it->second) + ")");
+      walk_yaml(schema, kv.second, prefix.empty() ? key : prefix + "." + key, path, seen);
     }
-  } else if (node.IsScalar()) {
+    return;
+  }
+  if (!prefix.empty()) {
+    const auto [it, fresh] = seen.emplace(prefix, line);
+    if (!fresh)
+      throw ConfigError(where + ": key '" + prefix + "' is given twice (also at line " +
+                        std::to_string(it->second) + ")");
+  }
+  if (node.IsScalar()) {
     schema.set(prefix, node.Scalar(), where);
   } else if (node.IsNull()) {
     if (!prefix.empty()) throw ConfigError(where + ": key '" + prefix + "' has no value");
@@ -206,7 +224,8 @@ void ConfigSchema::load_yaml_file(const std::string& path) const {
   const YAML::Node root = load_yaml(path);
   if (!root.IsMap() && !root.IsNull())
     throw ConfigError(path + ": the top level must be a map of keys");
-  walk_yaml(*this, root, "", path);
+  std::map<std::string, int> seen;
+  walk_yaml(*this, root, "", path, seen);
 }
 
 bool yaml_file_lookup(const std::string& path, const std::string& dotted_key, std::string& value) {

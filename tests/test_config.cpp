@@ -336,6 +336,27 @@ TEST(ResolveSettings, YamlBadKeyNamesFileAndLine) {
   EXPECT_CONTAINS(m3, "sensor.noise");
 }
 
+// A key given twice is an error naming both lines, never the last one winning: the same name
+// twice in one map, a map given twice, and a nested key beside its dotted spelling.
+TEST(ResolveSettings, YamlDuplicateKeysNameBothLines) {
+  TempDir dir;
+  const std::string y1 = dir.write("twice.yaml", "reward:\n  arrive: 100\n  arrive: 7\n");
+  const std::string m1 = config_error([&] { resolve_settings("", y1, {}); });
+  EXPECT_CONTAINS(m1, y1 + ":3: key 'reward.arrive' is given twice (also at line 2)");
+  const std::string y2 = dir.write("maps.yaml", "run:\n  n_envs: 3\nrun:\n  seed: 2\n");
+  EXPECT_CONTAINS(config_error([&] { resolve_settings("", y2, {}); }),
+                  y2 + ":3: key 'run' is given twice (also at line 1)");
+  const std::string y3 =
+      dir.write("dotted.yaml", "reward:\n  arrive: 100\n  collision: -10\nreward.arrive: 5\n");
+  EXPECT_CONTAINS(config_error([&] { resolve_settings("", y3, {}); }),
+                  y3 + ":4: key 'reward.arrive' is given twice (also at line 2)");
+  // Different keys under one map given once each are fine.
+  const std::string ok = dir.write("ok.yaml", "reward:\n  arrive: 100\nreward.collision: -3\n");
+  const Settings s = resolve_settings("", ok, {});
+  EXPECT_FLOAT_EQ(s.reward.arrive, 100.0f);
+  EXPECT_FLOAT_EQ(s.reward.collision, -3.0f);
+}
+
 TEST(ResolveSettings, UnreadableYamlFile) {
   TempDir dir;
   const std::string missing = dir.file("does_not_exist.yaml");
