@@ -58,7 +58,7 @@ void BatchEnv::step_chunk(Range r, const float* actions) {
   ChunkScratch s;
   if (actions)
     std::copy(actions + size_t(r.begin) * kActDim, actions + size_t(r.end) * kActDim,
-              st.action.data() + size_t(r.begin) * kActDim);
+              view(st.action, r) + size_t(r.begin) * kActDim);
   integrate_motion(m, st, r, s);
   move_obstacles(m, st, r);
   resolve_contacts(m, st, r, s);

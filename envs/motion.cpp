@@ -14,7 +14,7 @@ namespace {
 void integrate_unicycle_range(const StepModel& m, BatchState& st, Range r, ChunkScratch& s) {
   const int b = r.begin, e = r.end;
   const float dt = m.dt, v_max = m.v_max, w_max = m.w_max;
-  const float* act = st.action.data();
+  const float* act = view(st.action, r);
   float a0s[kChunk], a1s[kChunk];  // de-interleaved so the vector loop needs no gathers
   for (int i = b; i < e; ++i) {
     a0s[i - b] = act[2 * i];
@@ -64,7 +64,7 @@ void integrate_motion(const StepModel& m, BatchState& st, Range r, ChunkScratch&
   const bool unicycle = m.drive == Drive::kUnicycle;
   if (unicycle && m.substeps == 1) return integrate_unicycle_range(m, st, r, s);
   const float dt = m.dt / float(m.substeps), v_max = m.v_max, w_max = m.w_max;
-  const float* act = st.action.data();
+  const float* act = view(st.action, r);
   float* x = view(st.x, r);
   float* y = view(st.y, r);
   float* yaw = view(st.yaw, r);

@@ -139,7 +139,7 @@ void observe_range(const StepModel& m, BatchState& st, Range r) {
   const float* ranges = view(st.ranges, r);
   for (int i = r.begin; i < r.end; ++i) {
     const float* rr = ranges + size_t(i) * st.ranges_stride;
-    float* o = st.obs.data() + size_t(i) * od;
+    float* o = view(st.obs, r) + size_t(i) * od;
 #pragma omp simd
     for (int k = 0; k < width; ++k) o[k] = rr[k] * scale;
     if (st.zone_rows) {
@@ -152,7 +152,7 @@ void observe_range(const StepModel& m, BatchState& st, Range r) {
   float f[6][kChunk];
   observation_features(m, st, r, f);
   // The features into their rows (a fixed count, so the copies unroll).
-  float* feat = st.obs.data() + size_t(r.begin) * od + n_rows;
+  float* feat = view(st.obs, r) + size_t(r.begin) * od + n_rows;
   if (nf == 6)
     for (int k = 0; k < r.size(); ++k)
       for (int j = 0; j < 6; ++j) feat[size_t(k) * od + j] = f[j][k];

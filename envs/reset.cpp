@@ -86,7 +86,7 @@ void auto_reset(const StepModel& m, BatchState& st, Range r) {
   uint8_t* episode_end = view(st.episode_end, r);
   std::fill(episode_end + r.begin, episode_end + r.end, uint8_t(0));
   // Most steps end few segments: 8 outcomes at a time, and only a group with one looks closer.
-  const uint8_t* outcome = st.outcome.data();
+  const uint8_t* outcome = view(st.outcome, r);
   for (int g = r.begin; g < r.end; g += 8) {
     const int g_end = std::min(r.end, g + 8);
     if (g_end - g == 8) {

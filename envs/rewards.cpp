@@ -62,9 +62,9 @@ void obstacle_sums(const StepModel& m, const BatchState& st, Range r, float* sum
 
 // The outcome codes into the uint8 exported columns.
 void classify(BatchState& st, Range r, const int32_t* code) {
-  uint8_t* __restrict outcome = st.outcome.data();
-  uint8_t* __restrict terminated = st.terminated.data();
-  uint8_t* __restrict truncated = st.truncated.data();
+  uint8_t* __restrict outcome = view(st.outcome, r);
+  uint8_t* __restrict terminated = view(st.terminated, r);
+  uint8_t* __restrict truncated = view(st.truncated, r);
   for (int i = r.begin; i < r.end; ++i) {
     const int32_t c = code[i - r.begin];
     outcome[i] = uint8_t(c);

@@ -137,7 +137,7 @@ int cast_lidar(const StepModel& m, BatchState& st, Range r, ChunkScratch& s) {
     // fixed-size copy, where a loop of `count` would become a slow `rep movs`.
     std::memcpy(min_reading + k0, mn, sizeof mn);
     float* ranges = view(st.ranges, r) + size_t(i0) * stride;
-    float* obs = st.obs.data() + size_t(i0) * od;
+    float* obs = view(st.obs, r) + size_t(i0) * od;
     if (one_tile) {
       for (int j = 0; j < nf; ++j) std::copy_n(&f[j][k0], 16, cols + 16 * (n_read + j));
       std::fill(cols + 16 * od, cols + 256, 0.0f);
