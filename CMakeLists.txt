@@ -23,6 +23,7 @@ find_package(TBB REQUIRED)
 find_package(OpenMP REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(yaml-cpp REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 
 # Warnings on; results must not depend on the compiler fusing multiply-adds.
 # -fno-trapping-math and -fno-math-errno change no result; they let the compiler if-convert

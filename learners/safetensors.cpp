@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <utility>
 
@@ -19,6 +20,8 @@ static_assert(std::endian::native == std::endian::little,
               "safetensors I/O copies float bytes as they are: it needs a little-endian host");
 
 namespace {
+
+using Json = nlohmann::json;
 
 constexpr uint64_t kMaxHeaderBytes = 100'000'000;  // the reference implementation's limit
 constexpr int kMaxJsonDepth = 32;
@@ -44,368 +47,79 @@ std::string offsets_str(uint64_t begin, uint64_t end) {
   return s + "]";
 }
 
-// Offset of the first byte of s that does not start a well-formed UTF-8 sequence (no overlong
-// forms, no surrogates, nothing past U+10FFFF), or npos when s is valid UTF-8.
-size_t utf8_invalid_at(const std::string& s) {
-  const size_t n = s.size();
-  size_t i = 0;
-  while (i < n) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    if (c < 0x80) {
-      ++i;
-      continue;
-    }
-    size_t len;
-    uint32_t cp, min;
-    if ((c & 0xE0) == 0xC0) {
-      len = 2, cp = c & 0x1Fu, min = 0x80;
-    } else if ((c & 0xF0) == 0xE0) {
-      len = 3, cp = c & 0x0Fu, min = 0x800;
-    } else if ((c & 0xF8) == 0xF0) {
-      len = 4, cp = c & 0x07u, min = 0x10000;
-    } else {
-      return i;
-    }
-    if (n - i < len) return i;
-    for (size_t k = 1; k < len; ++k) {
-      const auto d = static_cast<unsigned char>(s[i + k]);
-      if ((d & 0xC0) != 0x80) return i;
-      cp = (cp << 6) | (d & 0x3Fu);
-    }
-    if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return i;
-    i += len;
-  }
-  return std::string::npos;
-}
-
-// ---------------------------------------------------------------------------------------------
-// A strict JSON reader for the header: objects, arrays, strings, integers, true/false/null.
-// Numbers with a fraction or an exponent are rejected (the header never needs them), as are
-// duplicate object keys. The input must already be valid UTF-8.
-
-struct JsonError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
-struct Json {
-  enum class Kind { kNull, kBool, kInt, kString, kArray, kObject };
-  Kind kind = Kind::kNull;
-  bool boolean = false;
-  bool negative = false;  // kInt: the value is -magnitude
-  uint64_t magnitude = 0;
-  std::string str;
-  std::vector<std::string> keys;  // kObject, in document order
-  std::vector<Json> items;        // kArray elements, or kObject values (parallel to keys)
-
-  const Json* member(const std::string& key) const {
-    for (size_t i = 0; i < keys.size(); ++i)
-      if (keys[i] == key) return &items[i];
-    return nullptr;
-  }
-};
-
-const char* kind_name(Json::Kind k) {
-  switch (k) {
-    case Json::Kind::kNull:
-      return "null";
-    case Json::Kind::kBool:
-      return "a boolean";
-    case Json::Kind::kInt:
-      return "a number";
-    case Json::Kind::kString:
-      return "a string";
-    case Json::Kind::kArray:
-      return "an array";
-    case Json::Kind::kObject:
-      return "an object";
-  }
-  return "?";
-}
-
-class JsonReader {
- public:
-  explicit JsonReader(const std::string& text) : s_(text) {}
-
-  Json parse_document() {
-    skip_ws();
-    Json v = value(0);
-    skip_ws();
-    if (pos_ != s_.size()) error("unexpected text after the JSON value");
-    return v;
-  }
-
- private:
-  [[noreturn]] void error(const std::string& what) const {
-    throw JsonError(what + " at byte " + std::to_string(pos_));
-  }
-  bool at_end() const { return pos_ >= s_.size(); }
-  char peek() const { return s_[pos_]; }
-  void skip_ws() {
-    while (!at_end() && (peek() == ' ' || peek() == '\t' || peek() == '\n' || peek() == '\r'))
-      ++pos_;
-  }
-  void expect(char c) {
-    if (at_end()) error(std::string("expected '") + c + "' but the header ends");
-    if (peek() != c) error(std::string("expected '") + c + "'");
-    ++pos_;
-  }
-
-  Json value(int depth) {
-    if (depth > kMaxJsonDepth) error("nested too deeply");
-    if (at_end()) error("expected a value but the header ends");
-    const char c = peek();
-    if (c == '{') return object(depth);
-    if (c == '[') return array(depth);
-    if (c == '"') {
-      Json v;
-      v.kind = Json::Kind::kString;
-      v.str = string();
-      return v;
-    }
-    if (c == '-' || (c >= '0' && c <= '9')) return number();
-    const bool is_true = literal("true");
-    if (is_true || literal("false")) {
-      Json v;
-      v.kind = Json::Kind::kBool;
-      v.boolean = is_true;
-      return v;
-    }
-    if (literal("null")) return Json{};
-    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7F)
-      error("unexpected byte " + std::to_string(static_cast<unsigned char>(c)));
-    error(std::string("unexpected character '") + c + "'");
-  }
-
-  bool literal(const char* word) {
-    const size_t n = std::strlen(word);
-    if (s_.compare(pos_, n, word) != 0) return false;
-    pos_ += n;
-    return true;
-  }
-
-  Json object(int depth) {
-    Json v;
-    v.kind = Json::Kind::kObject;
-    std::set<std::string> seen;
-    ++pos_;  // '{'
-    skip_ws();
-    if (!at_end() && peek() == '}') {
-      ++pos_;
-      return v;
-    }
-    for (;;) {
-      skip_ws();
-      if (at_end() || peek() != '"') error("expected a string key");
-      const size_t key_pos = pos_;
-      std::string key = string();
-      if (!seen.insert(key).second) {
-        pos_ = key_pos;
-        error("duplicate key '" + key + "'");
-      }
-      skip_ws();
-      expect(':');
-      skip_ws();
-      v.keys.push_back(std::move(key));
-      v.items.push_back(value(depth + 1));
-      skip_ws();
-      if (at_end()) error("expected ',' or '}' but the header ends");
-      if (peek() == '}') {
-        ++pos_;
-        return v;
-      }
-      if (peek() != ',') error("expected ',' or '}'");
-      ++pos_;
-    }
-  }
-
-  Json array(int depth) {
-    Json v;
-    v.kind = Json::Kind::kArray;
-    ++pos_;  // '['
-    skip_ws();
-    if (!at_end() && peek() == ']') {
-      ++pos_;
-      return v;
-    }
-    for (;;) {
-      skip_ws();
-      v.items.push_back(value(depth + 1));
-      skip_ws();
-      if (at_end()) error("expected ',' or ']' but the header ends");
-      if (peek() == ']') {
-        ++pos_;
-        return v;
-      }
-      if (peek() != ',') error("expected ',' or ']'");
-      ++pos_;
-    }
-  }
-
-  Json number() {
-    Json v;
-    v.kind = Json::Kind::kInt;
-    if (peek() == '-') {
-      v.negative = true;
-      ++pos_;
-    }
-    if (at_end() || peek() < '0' || peek() > '9') error("invalid number");
-    if (peek() == '0' && pos_ + 1 < s_.size() && s_[pos_ + 1] >= '0' && s_[pos_ + 1] <= '9')
-      error("invalid number (leading zero)");
-    while (!at_end() && peek() >= '0' && peek() <= '9') {
-      const auto d = static_cast<uint64_t>(peek() - '0');
-      if (v.magnitude > (std::numeric_limits<uint64_t>::max() - d) / 10) error("integer too large");
-      v.magnitude = v.magnitude * 10 + d;
-      ++pos_;
-    }
-    if (!at_end() && (peek() == '.' || peek() == 'e' || peek() == 'E'))
-      error("non-integer numbers are not supported");
-    return v;
-  }
-
-  uint32_t hex4() {
-    uint32_t cp = 0;
-    for (int k = 0; k < 4; ++k, ++pos_) {
-      if (at_end()) error("\\u escape cut short by the end of the header");
-      const char h = peek();
-      uint32_t d;
-      if (h >= '0' && h <= '9') {
-        d = uint32_t(h - '0');
-      } else if (h >= 'a' && h <= 'f') {
-        d = uint32_t(h - 'a' + 10);
-      } else if (h >= 'A' && h <= 'F') {
-        d = uint32_t(h - 'A' + 10);
-      } else {
-        error("bad hex digit in \\u escape");
-      }
-      cp = cp * 16 + d;
-    }
-    return cp;
-  }
-
-  static void append_utf8(std::string& out, uint32_t cp) {
-    if (cp < 0x80) {
-      out += char(cp);
-    } else if (cp < 0x800) {
-      out += char(0xC0 | (cp >> 6));
-      out += char(0x80 | (cp & 0x3F));
-    } else if (cp < 0x10000) {
-      out += char(0xE0 | (cp >> 12));
-      out += char(0x80 | ((cp >> 6) & 0x3F));
-      out += char(0x80 | (cp & 0x3F));
-    } else {
-      out += char(0xF0 | (cp >> 18));
-      out += char(0x80 | ((cp >> 12) & 0x3F));
-      out += char(0x80 | ((cp >> 6) & 0x3F));
-      out += char(0x80 | (cp & 0x3F));
-    }
-  }
-
-  std::string string() {
-    std::string out;
-    ++pos_;  // opening quote
-    for (;;) {
-      if (at_end()) error("unterminated string");
-      const char c = peek();
-      if (c == '"') {
-        ++pos_;
-        return out;
-      }
-      if (static_cast<unsigned char>(c) < 0x20) error("unescaped control character in a string");
-      if (c != '\\') {
-        out += c;
-        ++pos_;
-        continue;
-      }
-      ++pos_;
-      if (at_end()) error("unterminated string");
-      const char e = peek();
-      ++pos_;
-      switch (e) {
-        case '"':
-          out += '"';
-          break;
-        case '\\':
-          out += '\\';
-          break;
-        case '/':
-          out += '/';
-          break;
-        case 'b':
-          out += '\b';
-          break;
-        case 'f':
-          out += '\f';
-          break;
-        case 'n':
-          out += '\n';
-          break;
-        case 'r':
-          out += '\r';
-          break;
-        case 't':
-          out += '\t';
-          break;
-        case 'u': {
-          uint32_t cp = hex4();
-          if (cp >= 0xDC00 && cp <= 0xDFFF) error("unpaired low surrogate in \\u escape");
-          if (cp >= 0xD800 && cp <= 0xDBFF) {
-            if (s_.compare(pos_, 2, "\\u") != 0) error("unpaired high surrogate in \\u escape");
-            pos_ += 2;
-            const uint32_t lo = hex4();
-            if (lo < 0xDC00 || lo > 0xDFFF) error("unpaired high surrogate in \\u escape");
-            cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00);
-          }
-          append_utf8(out, cp);
-          break;
-        }
-        default:
-          --pos_;
-          error("invalid escape in a string");
-      }
-    }
-  }
-
-  const std::string& s_;
-  size_t pos_ = 0;
-};
-
-void append_json_string(std::string& out, const std::string& s) {
-  static const char* kHex = "0123456789abcdef";
-  out += '"';
+// nlohmann's message without its "[json.exception.parse_error.101] parse error at line 1,
+// column 5: " prefix (the caller gives the byte offset), and with bytes outside ASCII (the
+// "last read" excerpt may hold malformed UTF-8) written as \xNN.
+std::string library_message(const Json::exception& e) {
+  std::string s = e.what();
+  if (const size_t id_end = s.find("] "); s.starts_with("[json.exception.") && id_end != s.npos)
+    s.erase(0, id_end + 2);
+  if (s.starts_with("parse error"))
+    if (const size_t colon = s.find(": "); colon != s.npos) s.erase(0, colon + 2);
+  std::string out;
   for (const char c : s) {
-    switch (c) {
-      case '"':
-        out += "\\\"";
-        break;
-      case '\\':
-        out += "\\\\";
-        break;
-      case '\b':
-        out += "\\b";
-        break;
-      case '\f':
-        out += "\\f";
-        break;
-      case '\n':
-        out += "\\n";
-        break;
-      case '\r':
-        out += "\\r";
-        break;
-      case '\t':
-        out += "\\t";
-        break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          out += "\\u00";
-          out += kHex[(c >> 4) & 0xF];
-          out += kHex[c & 0xF];
-        } else {
-          out += c;
-        }
+    const auto u = static_cast<unsigned char>(c);
+    if (u < 0x80) {
+      out += c;
+    } else {
+      static const char* kHex = "0123456789abcdef";
+      out += "\\x";
+      out += kHex[u >> 4];
+      out += kHex[u & 0xF];
     }
   }
-  out += '"';
+  return out;
+}
+
+// "a string", "an object", ... for messages.
+std::string kind_name(const Json& v) {
+  if (v.is_null()) return "null";
+  if (v.is_object() || v.is_array()) return std::string("an ") + v.type_name();
+  return std::string("a ") + v.type_name();
+}
+
+// Parses the header with nlohmann-json, which checks the syntax and that every string is
+// well-formed UTF-8 (no overlong forms, no surrogates). The callback adds what the JSON grammar
+// allows and a safetensors header must not have: duplicate object keys and deep nesting. `order`
+// gets the top-level keys in document order (Json objects iterate sorted by key).
+Json parse_header(const std::string& path, const std::string& text,
+                  std::vector<std::string>& order) {
+  if (text.starts_with("\xEF\xBB\xBF"))  // nlohmann skips a byte order mark; JSON has none
+    fail(path, "header is not valid JSON: it starts with a UTF-8 byte order mark");
+  std::vector<std::set<std::string>> keys;  // the keys of each object being parsed
+  const Json::parser_callback_t check = [&](int depth, Json::parse_event_t event, Json& parsed) {
+    switch (event) {
+      case Json::parse_event_t::object_start:
+        keys.emplace_back();
+        [[fallthrough]];
+      case Json::parse_event_t::array_start:
+        if (depth > kMaxJsonDepth)
+          fail(path, "header is nested too deeply (more than " + std::to_string(kMaxJsonDepth) +
+                         " levels)");
+        break;
+      case Json::parse_event_t::object_end:
+        keys.pop_back();
+        break;
+      case Json::parse_event_t::key: {
+        const auto& key = parsed.get_ref<const std::string&>();
+        if (!keys.back().insert(key).second)
+          fail(path, "header has a duplicate key '" + key + "'" +
+                         (depth > 1 && !order.empty() ? " in the entry of '" + order.back() + "'"
+                                                      : std::string()));
+        if (depth == 1) order.push_back(key);
+        break;
+      }
+      default:
+        break;
+    }
+    return true;
+  };
+  try {
+    return Json::parse(text, check);
+  } catch (const Json::parse_error& e) {
+    fail(path, "header is not valid JSON at byte " + std::to_string(e.byte - 1) +
+                   " of the header: " + library_message(e));
+  }
 }
 
 // Element count of a shape, or false when a dimension is negative or the byte size (4 per
@@ -427,20 +141,21 @@ bool element_count(const std::vector<int64_t>& shape, uint64_t& count) {
   return true;
 }
 
-// A non-negative JSON integer, or a CheckpointError naming what it is.
+// A non-negative JSON integer, or a CheckpointError naming what it is. nlohmann reads numbers
+// with a fraction or an exponent, and integers beyond 64 bits, as floating point.
 uint64_t to_unsigned(const std::string& path, const std::string& what, const Json& v) {
-  if (v.kind != Json::Kind::kInt)
-    fail(path, what + " must be an integer, not " + kind_name(v.kind));
-  if (v.negative && v.magnitude != 0) fail(path, what + " must not be negative");
-  return v.magnitude;
+  if (v.is_number_unsigned()) return v.get<uint64_t>();
+  if (v.is_number_integer()) {
+    if (v.get<int64_t>() < 0) fail(path, what + " must not be negative");
+    return 0;  // -0
+  }
+  if (v.is_number_float()) fail(path, what + " must be an integer below 2^64, not " + v.dump());
+  fail(path, what + " must be an integer, not " + kind_name(v));
 }
 
 void put_le64(std::string& out, uint64_t v) {
   for (int i = 0; i < 8; ++i) out += char((v >> (8 * i)) & 0xFF);
 }
-
-// ---------------------------------------------------------------------------------------------
-// SHA-256 (FIPS 180-4).
 
 class Sha256 {
  public:
@@ -542,26 +257,24 @@ const NamedTensor& TensorFile::at(const std::string& name) const {
 }
 
 void save_safetensors(const std::string& path, const TensorFile& f) {
+  // nlohmann's dump() rejects malformed UTF-8; checking each string on its own names it.
   const auto check_utf8 = [&](const std::string& s, const std::string& what) {
-    const size_t bad = utf8_invalid_at(s);
-    if (bad != std::string::npos)
-      fail(path, what + " is not valid UTF-8 (byte " + std::to_string(bad) + ")");
+    try {
+      (void)Json(s).dump();
+    } catch (const Json::type_error& e) {
+      fail(path, what + " is not valid UTF-8 (" + library_message(e) + ")");
+    }
   };
 
-  std::string header = "{";
+  // ordered_json keeps the insertion order: metadata first, then the tensors in data order, each
+  // {"dtype","shape","data_offsets"}; dump() without indent writes it compactly.
+  nlohmann::ordered_json json = nlohmann::ordered_json::object();
   if (!f.metadata.empty()) {
-    header += "\"__metadata__\":{";
-    bool first = true;
     for (const auto& [key, value] : f.metadata) {
       check_utf8(key, "metadata key '" + key + "'");
       check_utf8(value, "metadata value for key '" + key + "'");
-      if (!first) header += ',';
-      first = false;
-      append_json_string(header, key);
-      header += ':';
-      append_json_string(header, value);
     }
-    header += '}';
+    json["__metadata__"] = f.metadata;
   }
 
   std::set<std::string> names;
@@ -582,16 +295,14 @@ void save_safetensors(const std::string& path, const TensorFile& f) {
                      std::to_string(t.data.size()) + " floats");
     const uint64_t begin = offset;
     offset += count * sizeof(float);
-    if (header.size() > 1) header += ',';
-    append_json_string(header, t.name);
-    header += ":{\"dtype\":\"F32\",\"shape\":[";
-    for (size_t i = 0; i < t.shape.size(); ++i) {
-      if (i) header += ',';
-      header += std::to_string(t.shape[i]);
-    }
-    header += "],\"data_offsets\":[" + std::to_string(begin) + "," + std::to_string(offset) + "]}";
+    json[t.name] = {{"dtype", "F32"}, {"shape", t.shape}, {"data_offsets", {begin, offset}}};
   }
-  header += '}';
+  std::string header;
+  try {
+    header = json.dump();
+  } catch (const Json::exception& e) {  // not expected: every string was checked above
+    fail(path, "cannot write the header: " + library_message(e));
+  }
   while ((8 + header.size()) % 8 != 0) header += ' ';
   if (header.size() > kMaxHeaderBytes)
     fail(path, "header of " + std::to_string(header.size()) + " bytes exceeds the limit of " +
@@ -642,17 +353,10 @@ TensorFile load_safetensors(const std::string& path) {
   if (n == 0) fail(path, "header is empty");
   std::string header(n, '\0');
   if (!in.read(header.data(), std::streamsize(n))) fail(path, "read error in the header");
-  if (const size_t bad = utf8_invalid_at(header); bad != std::string::npos)
-    fail(path, "header is not valid UTF-8 (byte " + std::to_string(bad) + " of the header)");
 
-  Json root;
-  try {
-    root = JsonReader(header).parse_document();
-  } catch (const JsonError& e) {
-    fail(path, std::string("header is not valid JSON: ") + e.what() + " of the header");
-  }
-  if (root.kind != Json::Kind::kObject)
-    fail(path, std::string("header is ") + kind_name(root.kind) + ", not a JSON object");
+  std::vector<std::string> order;  // the top-level keys in document order
+  const Json root = parse_header(path, header, order);
+  if (!root.is_object()) fail(path, "header is " + kind_name(root) + ", not a JSON object");
 
   struct Entry {
     NamedTensor tensor;
@@ -661,64 +365,64 @@ TensorFile load_safetensors(const std::string& path) {
   std::vector<Entry> entries;
   TensorFile result;
   result.path = path;
-  for (size_t k = 0; k < root.keys.size(); ++k) {
-    const std::string& name = root.keys[k];
-    const Json& v = root.items[k];
-    if (name == "__metadata__") {
-      if (v.kind != Json::Kind::kObject)
-        fail(path, std::string("__metadata__ is ") + kind_name(v.kind) + ", not an object");
-      for (size_t m = 0; m < v.keys.size(); ++m) {
-        if (v.items[m].kind != Json::Kind::kString)
-          fail(path, "__metadata__ value for key '" + v.keys[m] + "' is " +
-                         kind_name(v.items[m].kind) + ", not a string");
-        result.metadata[v.keys[m]] = v.items[m].str;
+  try {
+    for (const std::string& name : order) {
+      const Json& v = *root.find(name);
+      if (name == "__metadata__") {
+        if (!v.is_object()) fail(path, "__metadata__ is " + kind_name(v) + ", not an object");
+        for (const auto& [key, value] : v.items()) {
+          if (!value.is_string())
+            fail(path, "__metadata__ value for key '" + key + "' is " + kind_name(value) +
+                           ", not a string");
+          result.metadata[key] = value.get<std::string>();
+        }
+        continue;
       }
-      continue;
-    }
-    if (name.empty()) fail(path, "a tensor has an empty name");
-    if (name.rfind("__", 0) == 0)
-      fail(path, "unknown reserved key '" + name + "' (only __metadata__ is allowed)");
-    const std::string what = "tensor '" + name + "'";
-    if (v.kind != Json::Kind::kObject)
-      fail(path, what + ": entry is " + kind_name(v.kind) + ", not an object");
-    for (const std::string& field : v.keys)
-      if (field != "dtype" && field != "shape" && field != "data_offsets")
-        fail(path, what + ": unexpected field '" + field + "'");
-    const Json* dtype = v.member("dtype");
-    const Json* shape = v.member("shape");
-    const Json* offsets = v.member("data_offsets");
-    if (!dtype) fail(path, what + ": missing field 'dtype'");
-    if (!shape) fail(path, what + ": missing field 'shape'");
-    if (!offsets) fail(path, what + ": missing field 'data_offsets'");
-    if (dtype->kind != Json::Kind::kString)
-      fail(path, what + ": dtype is " + kind_name(dtype->kind) + ", not a string");
-    if (dtype->str != "F32")
-      fail(path, what + ": dtype " + dtype->str + " is not supported (only F32)");
-    if (shape->kind != Json::Kind::kArray)
-      fail(path, what + ": shape is " + kind_name(shape->kind) + ", not an array");
-    if (offsets->kind != Json::Kind::kArray || offsets->items.size() != 2)
-      fail(path, what + ": data_offsets must be an array of two integers");
+      if (name.empty()) fail(path, "a tensor has an empty name");
+      if (name.rfind("__", 0) == 0)
+        fail(path, "unknown reserved key '" + name + "' (only __metadata__ is allowed)");
+      const std::string what = "tensor '" + name + "'";
+      if (!v.is_object()) fail(path, what + ": entry is " + kind_name(v) + ", not an object");
+      for (const auto& [field, ignored] : v.items())
+        if (field != "dtype" && field != "shape" && field != "data_offsets")
+          fail(path, what + ": unexpected field '" + field + "'");
+      const auto dtype = v.find("dtype"), shape = v.find("shape"), offsets = v.find("data_offsets");
+      if (dtype == v.end()) fail(path, what + ": missing field 'dtype'");
+      if (shape == v.end()) fail(path, what + ": missing field 'shape'");
+      if (offsets == v.end()) fail(path, what + ": missing field 'data_offsets'");
+      if (!dtype->is_string())
+        fail(path, what + ": dtype is " + kind_name(*dtype) + ", not a string");
+      if (dtype->get_ref<const std::string&>() != "F32")
+        fail(path, what + ": dtype " + dtype->get<std::string>() + " is not supported (only F32)");
+      if (!shape->is_array())
+        fail(path, what + ": shape is " + kind_name(*shape) + ", not an array");
+      if (!offsets->is_array() || offsets->size() != 2)
+        fail(path, what + ": data_offsets must be an array of two integers");
 
-    Entry e;
-    e.tensor.name = name;
-    for (const Json& d : shape->items) {
-      const uint64_t dim = to_unsigned(path, what + ": shape dimension", d);
-      if (dim > uint64_t(std::numeric_limits<int64_t>::max()))
-        fail(path, what + ": shape dimension " + std::to_string(dim) + " is too large");
-      e.tensor.shape.push_back(int64_t(dim));
+      Entry e;
+      e.tensor.name = name;
+      for (const Json& d : *shape) {
+        const uint64_t dim = to_unsigned(path, what + ": shape dimension", d);
+        if (dim > uint64_t(std::numeric_limits<int64_t>::max()))
+          fail(path, what + ": shape dimension " + std::to_string(dim) + " is too large");
+        e.tensor.shape.push_back(int64_t(dim));
+      }
+      uint64_t count;
+      if (!element_count(e.tensor.shape, count))
+        fail(path, what + ": shape " + shape_str(e.tensor.shape) + " is too large");
+      e.begin = to_unsigned(path, what + ": data_offsets", (*offsets)[0]);
+      e.end = to_unsigned(path, what + ": data_offsets", (*offsets)[1]);
+      if (e.end < e.begin)
+        fail(path,
+             what + ": data_offsets " + offsets_str(e.begin, e.end) + " end before they begin");
+      if (e.end - e.begin != count * sizeof(float))
+        fail(path, what + ": shape " + shape_str(e.tensor.shape) + " needs " +
+                       std::to_string(count * sizeof(float)) + " bytes but data_offsets " +
+                       offsets_str(e.begin, e.end) + " span " + std::to_string(e.end - e.begin));
+      entries.push_back(std::move(e));
     }
-    uint64_t count;
-    if (!element_count(e.tensor.shape, count))
-      fail(path, what + ": shape " + shape_str(e.tensor.shape) + " is too large");
-    e.begin = to_unsigned(path, what + ": data_offsets", offsets->items[0]);
-    e.end = to_unsigned(path, what + ": data_offsets", offsets->items[1]);
-    if (e.end < e.begin)
-      fail(path, what + ": data_offsets " + offsets_str(e.begin, e.end) + " end before they begin");
-    if (e.end - e.begin != count * sizeof(float))
-      fail(path, what + ": shape " + shape_str(e.tensor.shape) + " needs " +
-                     std::to_string(count * sizeof(float)) + " bytes but data_offsets " +
-                     offsets_str(e.begin, e.end) + " span " + std::to_string(e.end - e.begin));
-    entries.push_back(std::move(e));
+  } catch (const Json::exception& e) {  // not expected: every type is checked before it is read
+    fail(path, "header: " + library_message(e));
   }
 
   // The tensors must tile the byte buffer exactly: in offset order, each starts where the

@@ -8,11 +8,13 @@
 // F32 only, tensors in the order given with contiguous offsets, and pad the header with spaces
 // so the tensor bytes start 8-byte aligned.
 //
-// Reading is strict: the JSON reader (in safetensors.cpp, no dependency) takes only what this
-// header needs, and the file is checked end to end (lengths, fields, dtype, shape against
-// offsets, offsets contiguous and covering the tensor bytes exactly, nothing trailing). A bad
-// file is a CheckpointError naming the file and the problem, never a partly filled result.
-// Writes go through core/atomic_file.hpp, so a crash never leaves half a checkpoint.
+// The header JSON is read and written with nlohmann-json. Reading is strict: the parser checks
+// the syntax and that strings are UTF-8, and safetensors.cpp adds no duplicate keys, no byte
+// order mark and at most 32 levels of nesting; then the file is checked end to end (lengths,
+// fields, dtype, shape against offsets, offsets contiguous and covering the tensor bytes
+// exactly, nothing trailing). A bad file is a CheckpointError naming the file and the problem,
+// never a partly filled result. Writes go through core/atomic_file.hpp, so a crash never leaves
+// half a checkpoint.
 //
 // sha256_hex / sha256_file_hex give the checksum a checkpoint manifest records (FIPS 180-4,
 // implemented here).

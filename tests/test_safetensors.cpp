@@ -200,6 +200,23 @@ TEST_F(SafetensorsTest, LayoutIsAlignedAndContiguous) {
   }
 }
 
+TEST_F(SafetensorsTest, HeaderIsCompactJsonInWriteOrder) {
+  // Metadata first, then the tensors in the order given, each entry's fields in the order
+  // dtype, shape, data_offsets, no whitespace, spaces up to the 8-byte boundary.
+  const std::string p = file("header.safetensors");
+  save_safetensors(p, sample());
+  const std::string bytes = read_bytes(p);
+  const std::string header =
+      "{\"__metadata__\":{\"format\":\"batchnav\"},"
+      "\"actor.l0.w\":{\"dtype\":\"F32\",\"shape\":[2,3],\"data_offsets\":[0,24]},"
+      "\"actor.l0.b\":{\"dtype\":\"F32\",\"shape\":[2],\"data_offsets\":[24,32]}} ";
+  ASSERT_EQ(header.size(), 168u);
+  EXPECT_EQ(header_length(bytes), 168u);
+  EXPECT_EQ(bytes.substr(8, 168), header);
+  EXPECT_EQ(bytes.substr(8 + 168),
+            float_bytes({1.0f, -2.5f, 3.25f, 0.0f, 1e-30f, 7.0f}) + float_bytes({0.5f, -0.5f}));
+}
+
 TEST_F(SafetensorsTest, MetadataRoundTripsWithSpecialCharacters) {
   TensorFile f = sample();
   f.metadata.clear();
@@ -366,9 +383,10 @@ TEST_F(SafetensorsTest, RejectsCorruptHeaderBytes) {
   const std::string p = file("flipped.safetensors");
   write_bytes(p, bad);
   const std::string msg = load_error(p);
-  EXPECT_TRUE(contains(msg, p + ": header is not valid JSON: expected ':' at byte " +
-                                std::to_string(colon - 8) + " of the header"))
+  EXPECT_TRUE(contains(msg, p + ": header is not valid JSON at byte " + std::to_string(colon - 8) +
+                                " of the header: "))
       << msg;
+  EXPECT_TRUE(contains(msg, "expected ':'")) << msg;
 
   // Every header byte replaced by each of a few values: a CheckpointError or a valid file,
   // never a crash or another exception.
@@ -393,40 +411,82 @@ TEST_F(SafetensorsTest, RejectsCorruptHeaderBytes) {
 TEST_F(SafetensorsTest, RejectsMalformedHeaders) {
   const std::string four = float_bytes({1.0f});
   const std::string w = "\"w\":{\"dtype\":\"F32\",\"shape\":[1],\"data_offsets\":[0,4]}";
+  const auto nested = [](int levels) {  // {"a":{"a":...1...}}
+    std::string s;
+    for (int i = 0; i < levels; ++i) s += "{\"a\":";
+    return s + "1" + std::string(size_t(levels), '}');
+  };
+  const auto at = [](size_t byte) {
+    return "header is not valid JSON at byte " + std::to_string(byte) + " of the header: ";
+  };
+  // Syntax errors give the offset of the offending byte (counted by hand here) and the JSON
+  // parser's description of the problem.
   const struct {
-    std::string header, data, expect;
+    std::string header, data, expect, detail;
   } cases[] = {
-      {"[]", "", "header is an array, not a JSON object"},
-      {"\"x\"", "", "not a JSON object"},
-      {"12", "", "not a JSON object"},
-      {"{}x", "", "unexpected text after the JSON value"},
-      {"{" + w + ",}", four, "expected a string key"},
-      {"{" + w, four, "expected ',' or '}' but the header ends"},
+      {"[]", "", "header is an array, not a JSON object", ""},
+      {"\"x\"", "", "header is a string, not a JSON object", ""},
+      {"12", "", "header is a number, not a JSON object", ""},
+      {"null", "", "header is null, not a JSON object", ""},
+      {"{}x", "", at(2), "expected end of input"},
+      {"{" + w + ",}", four, at(w.size() + 2), "expected string literal"},
+      {"{" + w, four, at(w.size() + 1), "unexpected end of input"},
       {"{\"w\":{\"dtype\":\"F32\",\"shape\":[1.0],\"data_offsets\":[0,4]}}", four,
-       "non-integer numbers are not supported"},
+       "tensor 'w': shape dimension must be an integer below 2^64, not 1.0", ""},
       {"{\"w\":{\"dtype\":\"F32\",\"shape\":[1e0],\"data_offsets\":[0,4]}}", four,
-       "non-integer numbers are not supported"},
-      {"{\"w\":{\"dtype\":\"F32\",\"shape\":[01],\"data_offsets\":[0,4]}}", four, "leading zero"},
+       "tensor 'w': shape dimension must be an integer below 2^64, not 1.0", ""},
+      {"{\"w\":{\"dtype\":\"F32\",\"shape\":[01],\"data_offsets\":[0,4]}}", four, at(30),
+       "unexpected number literal"},
       {"{\"w\":{\"dtype\":\"F32\",\"shape\":[1],\"data_offsets\":[0,99999999999999999999]}}", four,
-       "integer too large"},
-      {"{\"w\":{\"dtype\":\"F32,\"shape\":[1]}}", four, "expected ',' or '}' at byte 20"},
-      {"{\"w\" {}}", "", "expected ':' at byte 5"},
-      {"{\"a\\q\":1}", "", "invalid escape"},
-      {"{\"a\\ud800\":1}", "", "unpaired high surrogate"},
-      {"{\"a\\udc00\":1}", "", "unpaired low surrogate"},
-      {"{\"a\\u12g4\":1}", "", "bad hex digit"},
-      {"{\"a\nb\":1}", "", "unescaped control character"},
-      {"{\"a\xc3(\":1}", "", "not valid UTF-8"},
-      {"{\"abc", "", "unterminated string"},
-      {std::string(100, '[') + std::string(100, ']'), "", "nested too deeply"},
-      {"{" + w + "," + w + "}", four, "duplicate key 'w'"},
-      {"{\"w\":tru}", "", "unexpected character 't'"},
-      {"", "", "header is empty"},
+       "tensor 'w': data_offsets must be an integer below 2^64, not 1e+20", ""},
+      {"{\"w\":{\"dtype\":\"F32,\"shape\":[1]}}", four, at(20), "expected '}'"},
+      {"{\"w\" {}}", "", at(5), "expected ':'"},
+      {"{\"a\\q\":1}", "", at(4), "forbidden character after backslash"},
+      {"{\"a\\ud800\":1}", "", at(9),
+       "surrogate U+D800..U+DBFF must be followed by U+DC00..U+DFFF"},
+      {"{\"a\\udc00\":1}", "", at(8), "surrogate U+DC00..U+DFFF must follow U+D800..U+DBFF"},
+      {"{\"a\\u12g4\":1}", "", at(7), "must be followed by 4 hex digits"},
+      {"{\"a\nb\":1}", "", at(3), "control character U+000A (LF) must be escaped"},
+      {"{\"a\xc3(\":1}", "", at(4), "ill-formed UTF-8 byte"},
+      {"{\"a\xc0\x80\":1}", "", at(3), "ill-formed UTF-8 byte"},          // overlong NUL
+      {"{\"a\xed\xa0\x80\":1}", "", at(4), "ill-formed UTF-8 byte"},      // UTF-8 surrogate
+      {"{\"a\xf4\x90\x80\x80\":1}", "", at(4), "ill-formed UTF-8 byte"},  // past U+10FFFF
+      {"{\"a\xff\":1}", "", at(3), "ill-formed UTF-8 byte"},
+      {"{\"abc", "", at(5), "missing closing quote"},
+      {"{} // comment", "", at(3), "invalid literal"},
+      {"\xEF\xBB\xBF{}", "", "header is not valid JSON: it starts with a UTF-8 byte order mark",
+       ""},
+      {std::string(100, '[') + std::string(100, ']'), "", "nested too deeply", ""},
+      {"{\"x\":" + nested(33) + "}", "", "nested too deeply", ""},
+      {"{\"x\":" + nested(32) + "}", "", "tensor 'x': unexpected field 'a'",
+       ""},  // 33 levels: parsed
+      {"{" + w + "," + w + "}", four, "header has a duplicate key 'w'", ""},
+      {"{\"w\":{\"dtype\":\"F32\",\"shape\":[1],\"dtype\":\"F32\",\"data_offsets\":[0,4]}}", four,
+       "header has a duplicate key 'dtype' in the entry of 'w'", ""},
+      {"{\"__metadata__\":{\"a\":\"1\",\"b\":\"2\",\"a\":\"3\"}}", "",
+       "header has a duplicate key 'a' in the entry of '__metadata__'", ""},
+      {"{\"w\":tru}", "", at(8), "invalid literal"},
+      {"{\"w\":NaN}", "", at(5), "invalid literal"},
+      {"", "", "header is empty", ""},
   };
   for (const auto& c : cases) {
-    const std::string msg = crafted_error(c.header, c.data);
+    const std::string p = file("crafted.safetensors");
+    write_bytes(p, craft(c.header, c.data));
+    const std::string msg = load_error(p);
+    ASSERT_TRUE(msg.starts_with(p + ": ")) << msg;
     EXPECT_TRUE(contains(msg, c.expect)) << "header " << c.header << "\n  -> " << msg;
+    EXPECT_TRUE(contains(msg, c.detail)) << "header " << c.header << "\n  -> " << msg;
+    // Bytes of the header quoted in a message are ASCII (malformed UTF-8 is written as \xNN).
+    for (const char ch : msg.substr(p.size()))
+      EXPECT_LT(static_cast<unsigned char>(ch), 0x80u) << "header " << c.header << "\n  -> " << msg;
   }
+  // The message quotes the bytes it read up to the problem.
+  const std::string msg = crafted_error("{\"a\xc3(\":1}", "");
+  EXPECT_TRUE(contains(msg, "last read: '\"a\\xc3('")) << msg;
+  // -0 is an integer (0).
+  const std::string p = file("minus0.safetensors");
+  write_bytes(p, craft("{\"w\":{\"dtype\":\"F32\",\"shape\":[1],\"data_offsets\":[-0,4]}}", four));
+  EXPECT_EQ(load_safetensors(p).at("w").data, std::vector<float>{1.0f});
 }
 
 TEST_F(SafetensorsTest, RejectsWrongDtypeAndFields) {
