@@ -24,6 +24,7 @@ find_package(OpenMP REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 
 # Warnings on; results must not depend on the compiler fusing multiply-adds.
 # -fno-trapping-math and -fno-math-errno change no result; they let the compiler if-convert

@@ -1,7 +1,7 @@
 add_library(batchnav_learners adam.cpp buffers.cpp ddpg.cpp learner_settings.cpp network.cpp
   mddpg.cpp ppo.cpp safetensors.cpp state_io.cpp trainer.cpp)
 target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen
-  PRIVATE yaml-cpp nlohmann_json::nlohmann_json)
+  PRIVATE yaml-cpp nlohmann_json::nlohmann_json OpenSSL::Crypto)
 # Eigen's products stay on one thread: the learners' results must not depend on the thread
 # count, and the thread budget goes to the simulator's instance loop.
 target_compile_definitions(batchnav_learners PUBLIC EIGEN_DONT_PARALLELIZE)

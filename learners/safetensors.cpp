@@ -1,12 +1,14 @@
 #include "learners/safetensors.hpp"
 
+#include <openssl/err.h>
+#include <openssl/evp.h>
+
 #include <algorithm>
-#include <array>
 #include <bit>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <utility>
@@ -157,79 +159,50 @@ void put_le64(std::string& out, uint64_t v) {
   for (int i = 0; i < 8; ++i) out += char((v >> (8 * i)) & 0xFF);
 }
 
+// SHA-256 through OpenSSL's EVP interface. Every call is checked: a failure is a
+// CheckpointError that starts with `where` (a path, or "SHA-256"), never a wrong digest.
 class Sha256 {
  public:
-  void update(const unsigned char* p, size_t n) {
-    total_ += n;
-    if (fill_) {
-      const size_t take = std::min(n, size_t(64) - fill_);
-      std::memcpy(block_.data() + fill_, p, take);
-      fill_ += take, p += take, n -= take;
-      if (fill_ < 64) return;
-      compress(block_.data());
-      fill_ = 0;
-    }
-    for (; n >= 64; p += 64, n -= 64) compress(p);
-    std::memcpy(block_.data(), p, n);
-    fill_ = n;
+  explicit Sha256(std::string where)
+      : where_(std::move(where)), ctx_(EVP_MD_CTX_new(), EVP_MD_CTX_free) {
+    if (!ctx_) error("EVP_MD_CTX_new");
+    if (EVP_DigestInit_ex(ctx_.get(), EVP_sha256(), nullptr) != 1) error("EVP_DigestInit_ex");
+  }
+
+  void update(const void* p, size_t n) {
+    if (EVP_DigestUpdate(ctx_.get(), p, n) != 1) error("EVP_DigestUpdate");
   }
 
   std::string hex() {
-    const uint64_t bits = total_ * 8;
-    const unsigned char pad = 0x80;
-    update(&pad, 1);
-    const unsigned char zero = 0;
-    while (fill_ != 56) update(&zero, 1);
-    unsigned char len[8];
-    for (int i = 0; i < 8; ++i) len[i] = static_cast<unsigned char>(bits >> (56 - 8 * i));
-    update(len, 8);
+    unsigned char md[EVP_MAX_MD_SIZE];
+    unsigned int len = 0;
+    if (EVP_DigestFinal_ex(ctx_.get(), md, &len) != 1) error("EVP_DigestFinal_ex");
+    if (len != 32)
+      fail(where_, "SHA-256 (OpenSSL) gave a digest of " + std::to_string(len) + " bytes, not 32");
     static const char* kHex = "0123456789abcdef";
     std::string out;
-    for (const uint32_t w : h_)
-      for (int i = 28; i >= 0; i -= 4) out += kHex[(w >> i) & 0xF];
+    for (unsigned int i = 0; i < len; ++i) {
+      out += kHex[md[i] >> 4];
+      out += kHex[md[i] & 0xF];
+    }
     return out;
   }
 
  private:
-  void compress(const unsigned char* p) {
-    static constexpr std::array<uint32_t, 64> kK = {
-        0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4,
-        0xab1c5ed5, 0xd807aa98, 0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe,
-        0x9bdc06a7, 0xc19bf174, 0xe49b69c1, 0xefbe4786, 0x0fc19dc6, 0x240ca1cc, 0x2de92c6f,
-        0x4a7484aa, 0x5cb0a9dc, 0x76f988da, 0x983e5152, 0xa831c66d, 0xb00327c8, 0xbf597fc7,
-        0xc6e00bf3, 0xd5a79147, 0x06ca6351, 0x14292967, 0x27b70a85, 0x2e1b2138, 0x4d2c6dfc,
-        0x53380d13, 0x650a7354, 0x766a0abb, 0x81c2c92e, 0x92722c85, 0xa2bfe8a1, 0xa81a664b,
-        0xc24b8b70, 0xc76c51a3, 0xd192e819, 0xd6990624, 0xf40e3585, 0x106aa070, 0x19a4c116,
-        0x1e376c08, 0x2748774c, 0x34b0bcb5, 0x391c0cb3, 0x4ed8aa4a, 0x5b9cca4f, 0x682e6ff3,
-        0x748f82ee, 0x78a5636f, 0x84c87814, 0x8cc70208, 0x90befffa, 0xa4506ceb, 0xbef9a3f7,
-        0xc67178f2};
-    uint32_t w[64];
-    for (int i = 0; i < 16; ++i)
-      w[i] = uint32_t(p[4 * i]) << 24 | uint32_t(p[4 * i + 1]) << 16 | uint32_t(p[4 * i + 2]) << 8 |
-             uint32_t(p[4 * i + 3]);
-    for (int i = 16; i < 64; ++i) {
-      const uint32_t s0 = std::rotr(w[i - 15], 7) ^ std::rotr(w[i - 15], 18) ^ (w[i - 15] >> 3);
-      const uint32_t s1 = std::rotr(w[i - 2], 17) ^ std::rotr(w[i - 2], 19) ^ (w[i - 2] >> 10);
-      w[i] = w[i - 16] + s0 + w[i - 7] + s1;
+  [[noreturn]] void error(const char* call) {
+    std::string msg = std::string("SHA-256 (OpenSSL): ") + call + " failed";
+    if (const unsigned long code = ERR_get_error()) {
+      char text[256];
+      ERR_error_string_n(code, text, sizeof text);
+      msg += ": ";
+      msg += text;
     }
-    uint32_t a = h_[0], b = h_[1], c = h_[2], d = h_[3], e = h_[4], f = h_[5], g = h_[6], h = h_[7];
-    for (int i = 0; i < 64; ++i) {
-      const uint32_t s1 = std::rotr(e, 6) ^ std::rotr(e, 11) ^ std::rotr(e, 25);
-      const uint32_t ch = (e & f) ^ (~e & g);
-      const uint32_t t1 = h + s1 + ch + kK[i] + w[i];
-      const uint32_t s0 = std::rotr(a, 2) ^ std::rotr(a, 13) ^ std::rotr(a, 22);
-      const uint32_t maj = (a & b) ^ (a & c) ^ (b & c);
-      const uint32_t t2 = s0 + maj;
-      h = g, g = f, f = e, e = d + t1, d = c, c = b, b = a, a = t1 + t2;
-    }
-    h_[0] += a, h_[1] += b, h_[2] += c, h_[3] += d, h_[4] += e, h_[5] += f, h_[6] += g, h_[7] += h;
+    ERR_clear_error();
+    fail(where_, msg);
   }
 
-  std::array<uint32_t, 8> h_ = {0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a,
-                                0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19};
-  std::array<unsigned char, 64> block_{};
-  size_t fill_ = 0;
-  uint64_t total_ = 0;
+  std::string where_;
+  std::unique_ptr<EVP_MD_CTX, decltype(&EVP_MD_CTX_free)> ctx_;
 };
 
 }  // namespace
@@ -467,8 +440,8 @@ TensorFile load_safetensors(const std::string& path) {
 }
 
 std::string sha256_hex(const std::string& bytes) {
-  Sha256 h;
-  h.update(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size());
+  Sha256 h("SHA-256");
+  h.update(bytes.data(), bytes.size());
   return h.hex();
 }
 
@@ -477,12 +450,12 @@ std::string sha256_file_hex(const std::string& path) {
   if (std::filesystem::is_directory(path, ec)) fail(path, "is a directory, not a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) fail(path, "cannot open for reading");
-  Sha256 h;
+  Sha256 h(path);
   std::vector<char> buf(1 << 16);
   for (;;) {
     in.read(buf.data(), std::streamsize(buf.size()));
     const std::streamsize got = in.gcount();
-    if (got > 0) h.update(reinterpret_cast<const unsigned char*>(buf.data()), size_t(got));
+    if (got > 0) h.update(buf.data(), size_t(got));
     if (in.eof()) break;
     if (!in) fail(path, "read error");
   }

@@ -16,8 +16,8 @@
 // never a partly filled result. Writes go through core/atomic_file.hpp, so a crash never leaves
 // half a checkpoint.
 //
-// sha256_hex / sha256_file_hex give the checksum a checkpoint manifest records (FIPS 180-4,
-// implemented here).
+// sha256_hex / sha256_file_hex give the checksum a checkpoint manifest records (OpenSSL's
+// libcrypto, through its EVP interface; a failing call is a CheckpointError).
 #pragma once
 
 #include <cstdint>
@@ -58,8 +58,9 @@ void save_safetensors(const std::string& path, const TensorFile& f);
 // with the path.
 TensorFile load_safetensors(const std::string& path);
 
-// SHA-256 as 64 lowercase hex digits.
+// SHA-256 as 64 lowercase hex digits. The file is read in 64 KiB blocks. Both throw
+// CheckpointError if OpenSSL fails; sha256_file_hex also if the file cannot be read.
 std::string sha256_hex(const std::string& bytes);
-std::string sha256_file_hex(const std::string& path);  // throws CheckpointError if unreadable
+std::string sha256_file_hex(const std::string& path);
 
 }  // namespace batchnav

@@ -1,5 +1,6 @@
 // learners/safetensors.hpp: bit-exact round trips, the on-disk layout, metadata escaping, reading
-// layouts other writers produce, every rejection path, and SHA-256 against known vectors.
+// layouts other writers produce, every rejection path, and SHA-256 against the FIPS 180-4 / NIST
+// vectors.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -597,9 +598,19 @@ TEST(Sha256Test, KnownVectors) {
   EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   EXPECT_EQ(sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
             "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+  // NIST's 896-bit message (the SHA-512 example input, its SHA-256 from sha256sum).
+  EXPECT_EQ(
+      sha256_hex("abcdefghbcdefghicdefghijdefghijkefghijklfghijklmghijklmnhijklmnoijklmnopjklmno"
+                 "pqklmnopqrlmnopqrsmnopqrstnopqrstu"),
+      "cf5b16a778af8380036ce59e7b0492370b249b11e8f07a51afac45037afee9d1");
   // `head -c 1000000 /dev/zero | tr '\0' a | sha256sum` (also the FIPS 180-2 vector).
   EXPECT_EQ(sha256_hex(std::string(1'000'000, 'a')),
             "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+  // Bytes outside ASCII and NULs are hashed as they are: `printf '\0\377a' | sha256sum`.
+  EXPECT_EQ(sha256_hex(std::string("\0\xff"
+                                   "a",
+                                   3)),
+            "da8509555ad27dac0593c6952d947eff96058cb6e81376f852f54ef9caf7e652");
 }
 
 TEST(Sha256Test, PaddingBoundaries) {
