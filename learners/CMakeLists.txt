@@ -7,6 +7,10 @@ target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen
 target_compile_definitions(batchnav_learners PUBLIC EIGEN_DONT_PARALLELIZE)
 if(BATCHNAV_BLAS)
   find_library(BATCHNAV_OPENBLAS NAMES openblas REQUIRED)
+  # OpenBLAS's own cblas.h (Debian's /usr/include/<arch>/cblas.h is an alternative that may be
+  # another BLAS's, without openblas_set_num_threads).
+  find_path(BATCHNAV_OPENBLAS_INCLUDE cblas.h PATH_SUFFIXES openblas-pthread openblas REQUIRED)
+  target_include_directories(batchnav_learners PRIVATE ${BATCHNAV_OPENBLAS_INCLUDE})
   target_compile_definitions(batchnav_learners PUBLIC EIGEN_USE_BLAS BATCHNAV_USE_OPENBLAS)
   target_link_libraries(batchnav_learners PUBLIC ${BATCHNAV_OPENBLAS})
 endif()

@@ -6,6 +6,10 @@
 
 #include "core/rng.hpp"
 
+#ifdef BATCHNAV_USE_OPENBLAS
+#include <cblas.h>  // OpenBLAS's: cblas_sgemm and openblas_set_num_threads
+#endif
+
 namespace batchnav {
 
 int Network::add_buffer(int dim) {
@@ -88,22 +92,14 @@ int Network::heads(int x, std::vector<int> src_rows, std::vector<Activation> act
   return op.out;
 }
 
-#ifdef BATCHNAV_USE_OPENBLAS
-extern "C" void openblas_set_num_threads(int);
-extern "C" void sgemm_(const char* ta, const char* tb, const int* m, const int* n, const int* k,
-                       const float* alpha, const float* a, const int* lda, const float* b,
-                       const int* ldb, const float* beta, float* c, const int* ldc);
-#endif
-
 namespace {
 // C (m x n) = op(A) op(B) (beta 0) or C += op(A) op(B) (beta 1), column-major. With OpenBLAS
 // this calls sgemm directly: Eigen's own BLAS binding would first zero C and then accumulate.
 void gemm(bool ta, bool tb, int m, int n, int k, const float* a, int lda, const float* b, int ldb,
           bool accumulate, float* c, int ldc) {
 #ifdef BATCHNAV_USE_OPENBLAS
-  const float one = 1.0f, beta = accumulate ? 1.0f : 0.0f;
-  const char tra = ta ? 'T' : 'N', trb = tb ? 'T' : 'N';
-  sgemm_(&tra, &trb, &m, &n, &k, &one, a, &lda, b, &ldb, &beta, c, &ldc);
+  cblas_sgemm(CblasColMajor, ta ? CblasTrans : CblasNoTrans, tb ? CblasTrans : CblasNoTrans, m, n,
+              k, 1.0f, a, lda, b, ldb, accumulate ? 1.0f : 0.0f, c, ldc);
 #else
   using Stride = Eigen::OuterStride<>;
   Eigen::Map<const Matrix, 0, Stride> A(a, ta ? k : m, ta ? m : k, Stride(lda));
