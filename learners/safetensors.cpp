@@ -95,7 +95,7 @@ Json parse_header(const std::string& path, const std::string& text,
         keys.emplace_back();
         [[fallthrough]];
       case Json::parse_event_t::array_start:
-        if (depth > kMaxJsonDepth)
+        if (depth >= kMaxJsonDepth)  // depth 0 is the header object
           fail(path, "header is nested too deeply (more than " + std::to_string(kMaxJsonDepth) +
                          " levels)");
         break;

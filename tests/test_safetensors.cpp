@@ -458,9 +458,8 @@ TEST_F(SafetensorsTest, RejectsMalformedHeaders) {
       {"\xEF\xBB\xBF{}", "", "header is not valid JSON: it starts with a UTF-8 byte order mark",
        ""},
       {std::string(100, '[') + std::string(100, ']'), "", "nested too deeply", ""},
-      {"{\"x\":" + nested(33) + "}", "", "nested too deeply", ""},
-      {"{\"x\":" + nested(32) + "}", "", "tensor 'x': unexpected field 'a'",
-       ""},  // 33 levels: parsed
+      {"{\"x\":" + nested(32) + "}", "", "nested too deeply (more than 32 levels)", ""},
+      {"{\"x\":" + nested(31) + "}", "", "tensor 'x': unexpected field 'a'", ""},  // 32 levels
       {"{" + w + "," + w + "}", four, "header has a duplicate key 'w'", ""},
       {"{\"w\":{\"dtype\":\"F32\",\"shape\":[1],\"dtype\":\"F32\",\"data_offsets\":[0,4]}}", four,
        "header has a duplicate key 'dtype' in the entry of 'w'", ""},
