@@ -22,6 +22,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(yaml-cpp REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 
 # Warnings on; results must not depend on the compiler fusing multiply-adds.
 # -fno-trapping-math and -fno-math-errno change no result; they let the compiler if-convert

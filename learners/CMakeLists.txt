@@ -1,11 +1,16 @@
 add_library(batchnav_learners adam.cpp buffers.cpp ddpg.cpp learner_settings.cpp network.cpp
   mddpg.cpp ppo.cpp safetensors.cpp state_io.cpp trainer.cpp)
-target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen PRIVATE yaml-cpp)
+target_link_libraries(batchnav_learners PUBLIC batchnav_envs Eigen3::Eigen
+  PRIVATE yaml-cpp nlohmann_json::nlohmann_json OpenSSL::Crypto)
 # Eigen's products stay on one thread: the learners' results must not depend on the thread
 # count, and the thread budget goes to the simulator's instance loop.
 target_compile_definitions(batchnav_learners PUBLIC EIGEN_DONT_PARALLELIZE)
 if(BATCHNAV_BLAS)
   find_library(BATCHNAV_OPENBLAS NAMES openblas REQUIRED)
+  # OpenBLAS's own cblas.h (Debian's /usr/include/<arch>/cblas.h is an alternative that may be
+  # another BLAS's, without openblas_set_num_threads).
+  find_path(BATCHNAV_OPENBLAS_INCLUDE cblas.h PATH_SUFFIXES openblas-pthread openblas REQUIRED)
+  target_include_directories(batchnav_learners PRIVATE ${BATCHNAV_OPENBLAS_INCLUDE})
   target_compile_definitions(batchnav_learners PUBLIC EIGEN_USE_BLAS BATCHNAV_USE_OPENBLAS)
   target_link_libraries(batchnav_learners PUBLIC ${BATCHNAV_OPENBLAS})
 endif()

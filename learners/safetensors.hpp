@@ -8,14 +8,16 @@
 // F32 only, tensors in the order given with contiguous offsets, and pad the header with spaces
 // so the tensor bytes start 8-byte aligned.
 //
-// Reading is strict: the JSON reader (in safetensors.cpp, no dependency) takes only what this
-// header needs, and the file is checked end to end (lengths, fields, dtype, shape against
-// offsets, offsets contiguous and covering the tensor bytes exactly, nothing trailing). A bad
-// file is a CheckpointError naming the file and the problem, never a partly filled result.
-// Writes go through core/atomic_file.hpp, so a crash never leaves half a checkpoint.
+// The header JSON is read and written with nlohmann-json. Reading is strict: the parser checks
+// the syntax and that strings are UTF-8, and safetensors.cpp adds no duplicate keys, no byte
+// order mark and at most 32 levels of nesting; then the file is checked end to end (lengths,
+// fields, dtype, shape against offsets, offsets contiguous and covering the tensor bytes
+// exactly, nothing trailing). A bad file is a CheckpointError naming the file and the problem,
+// never a partly filled result. Writes go through core/atomic_file.hpp, so a crash never leaves
+// half a checkpoint.
 //
-// sha256_hex / sha256_file_hex give the checksum a checkpoint manifest records (FIPS 180-4,
-// implemented here).
+// sha256_hex / sha256_file_hex give the checksum a checkpoint manifest records (OpenSSL's
+// libcrypto, through its EVP interface; a failing call is a CheckpointError).
 #pragma once
 
 #include <cstdint>
@@ -56,8 +58,9 @@ void save_safetensors(const std::string& path, const TensorFile& f);
 // with the path.
 TensorFile load_safetensors(const std::string& path);
 
-// SHA-256 as 64 lowercase hex digits.
+// SHA-256 as 64 lowercase hex digits. The file is read in 64 KiB blocks. Both throw
+// CheckpointError if OpenSSL fails; sha256_file_hex also if the file cannot be read.
 std::string sha256_hex(const std::string& bytes);
-std::string sha256_file_hex(const std::string& path);  // throws CheckpointError if unreadable
+std::string sha256_file_hex(const std::string& path);
 
 }  // namespace batchnav
