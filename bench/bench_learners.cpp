@@ -1,12 +1,13 @@
 #include "bench/bench_learners.hpp"
 
-#include <yaml-cpp/yaml.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
+#include <stdexcept>
 
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
@@ -213,45 +214,58 @@ std::string learner_table(const std::vector<LearnerRow>& rows,
   return os.str();
 }
 
-std::string learner_json(const std::vector<LearnerRow>& rows) {
-  std::ostringstream os;
-  os.precision(6);
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const auto& r = rows[i];
-    os << "    {\"impl\": \"" << r.impl << "\", \"algo\": \"" << r.algo << "\", \"network\": \""
-       << r.network << "\", \"minibatch\": " << r.minibatch << ", \"threads\": " << r.threads;
-    if (r.algo == "ddpg") os << ", \"updates_per_s\": " << r.updates_per_s;
-    if (r.algo == "ppo") os << ", \"epoch_s\": " << r.epoch_s;
-    if (r.algo == "inference") os << ", \"samples_per_s\": " << r.samples_per_s;
-    os << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
+nlohmann::ordered_json learner_json(const std::vector<LearnerRow>& rows) {
+  nlohmann::ordered_json out = nlohmann::ordered_json::array();
+  for (const LearnerRow& r : rows) {
+    nlohmann::ordered_json row = {{"impl", r.impl},
+                                  {"algo", r.algo},
+                                  {"network", r.network},
+                                  {"minibatch", r.minibatch},
+                                  {"threads", r.threads}};
+    if (r.algo == "ddpg") row["updates_per_s"] = finite_or_null(r.updates_per_s);
+    if (r.algo == "ppo") row["epoch_s"] = finite_or_null(r.epoch_s);
+    if (r.algo == "inference") row["samples_per_s"] = finite_or_null(r.samples_per_s);
+    out.push_back(std::move(row));
   }
-  return os.str();
+  return out;
 }
 
 std::vector<LearnerRow> read_torch_rows(const std::string& path) {
-  std::vector<LearnerRow> out;
-  YAML::Node root;
+  using Json = nlohmann::json;
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open the learner rows");
+  Json root;
   try {
-    root = YAML::LoadFile(path);
-  } catch (...) {
-    return out;
+    root = Json::parse(in);
+  } catch (const Json::exception& e) {
+    throw std::runtime_error(path + ": not JSON: " + e.what());
   }
-  if (root.IsMap() && root["learner_rows"]) root = root["learner_rows"];  // batchnav bench --json
-  if (!root.IsSequence()) return out;
-  for (const auto& n : root) {
+  if (root.is_object() && root.contains("learner_rows")) root = root["learner_rows"];
+  if (!root.is_array())
+    throw std::runtime_error(
+        path + ": expected an array of learner rows (or a bench JSON's learner_rows)");
+  std::vector<LearnerRow> out;
+  for (size_t i = 0; i < root.size(); ++i) {
+    const Json& n = root[i];
+    const std::string algo = n.is_object() ? n.value("algo", std::string()) : std::string();
+    if (algo != "ddpg" && algo != "ppo" && algo != "inference") continue;
     try {
       LearnerRow r;
-      r.impl = n["impl"] ? n["impl"].as<std::string>() : "pytorch";
-      r.algo = n["algo"].as<std::string>();
-      if (r.algo != "ddpg" && r.algo != "ppo" && r.algo != "inference") continue;
-      r.network = n["network"].as<std::string>();
-      r.minibatch = n["minibatch"].as<int>();
-      r.threads = n["threads"].as<int>();
-      if (n["updates_per_s"]) r.updates_per_s = n["updates_per_s"].as<double>();
-      if (n["epoch_s"]) r.epoch_s = n["epoch_s"].as<double>();
-      if (n["samples_per_s"]) r.samples_per_s = n["samples_per_s"].as<double>();
+      r.impl = n.value("impl", std::string("pytorch"));
+      r.algo = algo;
+      r.network = n.at("network").get<std::string>();
+      r.minibatch = n.at("minibatch").get<int>();
+      r.threads = n.at("threads").get<int>();
+      // A figure written as null (not finite) reads as 0: not measured.
+      auto figure = [&](const char* key) {
+        return n.contains(key) && !n[key].is_null() ? n[key].get<double>() : 0.0;
+      };
+      r.updates_per_s = figure("updates_per_s");
+      r.epoch_s = figure("epoch_s");
+      r.samples_per_s = figure("samples_per_s");
       out.push_back(r);
-    } catch (...) {
+    } catch (const Json::exception& e) {
+      throw std::runtime_error(path + ": learner row " + std::to_string(i) + ": " + e.what());
     }
   }
   return out;

@@ -11,6 +11,7 @@
 // bench/torch_learners.py measures the same updates in PyTorch.
 #pragma once
 
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
 
@@ -42,9 +43,12 @@ double measure_env_training(const std::string& preset, int threads, double secon
 std::vector<LearnerRow> learner_rows(bool quick, double seconds);
 std::string learner_table(const std::vector<LearnerRow>& rows,
                           const std::vector<LearnerRow>& torch_rows);
-std::string learner_json(const std::vector<LearnerRow>& rows);
-// Reads the JSON array bench/torch_learners.py writes, or the learner_rows of a
-// `batchnav bench --json` file; rows it cannot parse are skipped.
+// The rows as the "learner_rows" array of `batchnav bench --json` (bench_lib.hpp bench_json).
+nlohmann::ordered_json learner_json(const std::vector<LearnerRow>& rows);
+// The rows of the JSON array bench/torch_learners.py writes, or the learner_rows of a
+// `batchnav bench --json` file: those of algo ddpg, ppo and inference (others, such as the
+// script's sgemm row, are skipped). Throws std::runtime_error naming the file on a file that
+// cannot be read or is not such JSON, and naming the row on a row that lacks a field.
 std::vector<LearnerRow> read_torch_rows(const std::string& path);
 
 }  // namespace batchnav

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
 #include <thread>
@@ -327,33 +328,44 @@ std::string bench_table(const std::vector<BenchRow>& rows) {
   return os.str();
 }
 
+nlohmann::ordered_json finite_or_null(double v) {
+  return std::isfinite(v) ? nlohmann::ordered_json(v) : nlohmann::ordered_json(nullptr);
+}
+
 std::string bench_json(const std::vector<BenchRow>& rows, const std::string& machine,
-                       const std::string& learner_rows) {
-  std::ostringstream os;
-  os.precision(6);
-  os << "{\n  \"machine\": \"" << machine << "\",\n  \"rows\": [\n";
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const auto& r = rows[i];
-    os << "    {\"world\": \"" << r.c.world << "\", \"n_rays\": " << r.c.n_rays
-       << ", \"n_envs\": " << r.c.n_envs << ", \"threads\": " << r.c.threads << ", \"mode\": \""
-       << r.mode << "\", \"colliders\": " << r.colliders
-       << ", \"broadphase\": " << (r.tree ? "true" : "false")
-       << ", \"steps_per_s\": " << r.steps_per_s
-       << ", \"box2d_steps_per_s\": " << r.box2d_steps_per_s << ", \"speedup_vs_box2d\": "
-       << (r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)
-       << ", \"one_thread_steps_per_s\": " << r.one_thread_steps_per_s
-       << ", \"speedup_vs_1_thread\": "
-       << (r.one_thread_steps_per_s > 0 ? r.steps_per_s / r.one_thread_steps_per_s : 0.0)
-       << ", \"one_thread_per_cpu\": [";
-    for (size_t j = 0; j < r.one_thread_per_cpu.size(); ++j)
-      os << (j ? ", " : "") << "{\"cpu\": " << r.one_thread_per_cpu[j].first
-         << ", \"steps_per_s\": " << r.one_thread_per_cpu[j].second << "}";
-    os << "], \"seconds\": " << r.seconds;
-    if (!r.preset.empty()) os << ", \"preset\": \"" << r.preset << "\"";
-    os << "}" << (i + 1 < rows.size() ? "," : "") << "\n";
+                       const nlohmann::ordered_json& learner_rows) {
+  using Json = nlohmann::ordered_json;
+  Json out = {{"machine", machine}, {"rows", Json::array()}, {"learner_rows", learner_rows}};
+  if (!out["learner_rows"].is_array()) out["learner_rows"] = Json::array();
+  for (const BenchRow& r : rows) {
+    Json per_cpu = Json::array();
+    for (const auto& [cpu, rate] : r.one_thread_per_cpu)
+      per_cpu.push_back({{"cpu", cpu}, {"steps_per_s", finite_or_null(rate)}});
+    Json row = {
+        {"world", r.c.world},
+        {"n_rays", r.c.n_rays},
+        {"n_envs", r.c.n_envs},
+        {"threads", r.c.threads},
+        {"mode", r.mode},
+        {"colliders", r.colliders},
+        {"broadphase", r.tree},
+        {"steps_per_s", finite_or_null(r.steps_per_s)},
+        {"box2d_steps_per_s", finite_or_null(r.box2d_steps_per_s)},
+        // 0: no baseline (or no 1-thread figure) measured for this row.
+        {"speedup_vs_box2d",
+         finite_or_null(r.box2d_steps_per_s > 0 ? r.steps_per_s / r.box2d_steps_per_s : 0.0)},
+        {"one_thread_steps_per_s", finite_or_null(r.one_thread_steps_per_s)},
+        {"speedup_vs_1_thread",
+         finite_or_null(r.one_thread_steps_per_s > 0 ? r.steps_per_s / r.one_thread_steps_per_s
+                                                     : 0.0)},
+        {"one_thread_per_cpu", per_cpu},
+        {"seconds", finite_or_null(r.seconds)},
+    };
+    if (!r.preset.empty()) row["preset"] = r.preset;
+    out["rows"].push_back(std::move(row));
   }
-  os << "  ],\n  \"learner_rows\": [\n" << learner_rows << "  ]\n}\n";
-  return os.str();
+  // Invalid UTF-8 (a CPU name read from /proc) is replaced rather than thrown on.
+  return out.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 
 }  // namespace batchnav

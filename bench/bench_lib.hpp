@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <utility>
 #include <vector>
@@ -115,9 +116,15 @@ EnvRates measure_env_rates(const BenchCase& c, double min_seconds, bool box2d, b
 std::vector<BenchCase> bench_grid(bool quick);
 
 std::string bench_table(const std::vector<BenchRow>& rows);
-// `learner_rows` is inserted as the "learner_rows" array (already formatted; may be empty).
+
+// The rows as the JSON of `batchnav bench --json` (tests/check_bench_json.py and
+// scripts/bench_markdown.py read it): {"machine", "rows": [...], "learner_rows": learner_rows}
+// (an array, bench_learners.hpp learner_json). A figure that is not finite is written as null:
+// JSON has no NaN or infinity, and null reads as "no figure" rather than as a number.
 std::string bench_json(const std::vector<BenchRow>& rows, const std::string& machine,
-                       const std::string& learner_rows = "");
+                       const nlohmann::ordered_json& learner_rows);
+// v, or null where v is NaN or infinite.
+nlohmann::ordered_json finite_or_null(double v);
 std::string machine_description();
 
 }  // namespace batchnav
