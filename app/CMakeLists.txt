@@ -1,3 +1,13 @@
-find_package(ZLIB REQUIRED)
-add_executable(batchnav main.cpp learn_commands.cpp render.cpp)
-target_link_libraries(batchnav PRIVATE batchnav_learners batchnav_bench_lib CLI11::CLI11 ZLIB::ZLIB)
+# The pictures (Cairo: PNG and SVG from one drawing path), a library of their own so that the
+# tests can draw too.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo cairo-png cairo-svg)
+add_library(batchnav_picture picture.cpp)
+target_include_directories(batchnav_picture PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(batchnav_picture PUBLIC batchnav_envs PRIVATE PkgConfig::CAIRO)
+
+# The program: one file per command, main.cpp dispatches.
+add_executable(batchnav main.cpp common.cpp worlds.cpp config.cpp rollout.cpp render.cpp
+  bench.cpp train.cpp eval.cpp)
+target_link_libraries(batchnav PRIVATE batchnav_picture batchnav_learners batchnav_bench_lib
+  CLI11::CLI11)

@@ -1,8 +1,12 @@
 find_package(GTest REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(TEST_CAIRO REQUIRED IMPORTED_TARGET cairo cairo-png)
 include(GoogleTest)
 file(GLOB BATCHNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
-target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_bench_lib GTest::gtest_main)
+# Cairo here reads the pictures back (tests/test_picture.cpp).
+target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_bench_lib batchnav_picture
+  PkgConfig::TEST_CAIRO GTest::gtest_main)
 gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60)
 
 # The program's bench command on named cases: one JSON row per case, each with its Box2D figure,

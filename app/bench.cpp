@@ -1,0 +1,204 @@
+// `batchnav bench`: robot steps per second against the naive Box2D baseline (bench/bench_lib.hpp),
+// the rows with a policy in the loop, and the learner updates (bench/bench_learners.hpp), as a
+// table and optionally as JSON. PyTorch's figures for the same updates come from a file
+// (--torch-json) that scripts/bench_learners has bench/torch_learners.py write just before.
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "app/common.hpp"
+#include "bench/bench_learners.hpp"
+#include "bench/bench_lib.hpp"
+#include "core/atomic_file.hpp"
+#include "core/lidar.hpp"
+#include "core/parallel.hpp"
+#include "learners/learner_settings.hpp"
+
+namespace batchnav {
+
+namespace {
+
+// The cases named on the command line (--world, --rays, --envs, --threads): every combination of
+// the given values, the others at the headline case's (tb3_8x8_complex, 10 rays, 4096 envs, 1
+// thread). Empty when none is given.
+struct CaseArgs {
+  std::vector<std::string> worlds;
+  std::vector<int> rays, envs, threads;
+  bool any() const { return !worlds.empty() || !rays.empty() || !envs.empty() || !threads.empty(); }
+};
+
+struct BenchArgs {
+  bool quick = false, no_learners = false, only_learners = false, no_baseline = false;
+  std::string json, torch_json;
+  double seconds = 0.0;
+  CaseArgs cases;
+};
+
+// The values in their first order, each once (--envs 64 64 is one case).
+template <class T>
+std::vector<T> once_each(std::vector<T> v, T fallback) {
+  if (v.empty()) return {fallback};
+  std::vector<T> out;
+  for (const T& x : v)
+    if (std::find(out.begin(), out.end(), x) == out.end()) out.push_back(x);
+  return out;
+}
+
+std::vector<BenchCase> named_cases(const CaseArgs& a) {
+  const BenchCase headline{"tb3_8x8_complex"};  // BenchCase's defaults for the rest
+  const auto worlds = once_each(a.worlds, headline.world);
+  for (const auto& w : worlds) (void)resolve_settings(w, "", {});  // an unknown world says so
+  std::vector<BenchCase> out;
+  for (const auto& w : worlds)
+    for (int rays : once_each(a.rays, headline.n_rays))
+      for (int n : once_each(a.envs, headline.n_envs))
+        for (int t : once_each(a.threads, headline.threads)) out.push_back({w, rays, n, t});
+  return out;
+}
+
+// OpenBLAS reads OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE when it loads; this machine's values make
+// it pick a kernel of half the speed. The learner rows are measured in this process as it is,
+// so say so where they are set.
+void hint_openblas_variables() {
+#ifdef BATCHNAV_USE_OPENBLAS
+  std::string set;
+  for (const char* name : {"OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"})
+    if (const char* v = std::getenv(name))
+      set += std::string(set.empty() ? "" : " ") + name + "=" + v;
+  if (!set.empty())
+    std::fprintf(stderr,
+                 "bench: note: %s set: OpenBLAS picks its kernel by them, which can slow the "
+                 "learner rows; scripts/bench_learners measures them with these unset, beside "
+                 "PyTorch's\n",
+                 set.c_str());
+#endif
+}
+
+// The env rows (the grid, or the named cases).
+std::vector<BenchRow> env_rows(const std::vector<BenchCase>& grid, double seconds, bool baseline) {
+  std::vector<BenchRow> rows;
+  std::fprintf(stderr, "bench: %zu cases, %.2f s each%s\n", grid.size(), seconds,
+               baseline ? " plus as long for the Box2D baseline beside it" : "");
+  for (size_t k = 0; k < grid.size(); ++k) {
+    const BenchCase& c = grid[k];
+    BenchRow row;
+    row.c = c;
+    row.seconds = seconds;
+    const EnvRates r = measure_env_rates(c, seconds, baseline, true, &row.colliders, &row.tree);
+    row.steps_per_s = r.env;
+    row.box2d_steps_per_s = r.box2d;
+    row.one_thread_steps_per_s = r.one_thread;
+    row.one_thread_per_cpu = r.one_thread_per_cpu;
+    rows.push_back(row);
+    std::fprintf(stderr, "\r  %zu/%zu", k + 1, grid.size());
+  }
+  std::fprintf(stderr, "\n");
+  return rows;
+}
+
+// The same world in the three modes: env only, env + inference, env + training.
+void policy_rows(double seconds, bool quick, std::vector<BenchRow>& rows) {
+  for (int threads : {1, 2}) {
+    BenchCase c{"tb3_8x8_simple", 10, 4096, threads};
+    BenchRow r;
+    r.c = c, r.seconds = seconds;
+    r.steps_per_s = measure_env(c, seconds, &r.colliders, &r.tree);
+    rows.push_back(r);
+    r.mode = "env+inference";
+    r.steps_per_s = measure_env_inference(4096, threads, seconds);
+    rows.push_back(r);
+    for (const char* preset : {"tb3_8x8_simple_ppo_mlp_fast", "tb3_8x8_simple_ppo_res_fast",
+                               "tb3_8x8_simple_ddpg_fast"}) {
+      r.mode = "env+training";
+      r.c.n_envs = resolve_run_config(preset, "", {}).env.n_envs;
+      r.preset = preset;
+      r.steps_per_s = measure_env_training(preset, threads, quick ? 2.0 : 4.0);
+      rows.push_back(r);
+    }
+    std::fprintf(stderr, "\r  end-to-end rows, %d thread(s) done", threads);
+  }
+}
+
+int run_bench(BenchArgs a) {
+  const bool learners = (!a.no_learners || a.only_learners) && !a.cases.any();
+  if (a.cases.any() && a.only_learners)
+    throw std::invalid_argument(
+        "bench: --learners-only measures no env cases; drop --world, "
+        "--rays, --envs and --threads");
+  if (!a.torch_json.empty() && !learners)
+    throw std::invalid_argument(
+        "bench: --torch-json compares the learner rows, which --no-learners or named cases "
+        "leave out");
+  // Read first: a bad file is an error before minutes of measuring.
+  const std::vector<LearnerRow> trows =
+      a.torch_json.empty() ? std::vector<LearnerRow>{} : read_torch_rows(a.torch_json);
+  const auto grid = a.only_learners ? std::vector<BenchCase>{}
+                    : a.cases.any() ? named_cases(a.cases)
+                                    : bench_grid(a.quick);
+  if (a.seconds <= 0) a.seconds = a.quick ? 0.25 : 0.5;
+  std::vector<BenchRow> rows = env_rows(grid, a.seconds, !a.no_baseline);
+  std::vector<LearnerRow> lrows;
+  if (learners) {
+    const double ls = a.quick ? 0.5 : 1.0;
+    if (!a.only_learners) policy_rows(ls, a.quick, rows);
+    std::fprintf(stderr, "\n  learner updates...\n");
+    hint_openblas_variables();
+    lrows = learner_rows(a.quick, ls);
+  }
+  set_thread_budget(1);
+  std::cout << "machine: " << machine_description() << "\n"
+            << bench_table(rows)
+            << "(robot steps per second of wall time; on a shared machine a busy neighbour can cut "
+               "a row several-fold: rerun, and compare rows within one run)\n";
+  if (learners)
+    std::cout << "(env+inference: the residual actor's mean action for every instance each "
+                 "step; env+training: the named preset's whole loop of act, step, observe and "
+                 "update, with its n_envs)\n\n"
+              << "learner updates, one thread (ppo: seconds per full-batch epoch of 8000 samples, "
+                 "lower is better; x pytorch > 1 means batchnav is faster)\n"
+              << learner_table(lrows, trows);
+  if (!a.json.empty()) {
+    std::vector<LearnerRow> all = lrows;
+    all.insert(all.end(), trows.begin(), trows.end());
+    write_file_atomic(a.json, bench_json(rows, machine_description(), learner_json(all)));
+    std::cout.flush();  // the table first, when both streams go to one file
+    std::fprintf(stderr, "bench: wrote %s\n", a.json.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+Command add_bench(CLI::App& app) {
+  auto a = std::make_shared<BenchArgs>();
+  CLI::App* cmd =
+      app.add_subcommand("bench", "measure robot steps/s against the naive Box2D baseline");
+  cmd->add_flag("--quick", a->quick, "a subset that finishes within a minute");
+  cmd->add_option("--json", a->json, "also write the rows as JSON");
+  cmd->add_option("--seconds", a->seconds, "measuring time per case (default 0.5, quick 0.25)");
+  cmd->add_flag("--learners-only", a->only_learners, "only the learner-update rows");
+  cmd->add_flag("--no-learners", a->no_learners,
+                "skip the env+inference, env+training and learner-update rows");
+  cmd->add_option("--torch-json", a->torch_json,
+                  "PyTorch's figures for the learner rows (bench/torch_learners.py --json; "
+                  "scripts/bench_learners runs both)");
+  cmd->add_flag("--no-baseline", a->no_baseline,
+                "skip the Box2D baseline (its columns read - ; 0 in the JSON): only our steps/s");
+  cmd->add_option("--world", a->cases.worlds,
+                  "measure only these worlds (with --rays, --envs, --threads: every "
+                  "combination; the others default to tb3_8x8_complex, 10, 4096, 1; no "
+                  "learner rows)");
+  cmd->add_option("--rays", a->cases.rays, "ray counts of the named cases")
+      ->check(CLI::Range(1, kMaxRays));
+  cmd->add_option("--envs", a->cases.envs, "n_envs of the named cases")
+      ->check(CLI::Range(1, 1 << 24));
+  cmd->add_option("--threads", a->cases.threads, "thread counts of the named cases")
+      ->check(CLI::Range(1, 1024));
+  return {cmd, [a] { return run_bench(*a); }};
+}
+
+}  // namespace batchnav
