@@ -9,6 +9,16 @@ import json
 import sys
 
 
+def fig(r, key):
+    """A row's figure; a missing one, or null (a figure that was not finite), reads as 0: none."""
+    v = r.get(key)
+    return v if isinstance(v, (int, float)) and not isinstance(v, bool) else 0
+
+
+def g3(v):
+    return f"{v:.3g}" if v > 0 else "-"
+
+
 def main() -> int:
     if len(sys.argv) != 2:
         print("usage: scripts/bench_markdown.py BENCH.json", file=sys.stderr)
@@ -20,22 +30,22 @@ def main() -> int:
     print("| world | rays | n_envs | threads | colliders | tree | robot steps/s | Box2D baseline steps/s | x Box2D | x 1 thread, side by side | 1 thread per CPU |")
     print("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---|")
     for r in rows:
-        if r["mode"] != "env" or r["box2d_steps_per_s"] <= 0:
+        if r["mode"] != "env" or fig(r, "box2d_steps_per_s") <= 0:
             continue
-        scaling = r.get("speedup_vs_1_thread", 0)
-        per_cpu = ", ".join(f"CPU {x['cpu']}: {x['steps_per_s']:.3g}" for x in r.get("one_thread_per_cpu", []))
+        scaling, speedup = fig(r, "speedup_vs_1_thread"), fig(r, "speedup_vs_box2d")
+        per_cpu = ", ".join(f"CPU {x['cpu']}: {g3(fig(x, 'steps_per_s'))}" for x in r.get("one_thread_per_cpu", []))
         print(f"| {r['world']} | {r['n_rays']} | {r['n_envs']} | {r['threads']} | {r['colliders']} | "
-              f"{'yes' if r.get('broadphase') else 'no'} | {r['steps_per_s']:.3g} | "
-              f"{r['box2d_steps_per_s']:.3g} | {r['speedup_vs_box2d']:.1f} | "
+              f"{'yes' if r.get('broadphase') else 'no'} | {g3(fig(r, 'steps_per_s'))} | "
+              f"{g3(fig(r, 'box2d_steps_per_s'))} | {f'{speedup:.1f}' if speedup > 0 else '-'} | "
               f"{f'{scaling:.2f}' if scaling > 0 else '-'} | {per_cpu or '-'} |")
-    policy = [r for r in rows if r["mode"] != "env" or r["box2d_steps_per_s"] <= 0]
+    policy = [r for r in rows if r["mode"] != "env" or fig(r, "box2d_steps_per_s") <= 0]
     if policy:
         print()
         print("| world | rays | n_envs | threads | mode | preset | robot steps/s |")
         print("|---|---:|---:|---:|---|---|---:|")
         for r in policy:
             print(f"| {r['world']} | {r['n_rays']} | {r['n_envs']} | {r['threads']} | {r['mode']} | "
-                  f"{r.get('preset', '')} | {r['steps_per_s']:.3g} |")
+                  f"{r.get('preset', '')} | {g3(fig(r, 'steps_per_s'))} |")
     return 0
 
 

@@ -26,6 +26,8 @@ def main() -> int:
     for r in rows:
         name = f"{r['world']} {r['n_envs']} envs {r['threads']} threads"
         one, per = r["one_thread_steps_per_s"], r["one_thread_per_cpu"]
+        if not isinstance(one, (int, float)) or any(not isinstance(x["steps_per_s"], (int, float)) for x in per):
+            return print(f"{name}: a 1-thread figure that is not a number (null: not finite): {one}, {per}") or 1
         if r["threads"] == 1:
             if one != 0 or per:
                 return print(f"{name}: a 1-thread figure on a 1-thread row") or 1

@@ -1,0 +1,10 @@
+# Fails when tests/test_cli.py has a case that tests/CMakeLists.txt does not run (or the other way).
+execute_process(COMMAND ${PYTHON} ${SCRIPT} --list OUTPUT_VARIABLE listed RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "test_cli.py --list failed: ${rc}")
+endif()
+string(STRIP "${listed}" listed)
+string(REPLACE "\n" ";" listed "${listed}")
+if(NOT "${listed}" STREQUAL "${CASES}")
+  message(FATAL_ERROR "test_cli.py has the cases\n  ${listed}\ntests/CMakeLists.txt runs\n  ${CASES}")
+endif()

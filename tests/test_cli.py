@@ -1,0 +1,590 @@
+#!/usr/bin/env python3
+"""End-to-end tests of the batchnav program, batchnav_chunk_times and the scripts that drive
+them, on tiny budgets (Python 3, standard library only). ctest runs one case per test:
+
+  tests/test_cli.py --batchnav BIN --chunk-times BIN --work DIR CASE
+  tests/test_cli.py --list
+
+Each case checks what a user sees against what the docs promise: the rollout CSV's columns and
+values (README.md, "Using it"), the actions file's rules (envs/actions_csv.hpp), the pictures
+(a PNG decoded here with zlib, an SVG parsed as XML), a tiny training run and its evaluation,
+the bench JSON and table, and the messages of bad input. No case asserts a speed: every figure
+is only checked to be a positive number, so that the tests pass under the sanitizers and on a
+loaded machine."""
+import argparse
+import csv
+import json
+import math
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+import zlib
+
+SOURCE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ARGS = None
+CASES = {}
+
+# app/picture.cpp's colours (path_colour), as the docs describe them: env i in colour i % 10.
+PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+           (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+
+
+class Failure(Exception):
+    pass
+
+
+def case(f):
+    CASES[f.__name__] = f
+    return f
+
+
+def check(cond, msg):
+    if not cond:
+        raise Failure(msg)
+
+
+def run(args, rc=0, timeout=600, env=None, prog=None):
+    """Runs a program (batchnav by default); checks its exit status; returns (stdout, stderr)."""
+    cmd = [prog or ARGS.batchnav] + [str(a) for a in args]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=ARGS.work)
+    if rc is not None and p.returncode != rc:
+        raise Failure(f"{' '.join(cmd)}: exit status {p.returncode}, expected {rc}\n"
+                      f"stdout:\n{p.stdout[-3000:]}\nstderr:\n{p.stderr[-3000:]}")
+    return p.stdout, p.stderr
+
+
+def error_of(args, *needles):
+    """Runs a command that must fail with `batchnav: error: ...` containing every needle."""
+    _, err = run(args, rc=1)
+    for n in needles:
+        check(n in err, f"{' '.join(map(str, args))}: expected {n!r} in the error, got {err!r}")
+    return err
+
+
+def path(name):
+    return os.path.join(ARGS.work, name)
+
+
+def config_of(*args):
+    """`batchnav config` as {'section.key': 'value'} (its YAML is two levels deep)."""
+    out, _ = run(["config"] + list(args))
+    flat, section = {}, ""
+    for line in out.splitlines():
+        if not line or line.startswith("#"):
+            continue
+        m = re.match(r"^(\s*)([\w.]+):\s*(.*)$", line)
+        if not m:
+            continue
+        if not m.group(1):
+            section = m.group(2)
+            if m.group(3):
+                flat[section] = m.group(3).strip('"')
+        else:
+            flat[f"{section}.{m.group(2)}"] = m.group(3).strip('"')
+    return flat
+
+
+def read_png(name):
+    """(width, height, rows of (r, g, b)) of an 8-bit RGB or RGBA PNG, decoded here: chunk CRCs
+    checked, IDAT inflated with zlib, the five row filters undone (PNG spec, section 9)."""
+    data = open(name, "rb").read()
+    check(data[:8] == b"\x89PNG\r\n\x1a\n", f"{name}: no PNG signature")
+    pos, idat, ihdr = 8, b"", None
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        crc = struct.unpack(">I", data[pos + 8 + n:pos + 12 + n])[0]
+        check(zlib.crc32(kind + body) == crc, f"{name}: bad CRC in chunk {kind}")
+        if kind == b"IHDR":
+            ihdr = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat += body
+        elif kind == b"IEND":
+            break
+        pos += 12 + n
+    check(ihdr is not None, f"{name}: no IHDR")
+    w, h, depth, colour, _, _, interlace = ihdr
+    check(depth == 8 and colour in (2, 6) and interlace == 0, f"{name}: unexpected format {ihdr}")
+    bpp = 3 if colour == 2 else 4
+    raw = zlib.decompress(idat)
+    stride = w * bpp
+    check(len(raw) == h * (stride + 1), f"{name}: {len(raw)} bytes of pixels for {w} x {h}")
+    rows, prev = [], bytearray(stride)
+    for y in range(h):
+        f = raw[y * (stride + 1)]
+        line = bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
+        for i in range(stride):
+            a = line[i - bpp] if i >= bpp else 0
+            b = prev[i]
+            c = prev[i - bpp] if i >= bpp else 0
+            if f == 1:
+                line[i] = (line[i] + a) & 255
+            elif f == 2:
+                line[i] = (line[i] + b) & 255
+            elif f == 3:
+                line[i] = (line[i] + (a + b) // 2) & 255
+            elif f == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+            else:
+                check(f == 0, f"{name}: unknown filter {f} on row {y}")
+        rows.append([tuple(line[x * bpp:x * bpp + 3]) for x in range(w)])
+        prev = line
+    return w, h, rows
+
+
+def read_rollout(name):
+    with open(name, newline="") as f:
+        r = csv.reader(f)
+        return next(r), list(r)
+
+
+def write_actions(name, rows, header=True):
+    with open(path(name), "w") as f:
+        if header:
+            f.write("step,env,a0,a1\n")
+        for r in rows:
+            f.write(",".join(map(str, r)) + "\n")
+    return path(name)
+
+
+# ---------------------------------------------------------------------------------- basics
+@case
+def basics():
+    out, _ = run(["--version"])
+    check(out.strip() == "batchnav 0.1.0", f"--version: {out!r}")
+    _, err = run([], rc=None)
+    check("A subcommand is required" in err or "subcommand" in err.lower(), f"no command: {err!r}")
+    out, _ = run(["worlds"])
+    names = [l.split()[0] for l in out.splitlines()]
+    check("tb3_8x8_complex" in names and "cleaning_park" in names and len(names) >= 10,
+          f"worlds: {names}")
+    for w in names:  # every world listed is one the commands accept
+        check(config_of("--world", w)["world"] == w, f"config --world {w}")
+    out, _ = run(["config", "--world", "tb3_8x8_complex", "--describe", "sensor.n_rays=30"])
+    check(re.search(r"^# derived: 30 LiDAR readings per instance, observation width 36", out, re.M),
+          f"config: {out[:200]!r}")
+    check(re.search(r"^  n_rays: 30\b", out, re.M), "config: n_rays override not shown")
+
+
+# ---------------------------------------------------------------------------------- rollout
+@case
+def rollout_columns():
+    envs, steps = 5, 120
+    out = path("r.csv")
+    _, err = run(["rollout", "--world", "tb3_4x4_complex", "--envs", envs, "--steps", steps,
+                  "--seed", 3, "--out", out])
+    cfg = config_of("--world", "tb3_4x4_complex")
+    n = int(cfg["sensor.n_rays"]) // int(cfg["sensor.pool"])
+    header, rows = read_rollout(out)
+    want = ["step", "env", "x", "y", "yaw"] + [f"r{k}" for k in range(n)] + \
+        ["reward", "terminated", "truncated", "target_x", "target_y", "outcome"]
+    check(header == want, f"header {header}, expected {want}")
+    check(len(rows) == envs * steps, f"{len(rows)} rows, expected {envs * steps}")
+    col = {c: i for i, c in enumerate(header)}
+    lo, hi = float(cfg["sensor.range_min"]), float(cfg["sensor.range_max"])
+    no_return = float(cfg["sensor.no_return"])
+    counts = {1: 0, 2: 0, 3: 0}
+    for k, r in enumerate(rows):
+        check(len(r) == len(header), f"row {k + 2}: {len(r)} fields")
+        check(int(r[col["step"]]) == k // envs and int(r[col["env"]]) == k % envs,
+              f"row {k + 2}: step/env {r[:2]} out of order")
+        v = [float(x) for x in r]
+        check(all(math.isfinite(x) for x in v), f"row {k + 2}: a value that is not finite")
+        check(abs(v[col["x"]]) < 3 and abs(v[col["y"]]) < 3, f"row {k + 2}: pose outside the 4x4 room")
+        check(-math.pi - 1e-5 <= v[col["yaw"]] <= math.pi + 1e-5, f"row {k + 2}: yaw {v[col['yaw']]}")
+        for j in range(n):
+            d = v[col[f"r{j}"]]
+            check(d == no_return or lo - 1e-6 <= d <= hi + 1e-6, f"row {k + 2}: r{j} = {d}")
+        term, trunc, outcome = r[col["terminated"]], r[col["truncated"]], int(r[col["outcome"]])
+        check(term in ("0", "1") and trunc in ("0", "1"), f"row {k + 2}: flags {term} {trunc}")
+        check(outcome in range(5), f"row {k + 2}: outcome {outcome}")
+        check((outcome != 0) == (term == "1" or trunc == "1"), f"row {k + 2}: outcome {outcome} "
+              f"with terminated {term}, truncated {trunc}")
+        check((outcome == 3) == (trunc == "1"), f"row {k + 2}: a timeout is the truncation")
+        if outcome in counts:
+            counts[outcome] += 1
+    check(counts[2] > 0, "no collision in 600 random robot steps of tb3_4x4_complex")
+    check(f"rollout: tb3_4x4_complex, {envs} envs x {steps} steps -> {out} ({counts[1]} arrivals, "
+          f"{counts[2]} collisions, {counts[3]} timeouts)" in err, f"summary: {err!r}")
+    # Same seed, same file; another thread count too.
+    run(["rollout", "--world", "tb3_4x4_complex", "--envs", envs, "--steps", steps, "--seed", 3,
+         "--threads", 2, "--out", path("r2.csv")])
+    check(open(out, "rb").read() == open(path("r2.csv"), "rb").read(), "2 threads: another CSV")
+
+
+@case
+def rollout_actions_file():
+    # The documented mapping: a0 in [0, 1] -> v = a0 * v_max, a1 in [-1, 1] -> w = a1 * w_max.
+    cfg = config_of("--world", "tb3_8x8_simple")
+    dt, v_max = float(cfg["sim.dt"]), float(cfg["robot.v_max"])
+    steps = 20
+    rows = []
+    for s in range(steps):  # the envs of a step in any order
+        rows += [(s, 2, 0.5, 0), (s, 0, 0, 0), (s, 1, 1, 0)]
+    actions = write_actions("straight.csv", rows)
+    out = path("straight_out.csv")
+    run(["rollout", "--world", "tb3_8x8_simple", "--envs", 3, "--steps", steps, "--actions",
+         actions, "--out", out, "sensor.noise=0"])
+    header, got = read_rollout(out)
+    col = {c: i for i, c in enumerate(header)}
+    sx, sy = float(cfg["start.x"]), float(cfg["start.y"])
+    for env, a0 in ((0, 0.0), (1, 1.0), (2, 0.5)):
+        pts = [(float(r[col["x"]]), float(r[col["y"]]), float(r[col["yaw"]]))
+               for r in got if int(r[col["env"]]) == env]
+        check(len(pts) == steps, f"env {env}: {len(pts)} rows")
+        prev = (sx, sy)
+        for t, (x, y, _) in enumerate(pts):
+            d = math.hypot(x - prev[0], y - prev[1])
+            check(abs(d - a0 * v_max * dt) < 1e-4, f"env {env} step {t}: moved {d} m, expected "
+                  f"{a0 * v_max * dt} (a0 {a0} x v_max {v_max} x dt {dt})")
+            prev = (x, y)
+        check(max(abs(p[2] - pts[0][2]) for p in pts) < 1e-5, f"env {env}: turned with a1 = 0")
+
+
+@case
+def rollout_actions_errors():
+    def fails(rows, *needles, envs=1, steps=2, header=True):
+        f = write_actions("bad.csv", rows, header)
+        out = path("bad_out.csv")
+        if os.path.exists(out):
+            os.remove(out)
+        error_of(["rollout", "--world", "tb3_4x4_simple", "--envs", envs, "--steps", steps,
+                  "--actions", f, "--out", out], *[n.replace("FILE", f) for n in needles])
+        check(not os.path.exists(out), "a failed rollout left its output behind")
+
+    fails([(0, 0, "nan", 0), (1, 0, 0, 0)], "FILE:2: a0 'nan' is not finite")
+    fails([(0, 0, 0, "inf"), (1, 0, 0, 0)], "FILE:2: a1 'inf' is not finite")
+    fails([(0, 0, "1e40", 0), (1, 0, 0, 0)], "FILE:2: a0 '1e40' is out of the range of a float")
+    fails([("99999999999999999999", 0, 0, 0)], "FILE:2: step '99999999999999999999' is out of range")
+    fails([(0, 0, 0, 0, 0)], "FILE:2: expected 4 fields step,env,a0,a1")
+    fails([(0, 0, 0)], "FILE:2: expected 4 fields step,env,a0,a1")
+    fails([(0, 0, 0, 0), (0, 0, 0, 0)], "FILE:3: a second row for step 0, env 0 (the first is on line 2)")
+    fails([(1, 0, 0, 0), (0, 0, 0, 0)], "FILE:2: a row for step 1 while step 0 has no row for env 0")
+    fails([(0, 0, 0, 0), (0, 1, 0, 0), (2, 0, 0, 0), (1, 0, 0, 0)],
+          "FILE:4: a row for step 2 while step 1 has no row for env 0", envs=2)
+    fails([(0, 0, 0, 0), (1, 0, 0, 0), (0, 0, 0, 0)], "FILE:4: step 0 comes after step 1 (line 3)",
+          steps=1)
+    fails([(0, 5, 0, 0)], "FILE:2: env 5 is outside [0, 1]", envs=2)
+    fails([(0, 0, 0, 0)], "FILE:2: the file ends without a row for step 1, env 0")
+    os.makedirs(path("a_folder"), exist_ok=True)
+    error_of(["rollout", "--world", "tb3_4x4_simple", "--actions", path("a_folder"), "--out",
+              path("x.csv")], f"{path('a_folder')}: is a folder, not an actions file")
+    error_of(["rollout", "--world", "tb3_4x4_simple", "--actions", path("none.csv"), "--out",
+              path("x.csv")], f"{path('none.csv')}: cannot open the actions file")
+    # A rollout of 10^8 steps with a 3-step file stops at the fourth step, at once: the file is
+    # read a step at a time, not first into steps x envs actions.
+    f = write_actions("short.csv", [(s, 0, 0.5, 0) for s in range(3)])
+    t0 = time.monotonic()
+    error_of(["rollout", "--world", "tb3_4x4_simple", "--envs", 1, "--steps", 100000000,
+              "--actions", f, "--out", path("huge.csv")],
+             f"{f}:4: the file ends without a row for step 3, env 0")
+    check(time.monotonic() - t0 < 60, "10^8 steps with a 3-step file took a minute")
+    check(not os.path.exists(path("huge.csv")), "a failed rollout left its output behind")
+
+
+@case
+def rollout_bad_inputs():
+    out = path("x.csv")
+    error_of(["rollout", "--world", "nope", "--out", out], "unknown world 'nope'")
+    error_of(["rollout", "--world", "tb3_4x4_simple", "nope.key=1", "--out", out],
+             "unknown config key 'nope.key'")
+    error_of(["rollout", "--world", "tb3_4x4_simple", "sensor.n_rays=0", "--out", out],
+             "invalid value '0' for sensor.n_rays", "[1, 2048]")
+    error_of(["rollout", "--world", "tb3_4x4_simple", "--envs", 1000, "--steps", 1000000,
+              "--out", out], "more than the 2e8 a rollout CSV may have")
+    _, err = run(["rollout", "--world", "tb3_4x4_simple", "--steps", 0, "--out", out], rc=None)
+    check("--steps" in err, f"--steps 0: {err!r}")
+    check(not os.path.exists(out), "a failed rollout left its output behind")
+
+
+# ---------------------------------------------------------------------------------- render
+@case
+def render_png():
+    out = path("paths.png")
+    _, err = run(["render", "--world", "robotis_stage4", "--envs", 4, "--steps", 150, "--out", out])
+    check(f"render: robotis_stage4, 4 envs x 150 steps -> {out}" in err, f"summary: {err!r}")
+    w, h, rows = read_png(out)
+    check((w, h) == (800, 800), f"{w} x {h}, expected 800 x 800")
+    colours = {}
+    for row in rows:
+        for px in row:
+            colours[px] = colours.get(px, 0) + 1
+    for env in range(4):  # each env's path and targets in its colour
+        check(colours.get(PALETTE[env], 0) >= 10, f"env {env}: {colours.get(PALETTE[env], 0)} "
+              f"pixels of its colour {PALETTE[env]}")
+    check(colours.get(PALETTE[4], 0) == 0, "a fifth env's colour with 4 envs")
+    check(colours.get((68, 68, 68), 0) > 1000, "no walls")
+    check(colours.get((0, 0, 0), 0) > 0, "no start circle or scale bar")
+    check(len(colours) > 50, f"{len(colours)} colours: no anti-aliasing?")
+    # The scale bar: a black horizontal bar in the bottom strip.
+    bar = [x for x, px in enumerate(rows[h - 16]) if px == (0, 0, 0)]
+    check(len(bar) > 50 and bar[0] < 20, f"no scale bar at the bottom left ({len(bar)} px)")
+    error_of(["render", "--world", "robotis_stage4", "--out", path("paths.jpg")],
+             f"{path('paths.jpg')}: unknown picture format (use .svg or .png)")
+
+
+@case
+def render_svg():
+    out = path("paths.svg")
+    run(["render", "--world", "cleaning_park", "--envs", 3, "--steps", 100, "--out", out])
+    root = ET.parse(out).getroot()
+    check(root.tag == "{http://www.w3.org/2000/svg}svg", f"root element {root.tag}")
+    check(root.get("width") in ("800", "800px") and root.get("height") in ("800", "800px"),
+          f"size {root.get('width')} x {root.get('height')}")
+    text = open(out).read()
+    for env in range(3):
+        check(_svg_has_colour(text, PALETTE[env]), f"env {env}: colour {PALETTE[env]} not in the SVG")
+
+
+def _svg_has_colour(text, rgb):
+    # Cairo writes colours as rgb(p%, q%, r%) with several decimals.
+    for m in re.finditer(r"rgb\(([\d.]+)%,\s*([\d.]+)%,\s*([\d.]+)%\)", text):
+        if all(abs(float(m.group(i + 1)) * 2.55 - rgb[i]) < 0.6 for i in range(3)):
+            return True
+    return False
+
+
+# ---------------------------------------------------------------------------------- train, eval
+EVAL_FIELDS = ["world", "checkpoint", "arrival_radius_m", "episodes", "success_rate",
+               "collision_rate", "timeout_rate", "impassable_rate", "targets_per_episode",
+               "mean_targets_collected", "mean_path_length_m", "mean_steps",
+               "mean_time_to_target_s", "mean_steps_all"]
+
+
+def check_eval(d, episodes, world):
+    for k in EVAL_FIELDS:
+        check(k in d, f"eval JSON: no {k}: {d}")
+    check(d["world"] == world and d["episodes"] == episodes, f"eval JSON: {d}")
+    rates = [d[k] for k in ("success_rate", "collision_rate", "timeout_rate", "impassable_rate")]
+    check(all(0 <= r <= 1 for r in rates) and abs(sum(rates) - 1) < 1e-9, f"rates {rates}")
+
+
+@case
+def train_eval():
+    run_dir = path("run")
+    shutil.rmtree(run_dir, ignore_errors=True)
+    _, err = run(["train", "--preset", "tb3_4x4_simple_ppo_mlp_fast", "--steps", 9000, "--out",
+                  run_dir, "--quiet", "train.eval_episodes=10"])
+    for f in ("config.yaml", "episodes.csv", "updates.csv", "eval.json", "checkpoint/checkpoint.json"):
+        check(os.path.exists(os.path.join(run_dir, f)), f"the run folder lacks {f}")
+    check_eval(json.load(open(os.path.join(run_dir, "eval.json"))), 10, "tb3_4x4_simple")
+    error_of(["train", "--preset", "tb3_4x4_simple_ppo_mlp_fast", "--steps", 9000, "--out",
+              run_dir], "already holds a run", "--resume")
+    error_of(["train", "--resume", run_dir, "--steps", 5], "--resume continues a run with its own config")
+    out, _ = run(["eval", "--checkpoint", run_dir, "--episodes", 12, "--json", path("e.json"),
+                  "--render", path("e.png")])
+    d = json.loads(out)
+    check(d == json.load(open(path("e.json"))), "eval: stdout and --json differ")
+    check_eval(d, 12, "tb3_4x4_simple")
+    w, h, _ = read_png(path("e.png"))
+    check((w, h) == (800, 800), f"eval --render: {w} x {h}")
+    out, _ = run(["eval", "--checkpoint", os.path.join(run_dir, "checkpoint"), "--episodes", 12,
+                  "--world", "tb3_4x4_complex"])
+    check_eval(json.loads(out), 12, "tb3_4x4_complex")
+    error_of(["eval", "--checkpoint", run_dir, "--world", "tb3_4x4_simple", "sensor.n_rays=20"],
+             "-wide observations")
+    error_of(["eval", "--checkpoint", path("no_run")], "no_run")
+    out, _ = run(["train", "--list"])
+    check("tb3_4x4_simple_ppo_mlp_fast" in out, "train --list")
+
+
+@case
+def train_ddpg():
+    run_dir = path("ddpg")
+    shutil.rmtree(run_dir, ignore_errors=True)
+    run(["train", "--preset", "tb3_4x4_simple_ddpg_fast", "--steps", 3000, "--out", run_dir,
+         "--quiet", "train.eval_episodes=5"])
+    out, _ = run(["eval", "--checkpoint", run_dir, "--episodes", 5, "--render", path("d.svg")])
+    check_eval(json.loads(out), 5, "tb3_4x4_simple")
+    ET.parse(path("d.svg"))
+
+
+# ---------------------------------------------------------------------------------- bench
+@case
+def bench_named_cases():
+    # One JSON row per case, each with its Box2D figure, and the 2-thread row (only it) with its
+    # side-by-side 1-thread figure, measured on each CPU in turn where there are two or more.
+    f = path("bench_cases.json")
+    out, _ = run(["bench", "--world", "tb3_4x4_simple", "--envs", 64, "--threads", 1, 2,
+                  "--seconds", 0.06, "--json", f])
+    d = json.load(open(f))
+    rows = [r for r in d["rows"] if r["mode"] == "env"]
+    check(len(rows) == 2 and len(d["rows"]) == 2, f"{len(d['rows'])} rows")
+    check(d["learner_rows"] == [], "learner rows in a named-case run")
+    for r in rows:
+        check(r["world"] == "tb3_4x4_simple" and r["n_envs"] == 64 and r["n_rays"] == 10, str(r))
+        check(r["steps_per_s"] > 0 and r["box2d_steps_per_s"] > 0, f"a figure is missing: {r}")
+        check(abs(r["speedup_vs_box2d"] - r["steps_per_s"] / r["box2d_steps_per_s"]) <=
+              1e-9 * r["speedup_vs_box2d"], f"speedup_vs_box2d: {r}")
+        check((r["one_thread_steps_per_s"] > 0) == (r["threads"] == 2), f"1-thread figure: {r}")
+    p = subprocess.run([sys.executable, os.path.join(SOURCE, "tests", "check_bench_json.py"), f],
+                       capture_output=True, text=True)
+    check(p.returncode == 0, f"check_bench_json.py: {p.stdout}{p.stderr}")
+    table = [l for l in out.splitlines() if l.startswith("tb3_4x4_simple")]
+    check(len(table) == 2, f"table: {out}")
+
+
+@case
+def bench_markdown():
+    # docs/BENCHMARKS.md's table from the JSON: the 2-thread row with its gain over 1 thread and,
+    # with two CPUs or more, the 1-thread figure of each.
+    f = path("bench_markdown.json")
+    run(["bench", "--world", "tb3_4x4_simple", "--envs", 64, "--threads", 2, "--seconds", 0.03,
+         "--json", f])
+    out, _ = run([os.path.join(SOURCE, "scripts", "bench_markdown.py"), f], prog=sys.executable)
+    line = [l for l in out.splitlines() if l.startswith("| tb3_4x4_simple | 10 | 64 | 2 |")]
+    check(len(line) == 1 and re.search(r"\| [0-9]+\.[0-9]{2} \| ", line[0]), f"markdown: {out}")
+    if json.load(open(f))["rows"][0]["one_thread_per_cpu"]:
+        check(re.search(r"\| CPU [0-9]+: [0-9.e+]+, CPU [0-9]+: [0-9.e+]+ \|$", line[0]), line[0])
+    else:
+        check(line[0].endswith("| - |"), line[0])
+    # A figure written as null (it was not finite) reads as none: "-".
+    d = json.load(open(f))
+    d["rows"][0]["steps_per_s"] = None
+    d["rows"][0]["speedup_vs_box2d"] = None
+    json.dump(d, open(path("null.json"), "w"))
+    out, _ = run([os.path.join(SOURCE, "scripts", "bench_markdown.py"), path("null.json")],
+                 prog=sys.executable)
+    line = [l for l in out.splitlines() if l.startswith("| tb3_4x4_simple | 10 | 64 | 2 |")]
+    check(len(line) == 1 and "| no | - | " in line[0] and re.search(r"\| [0-9.e+]+ \| - \| ", line[0]),
+          f"markdown with nulls: {out}")
+
+
+@case
+def bench_bad_inputs():
+    error_of(["bench", "--world", "nope"], "unknown world 'nope'")
+    error_of(["bench", "--learners-only", "--envs", 64], "--learners-only measures no env cases")
+    error_of(["bench", "--no-learners", "--torch-json", path("t.json")], "--torch-json")
+    with open(path("t.json"), "w") as f:
+        f.write("[{\"algo\": \"ddpg\", ")
+    error_of(["bench", "--learners-only", "--torch-json", path("t.json")], f"{path('t.json')}: not JSON")
+
+
+def fake_python(name, torch_ok):
+    """An interpreter for scripts/bench_learners: `-c "import torch"` succeeds or fails, and the
+    PyTorch script's run writes fixed rows and the OPENBLAS variables it was given."""
+    f = path(name)
+    with open(f, "w") as o:
+        o.write(f"""#!{sys.executable}
+import json, os, sys
+if sys.argv[1] == "-c":
+    sys.exit(0 if {torch_ok} else 1)
+args = sys.argv[2:]
+rows = [{{"impl": "pytorch", "algo": "sgemm", "network": "1024x1024", "minibatch": 1024, "threads": 1, "gflops": 50}},
+        {{"impl": "pytorch", "algo": "ddpg", "network": "mlp400-300", "minibatch": 100, "threads": 1, "updates_per_s": 10.0}},
+        {{"impl": "pytorch", "algo": "ppo", "network": "residual", "minibatch": 8000, "threads": 1, "epoch_s": 100.0}}]
+json.dump(rows, open(args[args.index("--json") + 1], "w"))
+open({path(name + ".env")!r}, "w").write(json.dumps({{k: v for k, v in os.environ.items() if k.startswith("OPENBLAS")}}))
+print("fake torch run", args)
+""")
+    os.chmod(f, 0o755)
+    return f
+
+
+@case
+def bench_learners_script():
+    # scripts/bench_learners: PyTorch's rows and batchnav's in one invocation, both without the
+    # OPENBLAS variables, and the table's ratio beside each row PyTorch measured.
+    py = fake_python("fake_python", True)
+    env = dict(os.environ, OPENBLAS_CORETYPE="Haswell", OPENBLAS_L2_SIZE="512")
+    script = os.path.join(SOURCE, "scripts", "bench_learners")
+    f = path("learners.json")
+    out, err = run([script, "--quick", "--python", py, "--bin", ARGS.batchnav, "--json", f],
+                   env=env, prog=sys.executable)
+    check(json.load(open(path("fake_python.env"))) == {}, "the PyTorch script saw OPENBLAS variables")
+    check("OPENBLAS_CORETYPE=" not in err, f"batchnav saw the OPENBLAS variables: {err}")
+    check("measuring with OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset" in err, err)
+    ours = {}
+    for line in out.splitlines():
+        m = re.match(r"^(ddpg|ppo|inference)\s+(\S+)\s+(\d+)\s+1\s+([0-9.e+-]+) \S+\s+(\S+)\s+(\S+)$", line)
+        if m:
+            ours[(m.group(1), m.group(2), int(m.group(3)))] = (float(m.group(4)), m.group(5), m.group(6))
+    check(len(ours) == 9, f"learner table: {out}")
+    ddpg = ours[("ddpg", "mlp400-300", 100)]
+    check(ddpg[1] == "10" and abs(float(ddpg[2]) - ddpg[0] / 10.0) <= 0.006 * ddpg[0] / 10 + 0.005,
+          f"ddpg 100 row: {ddpg}")
+    ppo = ours[("ppo", "residual", 8000)]
+    check(ppo[1] == "100" and abs(float(ppo[2]) - 100.0 / ppo[0]) <= 0.006 * 100 / ppo[0] + 0.005,
+          f"ppo residual row: {ppo}")
+    check(ours[("ddpg", "mlp400-300", 64)][1:] == ("-", "-"), "a row PyTorch did not measure")
+    d = json.load(open(f))
+    impls = sorted({r["impl"] for r in d["learner_rows"]})
+    check(impls == ["batchnav", "pytorch"] and len(d["learner_rows"]) == 11,
+          f"learner_rows: {d['learner_rows']}")
+    # Without PyTorch: said clearly, batchnav's rows alone.
+    py = fake_python("no_torch_python", False)
+    out, err = run([script, "--quick", "--python", py, "--bin", ARGS.batchnav], env=env,
+                   prog=sys.executable)
+    check("PyTorch is missing" in err and "python3-torch" in err, f"no torch: {err}")
+    check(re.search(r"^ddpg\s+mlp400-300\s+100\s+1\s+\S+ upd/s\s+-\s+-$", out, re.M), out)
+
+
+# ---------------------------------------------------------------------------------- chunk times
+@case
+def chunk_times_one_row_per_chunk():
+    # One row per chunk (1024 robots in chunks of 128, on 2 threads); it exits non-zero if the
+    # probe missed a chunk in any step.
+    out, _ = run(["--envs", 1024, "--threads", 2, "--steps", 30], prog=ARGS.chunk_times)
+    lines = out.splitlines()
+    check("1024 robots, 2 threads (the step used 2), 30 steps" in lines[0], lines[0])
+    check(len([l for l in lines if re.match(r"^ +[0-9]+ +[0-9]+-[0-9]+ ", l)]) == 8, out)
+
+
+@case
+def chunk_times_split():
+    out, _ = run(["--split", "--envs", 256, "--steps", 20], prog=ARGS.chunk_times)
+    rows = [l for l in out.splitlines()
+            if re.match(r"^(one env|2 envs|the same, meeting) .* [0-9][.][0-9]{3}e[+][0-9]{2}", l)]
+    check(len(rows) == 4, out)
+
+
+@case
+def chunk_times_step_times():
+    # A row of step times for 1 and for 2 threads (1024 robots: the step uses both), then their
+    # ratios.
+    out, _ = run(["--step-times", "--envs", 1024, "--steps", 40], prog=ARGS.chunk_times)
+    lines = out.splitlines()
+    check("1024 robots, 10 rounds of 4 steps" in lines[0], lines[0])
+    rows = [l for l in lines
+            if re.match(r"^ +([12]) +[12]( +[0-9]+[.][0-9]){6} +[0-9][.0-9]*e[+][0-9]{2}$", l)]
+    check(len(rows) == 2 and re.match(r"^ +1 +1 ", rows[0]) and re.match(r"^ +2 +2 ", rows[1]), out)
+    check(re.match(r"^1 thread over 2 threads: min [0-9.]+ x, p10 [0-9.]+ x, median [0-9.]+ x$",
+                   lines[-1]), lines[-1])
+
+
+def main():
+    global ARGS
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--batchnav")
+    ap.add_argument("--chunk-times")
+    ap.add_argument("--work", help="a folder for the files the cases write (one per case)")
+    ap.add_argument("--list", action="store_true", help="print the cases")
+    ap.add_argument("case", nargs="?")
+    ARGS = ap.parse_args()
+    if ARGS.list:
+        print("\n".join(CASES))
+        return 0
+    if ARGS.case not in CASES:
+        print(f"unknown case {ARGS.case!r}; cases: {', '.join(CASES)}", file=sys.stderr)
+        return 2
+    ARGS.work = os.path.join(os.path.abspath(ARGS.work), ARGS.case)
+    shutil.rmtree(ARGS.work, ignore_errors=True)
+    os.makedirs(ARGS.work)
+    try:
+        CASES[ARGS.case]()
+    except Failure as e:
+        print(f"{ARGS.case}: FAILED: {e}", file=sys.stderr)
+        return 1
+    print(f"{ARGS.case}: passed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
