@@ -7,7 +7,13 @@ add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
 # Cairo here reads the pictures back (tests/test_picture.cpp).
 target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_bench_lib batchnav_picture
   PkgConfig::TEST_CAIRO GTest::gtest_main)
-gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60)
+# Under the sanitizers: LeakSanitizer ignores what fontconfig keeps for the process's life
+# (tests/lsan.supp).
+set(BATCHNAV_TEST_ENV "")
+if(BATCHNAV_SANITIZE)
+  set(BATCHNAV_TEST_ENV "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp")
+endif()
+gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${BATCHNAV_TEST_ENV}")
 
 # The program, batchnav_chunk_times and the scripts end to end (tests/test_cli.py): one test per
 # case, named Cli.<case>.
@@ -22,7 +28,7 @@ foreach(cli_case IN LISTS BATCHNAV_CLI_CASES)
                    --batchnav $<TARGET_FILE:batchnav>
                    --chunk-times $<TARGET_FILE:batchnav_chunk_times>
                    --work ${CMAKE_CURRENT_BINARY_DIR}/cli ${cli_case})
-  set_tests_properties(Cli.${cli_case} PROPERTIES TIMEOUT 900)
+  set_tests_properties(Cli.${cli_case} PROPERTIES TIMEOUT 900 ENVIRONMENT "${BATCHNAV_TEST_ENV}")
 endforeach()
 # Every case of the script is listed above.
 add_test(NAME Cli.AllCasesListed
