@@ -1,21 +1,28 @@
 // A file written atomically and durably: the content goes to a temporary file beside the
 // target, which on commit() is flushed to disk (fsync), renamed over the target, and the
-// directory synced, so that after a crash or a kill at any moment the target is either the old
+// folder synced, so that after a crash or a kill at any moment the target is either the old
 // file or the whole new one. An exception, or destruction without commit(), removes the
-// temporary and leaves the old file as it was.
+// temporary and leaves the old file as it was. The new file keeps the old one's permissions
+// (a hard link to the old file keeps the old content).
 //
 // What the path names decides how it is written:
 //  - a regular file, or nothing yet: as above;
 //  - a symbolic link: its target (followed to the end of the chain) is replaced as above, and
 //    the link stays;
-//  - a character or block device, a FIFO or a socket (/dev/null, /dev/stdout, a pipe): written
-//    to directly, with no temporary and no rename, so the device stays what it is;
-//  - a directory, or anything else: an error naming the path.
-// Temporary names are "<target>.tmp.<pid>.<n>"; a writer killed before commit() leaves one
-// behind, which remove_stale_temporaries() clears.
+//  - a character or block device or a FIFO (/dev/null, a named pipe): opened and written, with
+//    no temporary and no rename, so it stays what it is. Opening a FIFO waits for a reader; a
+//    reader that goes away ends the process with SIGPIPE, as for any command-line tool;
+//  - an open descriptor of this process (/dev/stdout, /dev/stderr, /dev/fd/N, /proc/self/fd/N,
+//    or a link to one): written through a duplicate of that descriptor, at its offset, after
+//    what the process printed so far, so that `--out /dev/stdout > log` keeps the log;
+//  - a directory, a socket or anything else: an error naming the path.
+// Temporary names are "<target>.tmp.<pid>.<n>" (so a target name must leave room for them); a
+// writer killed before commit() leaves one behind, which remove_stale_temporaries() clears.
 #pragma once
 
 #include <fstream>
+#include <memory>
+#include <ostream>
 #include <string>
 
 namespace batchnav {
@@ -27,7 +34,7 @@ class AtomicFile {
   AtomicFile(const AtomicFile&) = delete;
   AtomicFile& operator=(const AtomicFile&) = delete;
 
-  std::ofstream& stream() { return out_; }
+  std::ostream& stream() { return out_; }
   // Flushes, checks for write errors, syncs and renames; throws std::runtime_error naming the
   // path on failure (the old file is then intact).
   void commit();
@@ -35,8 +42,10 @@ class AtomicFile {
   const std::string& target() const { return target_; }
 
  private:
-  std::string path_, target_, tmp_;  // tmp_ empty: written directly (a device or a pipe)
-  std::ofstream out_;
+  std::string path_, target_, tmp_;         // tmp_ empty: written directly (a device or a pipe)
+  std::ofstream file_;                      // a temporary, a device or a FIFO
+  std::unique_ptr<std::streambuf> fd_buf_;  // or a duplicate of an open descriptor
+  std::ostream out_{nullptr};               // writes to one of the two
   bool done_ = false;
 };
 
@@ -48,8 +57,10 @@ void write_file_atomic(const std::string& path, const std::string& content);
 // so that a command fails before a long run rather than after it.
 void check_writable(const std::string& path);
 
-// Removes the "<name>.tmp.<pid>.<n>" files in `dir` that no running process of this machine is
-// writing (their pid is gone). Returns how many were removed.
+// Removes the "<name>.tmp.<pid>.<n>" files in `dir` whose writer is no longer running (no
+// process of this machine has that pid; a folder shared between machines must be locked by the
+// caller, core/folder_lock.hpp, so that no other machine's writer is at work in it). Returns how
+// many were removed.
 int remove_stale_temporaries(const std::string& dir);
 
 }  // namespace batchnav

@@ -285,7 +285,7 @@ void save_safetensors(const std::string& path, const TensorFile& f) {
   put_le64(prefix, header.size());
   try {
     AtomicFile out(path);
-    std::ofstream& s = out.stream();
+    std::ostream& s = out.stream();
     s.write(prefix.data(), std::streamsize(prefix.size()));
     s.write(header.data(), std::streamsize(header.size()));
     for (const NamedTensor& t : f.tensors)

@@ -4,18 +4,25 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <sys/resource.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
+#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
+#include <chrono>
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "core/atomic_file.hpp"
 
@@ -115,8 +122,21 @@ TEST(AtomicFile, DevicesAndFifosAreWrittenInPlace) {
   const std::string fifo = d / "fifo";
   ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
   std::string got;
-  std::thread reader([&] { got = slurp(fifo); });
+  std::atomic<bool> read_done{false};
+  std::thread reader([&] {
+    got = slurp(fifo);
+    read_done = true;
+  });
+  EXPECT_NO_THROW(check_writable(fifo));
   write_file_atomic(fifo, "through the pipe");
+  // Had the write gone elsewhere, the reader would still wait for a writer: give it one, so
+  // that the test fails instead of hanging.
+  for (int k = 0; k < 500 && !read_done; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  if (!read_done) {
+    const int fd = open(fifo.c_str(), O_WRONLY | O_NONBLOCK);
+    if (fd >= 0) close(fd);
+  }
   reader.join();
   EXPECT_EQ(got, "through the pipe");
   ASSERT_EQ(stat(fifo.c_str(), &st), 0);
@@ -177,13 +197,74 @@ TEST(AtomicFile, StaleTemporariesOfDeadWritersAreRemoved) {
   if (child == 0) _exit(0);
   waitpid(child, nullptr, 0);  // a pid that no longer runs
   const std::string dead = d / ("checkpoint.json.tmp." + std::to_string(child) + ".0");
-  const std::string old_style = d / ("episodes.csv.tmp." + std::to_string(child));
   const std::string mine = d / ("updates.csv.tmp." + std::to_string(getpid()) + ".3");
-  for (const auto& p : {dead, old_style, mine}) std::ofstream(p) << "partial";
-  std::ofstream(d / "notes.tmp.txt") << "not a temporary of ours";
-  EXPECT_EQ(remove_stale_temporaries(d.path.string()), 2);
+  // Names that only look like temporaries: a user's files, left alone.
+  const std::vector<std::string> users = {
+      d / ("episodes.csv.tmp." + std::to_string(child)), d / "results.tmp.2024.csv",
+      d / "model.tmp.99999", d / "notes.tmp.txt", d / (".tmp." + std::to_string(child) + ".1")};
+  for (const auto& p : users) std::ofstream(p) << "user data";
+  for (const auto& p : {dead, mine}) std::ofstream(p) << "partial";
+  EXPECT_EQ(remove_stale_temporaries(d.path.string()), 1);
   EXPECT_FALSE(fs::exists(dead));
-  EXPECT_FALSE(fs::exists(old_style));
   EXPECT_TRUE(fs::exists(mine)) << "this process's own writer is left alone";
-  EXPECT_TRUE(fs::exists(d / "notes.tmp.txt"));
+  for (const auto& p : users) EXPECT_TRUE(fs::exists(p)) << p;
+}
+
+TEST(AtomicFile, KeepsTheOldFilesPermissions) {
+  TempDir d;
+  const std::string p = d / "private.yaml";
+  write_file_atomic(p, "secret: 1\n");
+  ASSERT_EQ(chmod(p.c_str(), 0600), 0);
+  write_file_atomic(p, "secret: 2\n");
+  struct stat st;
+  ASSERT_EQ(stat(p.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+}
+
+// `--out /dev/stdout > log`: the output is appended to the log after what was printed before,
+// which stays; the log is not replaced.
+TEST(AtomicFile, StdoutRedirectedToAFileIsAppendedTo) {
+  TempDir d;
+  const std::string log = d / "log.txt";
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(fd, 1);
+    std::printf("printed before\n");
+    write_file_atomic("/dev/stdout", "the file's content\n");
+    std::printf("printed after\n");
+    std::fflush(stdout);
+    _exit(0);
+  }
+  int status = 0;
+  waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  EXPECT_EQ(slurp(log), "printed before\nthe file's content\nprinted after\n");
+}
+
+TEST(AtomicFile, LinkLoopsSocketsAndUnwritableFilesAreErrors) {
+  TempDir d;
+  fs::create_symlink("b", d.path / "a");
+  fs::create_symlink("a", d.path / "b");
+  std::string m = error_of([&] { write_file_atomic(d / "a", "x"); });
+  EXPECT_NE(m.find("too many levels of symbolic links"), std::string::npos) << m;
+  const std::string sock = d / "sock";
+  const int fd = socket(AF_UNIX, SOCK_STREAM, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", sock.c_str());
+  if (fd >= 0 && bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) {
+    m = error_of([&] { write_file_atomic(sock, "x"); });
+    EXPECT_NE(m.find(sock + ": is not a regular file, a device or a FIFO"), std::string::npos) << m;
+    m = error_of([&] { check_writable(sock); });
+    EXPECT_NE(m.find("is not a regular file"), std::string::npos) << m;
+  }
+  if (fd >= 0) close(fd);
+  // A relative path with no folder part is written in the working folder.
+  const fs::path cwd = fs::current_path();
+  fs::current_path(d.path);
+  write_file_atomic("plain.txt", "here");
+  fs::current_path(cwd);
+  EXPECT_EQ(slurp(d / "plain.txt"), "here");
 }
