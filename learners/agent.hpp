@@ -3,8 +3,11 @@
 // block), steps the env, then observe() (the agent reads reward / terminated / truncated /
 // final_obs in place from the BatchState), and update() whenever update_due().
 //
-// Several actors sharing one critic (MDDPG, next) fit the same interface: act() is free to use
-// a different actor for each group of instances.
+// Several actors sharing one critic (MDDPG) fit the same interface: act() is free to use a
+// different actor for each group of instances.
+//
+// After warm-up (the first act(), update() and act_deterministic() of each batch size) act()
+// and update() allocate nothing (tests/test_no_alloc.cpp).
 #pragma once
 
 #include <cmath>
@@ -38,10 +41,15 @@ class Agent {
   // PPO as the reference: reset the env before the next rollout.
   virtual bool wants_env_reset() const { return false; }
   virtual int64_t updates() const = 0;
+  // Rollouts completed (an on-policy learner: PPO); the trainer keys the env reset of the next
+  // rollout with it. 0 for learners that do not gather rollouts.
+  virtual int64_t rollouts() const { return 0; }
   // True between updates' data (PPO: no rollout in progress); checkpoints are taken there.
   virtual bool at_boundary() const { return true; }
 
-  // Checkpoints: every weight, optimiser moment and counter as named tensors.
+  // Checkpoints: every weight, optimiser moment and counter as named tensors. load() checks
+  // shapes, ranges and finiteness (learners/state_io.hpp) and throws CheckpointError; after a
+  // failed load the agent is not usable.
   virtual void save(TensorFile& f) const = 0;
   virtual void load(const TensorFile& f) = 0;
 };

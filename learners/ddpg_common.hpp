@@ -1,7 +1,7 @@
-// What DDPG and MDDPG share: one instance's exploration action, and the update schedule with
-// its counters (rounds of ddpg.updates_per_round gradient steps at each episode end or every
-// ddpg.update_every env steps, learning_starts, the noise decay per round). One copy, so that
-// MDDPG with one actor and one ring stays DDPG's exact twin.
+// The parts of MDDPG (and so of DDPG, MDDPG with one actor) that stand on their own: one
+// instance's exploration action, the critic's TD step, and the update schedule with its
+// counters (rounds of ddpg.updates_per_round gradient steps at each episode end or every
+// ddpg.update_every env steps, learning_starts, the noise decay per round).
 #pragma once
 
 #include <algorithm>
@@ -87,7 +87,10 @@ struct DdpgSchedule {
     return sum;
   }
   void save(TensorFile& f) const;
-  void load(const TensorFile& f);
+  // Checks each counter against what the schedule can reach with these settings and n_envs
+  // instances (e.g. rounds_due at most one observe()'s worth: the trainer runs every due round
+  // before the next step).
+  void load(const TensorFile& f, const DdpgSettings& s, int n_envs);
 };
 
 }  // namespace batchnav

@@ -6,9 +6,9 @@
 
 namespace batchnav {
 
-ConfigSchema bind_run_config(RunConfig& c) {
-  ConfigSchema k = bind_settings(c.env);
-  TrainSettings& t = c.train;
+namespace {
+
+void add_train_keys(ConfigSchema& k, TrainSettings& t) {
   k.add("learner.algo", &t.algo, {"ppo", "ddpg", "mddpg"}, "learning algorithm");
   k.add("train.steps", &t.steps, 1, int64_t(1) << 50, "env steps to train (all instances)");
   k.add("train.progress_s", &t.progress_s, 0.0, 1e6, "seconds between progress lines (0: none)");
@@ -23,8 +23,9 @@ ConfigSchema bind_run_config(RunConfig& c) {
         "deterministic episodes per selection evaluation (targets apart from eval's)");
   k.add("train.eval_episodes", &t.eval_episodes, 0, 1 << 24,
         "deterministic-policy evaluation episodes after training (0: none)");
+}
 
-  PpoSettings& p = t.ppo;
+void add_ppo_keys(ConfigSchema& k, PpoSettings& p) {
   k.add("ppo.network", &p.network, {"residual", "mlp"},
         "actor and critic networks (spec 5.1, 5.2)");
   k.add("ppo.hidden", &p.hidden, {}, "residual: block width; mlp: widths, e.g. 400,300");
@@ -55,8 +56,9 @@ ConfigSchema bind_run_config(RunConfig& c) {
   k.add("ppo.bootstrap", &p.bootstrap, "bootstrap timeouts and the rollout end from V");
   k.add("ppo.reset_each_rollout", &p.reset_each_rollout,
         "reset every instance at each rollout start (the reference)");
+}
 
-  DdpgSettings& d = t.ddpg;
+void add_ddpg_keys(ConfigSchema& k, DdpgSettings& d) {
   k.add("ddpg.actor_hidden", &d.actor_hidden, {}, "actor widths, e.g. 400,300");
   k.add("ddpg.critic_hidden", &d.critic_hidden, {}, "critic widths, e.g. 400,300");
   k.add("ddpg.critic_join", &d.critic_join, 0, 1,
@@ -83,8 +85,9 @@ ConfigSchema bind_run_config(RunConfig& c) {
         "env steps with uniform random actions at the start");
   k.add("ddpg.critic_weight_decay", &d.critic_weight_decay, 0.0, 10.0, "critic L2 weight decay");
   k.add("ddpg.max_grad_norm", &d.max_grad_norm, 0.0, 1e6, "gradient-norm clip (0: off)");
+}
 
-  MddpgSettings& m = t.mddpg;
+void add_mddpg_keys(ConfigSchema& k, MddpgSettings& m) {
   k.add("mddpg.actors", &m.actors, 1, 256, "actor networks sharing the critic (seed 000 N)");
   k.add("mddpg.replay", &m.replay, {"single", "outcome"},
         "one replay ring per actor, or four per actor split by the step's outcome");
@@ -98,6 +101,17 @@ ConfigSchema bind_run_config(RunConfig& c) {
         "actor used for deterministic evaluation (-1: the best by recent return)");
   k.add("mddpg.return_smoothing", &m.return_smoothing, 1e-6, 1.0,
         "weight of each new segment return in an actor's recent-return average");
+}
+
+}  // namespace
+
+// The keys in this order (config.yaml lists them so): env, train, ppo, ddpg, mddpg.
+ConfigSchema bind_run_config(RunConfig& c) {
+  ConfigSchema k = bind_settings(c.env);
+  add_train_keys(k, c.train);
+  add_ppo_keys(k, c.train.ppo);
+  add_ddpg_keys(k, c.train.ddpg);
+  add_mddpg_keys(k, c.train.mddpg);
   return k;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <limits>
 #include <string>
 
 #include "envs/env.hpp"
@@ -10,7 +11,7 @@
 namespace batchnav {
 
 namespace {
-// The same stream names as Ddpg's, so that N = 1 with one ring reproduces it.
+// Stream names (DDPG's: one actor is DDPG).
 constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
 constexpr uint64_t kInit = 0x444450ull;      // "DDP"
 }  // namespace
@@ -28,13 +29,15 @@ int replay_kind(uint8_t outcome) {
   }
 }
 
-Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_dim, uint64_t seed)
+Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_dim, uint64_t seed,
+             CheckpointNames names)
     : settings_(d),
       m_(m),
       seed_(seed),
       n_envs_(n_envs),
       obs_dim_(obs_dim),
-      outcome_split_(m.replay == "outcome") {
+      outcome_split_(m.replay == "outcome"),
+      names_(names) {
   sched_.sigma = d.noise_sigma;
   const int n = m.actors;
   if (n < 1 || n > n_envs)
@@ -115,8 +118,7 @@ int Mddpg::eval_actor() const {
 }
 
 void Mddpg::act_deterministic(const float* obs, int n, float* actions) {
-  const int k = eval_actor();
-  mean_actions(actors_[size_t(k)], act_ws_[size_t(k)], obs, obs_dim_, n, actions);
+  mean_actions(actors_[size_t(eval_actor())], det_ws_, obs, obs_dim_, n, actions);
 }
 
 void Mddpg::observe(const BatchState& st, int64_t env_steps) {
@@ -146,7 +148,26 @@ bool Mddpg::update_due() const {
   return sched_.due(settings_);
 }
 
-UpdateStats Mddpg::gradient_step() {
+double critic_td_step(Network& critic, Adam& opt, const Network& critic_target, Workspace& ws,
+                      Workspace& ws_target, const ConstMatrixMap& s, const ConstMatrixMap& a,
+                      const ConstMatrixMap& s2, const ConstMatrixMap& a2, const Matrix& r,
+                      const Matrix& done, float gamma, Matrix& y, Matrix& dq) {
+  const float inv_b = 1.0f / float(s.cols());
+  const ConstMatrixMap in_t[2] = {s2, a2};
+  const Matrix& q2 = critic_target.forward(ws_target, in_t);
+  y = r.array() + gamma * (1.0f - done.array()) * q2.array();
+  const ConstMatrixMap in_c[2] = {s, a};
+  const Matrix& q = critic.forward(ws, in_c);
+  dq = (2.0f * inv_b) * (q - y);
+  const double loss = double((q - y).squaredNorm()) * inv_b;
+  critic.zero_grad();
+  critic.backward(ws, dq);
+  opt.step(critic.params, critic.grads);
+  return loss;
+}
+
+// batch / N samples of each actor's rings into columns [k m, (k + 1) m) of s_, a_, r_, s2_, d_.
+void Mddpg::draw_minibatch() {
   const int b = settings_.batch, n = n_actors(), m = b / n;
   s_.resize(obs_dim_, b), s2_.resize(obs_dim_, b), a_.resize(2, b);
   r_.resize(1, b), d_.resize(1, b);
@@ -176,12 +197,17 @@ UpdateStats Mddpg::gradient_step() {
           for (int r = 3; r >= 0 && kind < 0; --r)
             if (rs[size_t(r)].size() > 0 && (p[r] > 0.0f || total == 0.0f)) kind = r;
       }
-      const ReplayBuffer& ring = rs[size_t(kind)];
+      const ReplayBuffer& ring = rs[size_t(kind)];  // uniform, with replacement
       const int64_t idx = int64_t((rng.next_u64() >> 11) % uint64_t(ring.size()));
       ring.copy_to(idx, k * m + j, s_, a_, r_, s2_, d_);
       kinds_[size_t(k * m + j)] = kind;
     }
   }
+}
+
+UpdateStats Mddpg::gradient_step() {
+  draw_minibatch();
+  const int b = settings_.batch, n = n_actors(), m = b / n;
   const float inv_m = 1.0f / float(m);
   const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b), a(a_.data(), 2, b);
 
@@ -197,7 +223,8 @@ UpdateStats Mddpg::gradient_step() {
       critic_td_step(critic_, critic_opt_, critic_target_, ws_critic_, ws_critic_t_, s, a, s2, a2m,
                      r_, d_, settings_.gamma, y_, dq_);
 
-  // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic.
+  // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic; the
+  // critic's own parameter gradients are not needed here, only d(Q)/d(a).
   double actor_loss = 0.0;
   for (int k = 0; k < n; ++k) {
     Network& actor = actors_[size_t(k)];
@@ -229,7 +256,49 @@ UpdateStats Mddpg::update() {
   return sched_.round(settings_, [this] { return gradient_step(); });
 }
 
+// ---- checkpoints ------------------------------------------------------------------------
+
 void Mddpg::save(TensorFile& f) const {
+  if (names_ == CheckpointNames::kDdpg)
+    save_ddpg_names(f);
+  else
+    save_mddpg_names(f);
+}
+
+void Mddpg::load(const TensorFile& f) {
+  if (names_ == CheckpointNames::kDdpg)
+    load_ddpg_names(f);
+  else
+    load_mddpg_names(f);
+  sched_.load(f, settings_, n_envs_);
+}
+
+// DDPG's names and order (the one actor and ring; the recent-return ranking has one entry and
+// is not saved).
+void Mddpg::save_ddpg_names(TensorFile& f) const {
+  put_network(f, "actor", actors_[0]);
+  put_network(f, "critic", critic_);
+  put_network(f, "actor_target", actor_targets_[0]);
+  put_network(f, "critic_target", critic_target_);
+  put_adam(f, "actor", actor_opts_[0]);
+  put_adam(f, "critic", critic_opt_);
+  put_vector(f, "ou_state", ou_);
+  sched_.save(f);
+  put_replay(f, "replay", rings_[0][0]);
+}
+
+void Mddpg::load_ddpg_names(const TensorFile& f) {
+  get_network(f, "actor", actors_[0]);
+  get_network(f, "critic", critic_);
+  get_network(f, "actor_target", actor_targets_[0]);
+  get_network(f, "critic_target", critic_target_);
+  get_adam(f, "actor", actor_opts_[0]);
+  get_adam(f, "critic", critic_opt_);
+  get_vector(f, "ou_state", ou_);
+  get_replay(f, "replay", rings_[0][0], "ddpg.buffer");
+}
+
+void Mddpg::save_mddpg_names(TensorFile& f) const {
   for (int k = 0; k < n_actors(); ++k) {
     const std::string a = "actor" + std::to_string(k);
     put_network(f, a, actors_[size_t(k)]);
@@ -250,7 +319,7 @@ void Mddpg::save(TensorFile& f) const {
   sched_.save(f);
 }
 
-void Mddpg::load(const TensorFile& f) {
+void Mddpg::load_mddpg_names(const TensorFile& f) {
   for (int k = 0; k < n_actors(); ++k) {
     const std::string a = "actor" + std::to_string(k);
     get_network(f, a, actors_[size_t(k)]);
@@ -268,8 +337,38 @@ void Mddpg::load(const TensorFile& f) {
   std::vector<float> has(has_recent_.size());
   get_vector(f, "mddpg.recent_return", recent_);
   get_vector(f, "mddpg.has_recent", has);
-  for (size_t k = 0; k < has.size(); ++k) has_recent_[k] = has[k] != 0;
-  sched_.load(f);
+  for (size_t k = 0; k < has.size(); ++k) {
+    if (has[k] != 0.0f && has[k] != 1.0f)
+      checkpoint_fail(f, "tensor 'mddpg.has_recent' holds " + std::to_string(has[k]) +
+                             " at index " + std::to_string(k) + " (flags are 0 or 1)");
+    has_recent_[k] = has[k] != 0.0f;
+  }
+}
+
+void DdpgSchedule::save(TensorFile& f) const {
+  put_float(f, "ddpg.sigma", sigma);
+  put_int(f, "ddpg.gradient_steps", gradient_steps);
+  put_int(f, "ddpg.rounds", rounds);
+  put_int(f, "ddpg.rounds_due", rounds_due);
+  put_int(f, "ddpg.steps_since_round", steps_since_round);
+  put_int(f, "ddpg.env_steps", env_steps);
+}
+
+void DdpgSchedule::load(const TensorFile& f, const DdpgSettings& s, int n_envs) {
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  sigma = float(get_finite(f, "ddpg.sigma", 0.0, std::numeric_limits<float>::max()));
+  gradient_steps = get_int(f, "ddpg.gradient_steps", 0, kMax);
+  rounds = get_int(f, "ddpg.rounds", 0, kMax);
+  // Due rounds are run before the next step, so a checkpoint holds at most those of one
+  // observe(): one per instance at episode ends, or ceil(n / update_every). (Never run when
+  // updates_per_round is 0: then any count.)
+  const int64_t most_due = s.updates_per_round <= 0 ? kMax
+                           : s.update_every > 0     ? (n_envs + s.update_every - 1) / s.update_every
+                                                    : n_envs;
+  rounds_due = get_int(f, "ddpg.rounds_due", 0, most_due);
+  steps_since_round =
+      get_int(f, "ddpg.steps_since_round", 0, s.update_every > 0 ? s.update_every - 1 : 0);
+  env_steps = get_int(f, "ddpg.env_steps", 0, kMax);
 }
 
 }  // namespace batchnav

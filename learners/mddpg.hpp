@@ -13,8 +13,13 @@
 // mddpg.p_* renormalised over the actor's non-empty rings, so an empty ring never starves a
 // minibatch. Each ring holds ddpg.buffer / N transitions.
 //
-// With N = 1 and one ring, MDDPG makes the same random draws and the same arithmetic as Ddpg:
-// the same seed gives the same weights (tested).
+// DDPG is this class with one actor and one ring (learners/ddpg.hpp): one implementation. A
+// DDPG agent saves under DDPG's tensor names ("actor", "actor_target", "replay", ...), an
+// MDDPG one under "actor0", "actor0_target", "replay.0.0", ... (CheckpointNames).
+//
+// Transitions: s' is the final observation of a segment that ended (the robot may have been
+// moved back to the start pose since); done = terminated (arrival, collision or impassable
+// zone), so timeouts bootstrap from Q'(s', mu'(s')).
 #pragma once
 
 #include <array>
@@ -39,19 +44,24 @@ enum ReplayKind : int {
 };
 int replay_kind(uint8_t outcome);  // the ring a step with this env outcome goes to
 
+// The tensor names a checkpoint uses (see above).
+enum class CheckpointNames : uint8_t { kMddpg, kDdpg };
+
 class Mddpg : public Agent {
  public:
-  Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_dim, uint64_t seed);
+  Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_dim, uint64_t seed,
+        CheckpointNames names = CheckpointNames::kMddpg);
 
   void act(const BatchState& st, float* actions, int64_t step) override;
   void act_deterministic(const float* obs, int n, float* actions) override;
   void observe(const BatchState& st, int64_t env_steps) override;
   bool update_due() const override;
-  UpdateStats update() override;
+  UpdateStats update() override;  // one round of updates_per_round gradient steps
   int64_t updates() const override { return sched_.rounds; }
   void save(TensorFile& f) const override;
   void load(const TensorFile& f) override;
 
+  // One gradient step on a minibatch drawn from the rings. Returns (actor loss, critic loss).
   UpdateStats gradient_step();
   int n_actors() const { return int(actors_.size()); }
   int actor_of(int instance) const { return int(int64_t(instance) * n_actors() / n_envs_); }
@@ -68,12 +78,18 @@ class Mddpg : public Agent {
 
  private:
   int64_t stored() const;
+  void draw_minibatch();
+  void save_ddpg_names(TensorFile& f) const;
+  void save_mddpg_names(TensorFile& f) const;
+  void load_ddpg_names(const TensorFile& f);
+  void load_mddpg_names(const TensorFile& f);
 
   DdpgSettings settings_;
   MddpgSettings m_;
   uint64_t seed_;
   int n_envs_, obs_dim_;
   bool outcome_split_;
+  CheckpointNames names_;
   std::vector<Network> actors_, actor_targets_;
   std::vector<Adam> actor_opts_;
   Network critic_, critic_target_;
@@ -86,7 +102,8 @@ class Mddpg : public Agent {
   std::vector<float> ou_;
   Matrix pending_obs_;
   std::vector<float> pending_act_;
-  std::vector<Workspace> act_ws_, ws_actor_, ws_actor_t_;
+  std::vector<Workspace> act_ws_, ws_actor_, ws_actor_t_;  // per actor
+  Workspace det_ws_;  // act_deterministic (another batch than act's: its own workspace)
   Workspace ws_critic_, ws_critic_t_, ws_critic_pi_;
   Matrix s_, a_, r_, s2_, d_, y_, dq_, dqa_, a2_;
   std::vector<int> kinds_;

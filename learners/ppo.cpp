@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include "learners/state_io.hpp"
@@ -48,13 +49,28 @@ Ppo::Ppo(const PpoSettings& s, int n_envs, int obs_dim, uint64_t seed)
   log_std_grad_.assign(BatchState::kActDim, 0.0f);
   log_std_opt_.reset(BatchState::kActDim, adam(s.lr_actor, 0.0f));
   rollout_.reset(n_envs, s.steps_per_env, obs_dim, BatchState::kActDim);
+  trunc_idx_.reserve(size_t(n_envs));
 }
 
-std::vector<float> Ppo::sigma() const {
-  std::vector<float> s(BatchState::kActDim);
+std::array<float, 2> Ppo::sigma2() const {
+  std::array<float, 2> s;
   for (int k = 0; k < BatchState::kActDim; ++k)
     s[size_t(k)] = settings_.learned_std ? std::exp(log_std_[size_t(k)]) : std::sqrt(var_);
   return s;
+}
+
+std::vector<float> Ppo::sigma() const {
+  const std::array<float, 2> s = sigma2();
+  return {s.begin(), s.end()};
+}
+
+Ppo::ChunkBuffers& Ppo::chunk_buffers(Eigen::Index width) {
+  for (ChunkBuffers& c : chunks_)
+    if (c.width == width) return c;
+  for (ChunkBuffers& c : chunks_)
+    if (c.width == 0) return c.width = width, c;
+  chunks_[0].width = width;  // more widths than slots (not reached): reuse, reallocating
+  return chunks_[0];
 }
 
 void Ppo::act(const BatchState& st, float* actions, int64_t step) {
@@ -62,7 +78,7 @@ void Ppo::act(const BatchState& st, float* actions, int64_t step) {
   ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
   const Matrix& mean = actor_.forward(act_ws_, &obs);
   const Matrix& value = critic_.forward(value_ws_, &obs);
-  const std::vector<float> sig = sigma();
+  const std::array<float, 2> sig = sigma2();
   const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
   const size_t base = size_t(t_) * size_t(n);
   rollout_.obs.middleCols(Eigen::Index(base), n) = obs;
@@ -133,27 +149,31 @@ void Ppo::observe(const BatchState& st, int64_t env_steps) {
   }
 }
 
-UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
-  const Matrix* obs = &rollout_.obs;
-  const Matrix* act = &rollout_.act;
-  const float *logp_old = rollout_.logp.data(), *adv = rollout_.advantage.data(),
-              *ret = rollout_.ret.data();
-  if (!idx.empty()) {  // gather the minibatch
-    const Eigen::Index b = Eigen::Index(idx.size());
-    mb_obs_.resize(obs_dim_, b), mb_act_.resize(BatchState::kActDim, b);
-    mb_logp_.resize(idx.size()), mb_adv_.resize(idx.size()), mb_ret_.resize(idx.size());
-    for (Eigen::Index j = 0; j < b; ++j) {
-      const int64_t k = idx[size_t(j)];
-      mb_obs_.col(j) = rollout_.obs.col(Eigen::Index(k));
-      mb_act_.col(j) = rollout_.act.col(Eigen::Index(k));
-      mb_logp_[size_t(j)] = rollout_.logp[size_t(k)];
-      mb_adv_[size_t(j)] = rollout_.advantage[size_t(k)];
-      mb_ret_[size_t(j)] = rollout_.ret[size_t(k)];
-    }
-    obs = &mb_obs_, act = &mb_act_;
-    logp_old = mb_logp_.data(), adv = mb_adv_.data(), ret = mb_ret_.data();
+// Samples idx of the rollout into the minibatch buffers (which only grow: minibatch sizes
+// differ by one at most, so after the first update they do not reallocate).
+void Ppo::gather_minibatch(const std::vector<int64_t>& idx) {
+  const Eigen::Index b = Eigen::Index(idx.size());
+  if (mb_obs_.cols() < b) mb_obs_.resize(obs_dim_, b), mb_act_.resize(BatchState::kActDim, b);
+  mb_logp_.resize(idx.size()), mb_adv_.resize(idx.size()), mb_ret_.resize(idx.size());
+  for (Eigen::Index j = 0; j < b; ++j) {
+    const int64_t k = idx[size_t(j)];
+    mb_obs_.col(j) = rollout_.obs.col(Eigen::Index(k));
+    mb_act_.col(j) = rollout_.act.col(Eigen::Index(k));
+    mb_logp_[size_t(j)] = rollout_.logp[size_t(k)];
+    mb_adv_[size_t(j)] = rollout_.advantage[size_t(k)];
+    mb_ret_[size_t(j)] = rollout_.ret[size_t(k)];
   }
-  const Eigen::Index b = obs->cols();
+}
+
+UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
+  const bool all = idx.empty();
+  if (!all) gather_minibatch(idx);
+  const float* obs_data = all ? rollout_.obs.data() : mb_obs_.data();
+  const float* logp_old = all ? rollout_.logp.data() : mb_logp_.data();
+  const float* adv = all ? rollout_.advantage.data() : mb_adv_.data();
+  const float* ret = all ? rollout_.ret.data() : mb_ret_.data();
+  const Eigen::Index b = all ? rollout_.obs.cols() : Eigen::Index(idx.size());
+  const ConstMatrixMap act(all ? rollout_.act.data() : mb_act_.data(), BatchState::kActDim, b);
   const float inv_b = 1.0f / float(b);
   // The batch goes through the networks in equal column chunks of at most kTrainChunk samples
   // (the last may be shorter), each chunk's gradient added to the others' before one optimiser
@@ -162,32 +182,34 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   const Eigen::Index chunk = (b + n_chunks - 1) / n_chunks;
   // For each chunk: net's forward on it, loss(out, first sample, width, d_out) fills the
   // loss gradient d_out (out_dim x width), then the backward adds the chunk's gradient. One
-  // workspace and gradient buffer per chunk width (full, last): nothing reallocates.
-  auto chunked = [&](Network& net, Workspace* ws, Matrix* d_out, auto&& loss) {
+  // workspace and gradient buffer per chunk width (chunk_buffers): nothing reallocates.
+  auto chunked = [&](Network& net, bool is_actor, auto&& loss) {
     net.zero_grad();
     for (Eigen::Index c = 0; c < n_chunks; ++c) {
       const Eigen::Index c0 = c * chunk, cols = std::min(chunk, b - c0);
-      const int w = cols == chunk ? 0 : 1;
-      ConstMatrixMap o(obs->data() + c0 * obs_dim_, obs_dim_, cols);
-      const Matrix& out = net.forward(ws[w], &o);
-      d_out[w].resize(out.rows(), cols);
-      loss(out, c0, cols, d_out[w]);
-      net.backward(ws[w], d_out[w]);
+      ChunkBuffers& cb = chunk_buffers(cols);
+      Workspace& ws = is_actor ? cb.actor_ws : cb.critic_ws;
+      Matrix& d_out = is_actor ? cb.d_mean : cb.d_value;
+      ConstMatrixMap o(obs_data + c0 * obs_dim_, obs_dim_, cols);
+      const Matrix& out = net.forward(ws, &o);
+      d_out.resize(out.rows(), cols);
+      loss(out, c0, cols, d_out);
+      net.backward(ws, d_out);
     }
   };
 
   // Actor: L = -mean(min(r A, clip(r, 1-eps, 1+eps) A)) - ent_coef * H.
-  const std::vector<float> sig = sigma();
+  const std::array<float, 2> sig = sigma2();
   const float inv_var[2] = {1.0f / (sig[0] * sig[0]), 1.0f / (sig[1] * sig[1])};
   const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
   double policy_loss = 0.0;
   float dlogstd[2] = {0.0f, 0.0f};
   const float lo = 1.0f - settings_.clip, hi = 1.0f + settings_.clip;
-  chunked(actor_, train_actor_ws_, d_mean_,
+  chunked(actor_, true,
           [&](const Matrix& mean, Eigen::Index c0, Eigen::Index cols, Matrix& d_mean) {
             for (Eigen::Index q = 0; q < cols; ++q) {
               const Eigen::Index j = c0 + q;
-              const float e0 = (*act)(0, j) - mean(0, q), e1 = (*act)(1, j) - mean(1, q);
+              const float e0 = act(0, j) - mean(0, q), e1 = act(1, j) - mean(1, q);
               const float logp = -0.5f * (e0 * e0 * inv_var[0] + e1 * e1 * inv_var[1]) -
                                  log_sig_sum - 2.0f * kHalfLog2Pi;
               const float r = std::exp(logp - logp_old[j]);
@@ -209,7 +231,7 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
 
   // Critic: L_v = vf_coef * mean((V - R)^2).
   double value_loss = 0.0;
-  chunked(critic_, train_critic_ws_, d_value_,
+  chunked(critic_, false,
           [&](const Matrix& v, Eigen::Index c0, Eigen::Index cols, Matrix& d_value) {
             for (Eigen::Index q = 0; q < cols; ++q) {
               const float e = v(0, q) - ret[c0 + q];
@@ -241,15 +263,14 @@ UpdateStats Ppo::update() {
   }
   UpdateStats sum{0.0, 0.0, 0.0, 0.0};
   int steps = 0;
-  std::vector<int64_t> perm, idx;
   if (settings_.minibatches > 1) {
-    perm.resize(size_t(m));
-    std::iota(perm.begin(), perm.end(), int64_t(0));
+    perm_.resize(size_t(m));
+    std::iota(perm_.begin(), perm_.end(), int64_t(0));
   }
   for (int e = 0; e < settings_.epochs; ++e) {
     if (settings_.minibatches <= 1) {
-      idx.clear();
-      const UpdateStats u = gradient_step(idx);
+      idx_.clear();
+      const UpdateStats u = gradient_step(idx_);
       sum.policy_loss += u.policy_loss, sum.value_loss += u.value_loss, ++steps;
       sum.entropy = u.entropy, sum.noise_scale = u.noise_scale;
       continue;
@@ -257,11 +278,11 @@ UpdateStats Ppo::update() {
     CounterRng rng(stream_key(seed_, 0x5045524Dull /* "PERM" */, uint64_t(updates_)), uint64_t(e)
                                                                                           << 32);
     for (int64_t i = m - 1; i > 0; --i)  // Fisher-Yates
-      std::swap(perm[size_t(i)], perm[size_t(rng.below(uint32_t(i + 1)))]);
+      std::swap(perm_[size_t(i)], perm_[size_t(rng.below(uint32_t(i + 1)))]);
     for (int mb = 0; mb < settings_.minibatches; ++mb) {
       const int64_t b = m * mb / settings_.minibatches, en = m * (mb + 1) / settings_.minibatches;
-      idx.assign(perm.begin() + b, perm.begin() + en);
-      const UpdateStats u = gradient_step(idx);
+      idx_.assign(perm_.begin() + b, perm_.begin() + en);
+      const UpdateStats u = gradient_step(idx_);
       sum.policy_loss += u.policy_loss, sum.value_loss += u.value_loss, ++steps;
       sum.entropy = u.entropy, sum.noise_scale = u.noise_scale;
     }
@@ -292,10 +313,12 @@ void Ppo::load(const TensorFile& f) {
   get_adam(f, "critic", critic_opt_);
   get_vector(f, "log_std", log_std_);
   get_adam(f, "log_std", log_std_opt_);
-  var_ = float(get_float(f, "ppo.var"));
-  updates_ = get_int(f, "ppo.updates");
-  t_ = int(get_int(f, "ppo.rollout_t"));
-  if (t_ != 0) throw CheckpointError(f.path + ": PPO checkpoint taken inside a rollout");
+  var_ = float(get_finite(f, "ppo.var", std::numeric_limits<float>::min(),
+                          std::numeric_limits<float>::max()));
+  updates_ = get_int(f, "ppo.updates", 0, std::numeric_limits<int64_t>::max());
+  if (get_int(f, "ppo.rollout_t") != 0)
+    checkpoint_fail(f, "PPO checkpoint taken inside a rollout (ppo.rollout_t is not 0)");
+  t_ = 0;
 }
 
 }  // namespace batchnav

@@ -6,6 +6,7 @@
 // the log-probability taken at the clipped action the env received.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -28,6 +29,7 @@ class Ppo : public Agent {
   UpdateStats update() override;
   bool wants_env_reset() const override { return settings_.reset_each_rollout && t_ == 0; }
   int64_t updates() const override { return updates_; }
+  int64_t rollouts() const override { return updates_; }  // one update per rollout
   bool at_boundary() const override { return t_ == 0; }
   void save(TensorFile& f) const override;
   void load(const TensorFile& f) override;
@@ -39,7 +41,7 @@ class Ppo : public Agent {
   // One clipped-surrogate + value step on samples [idx] of the rollout (all when idx is empty);
   // advantages must already be computed. Returns (policy loss, value loss, entropy).
   UpdateStats gradient_step(const std::vector<int64_t>& idx);
-  std::vector<float> sigma() const;  // current action standard deviations
+  std::vector<float> sigma() const;  // current action standard deviations (tests)
   // Learned std: d(loss)/d(log sigma) of the last gradient step.
   const std::vector<float>& log_std_grad() const { return log_std_grad_; }
 
@@ -54,13 +56,26 @@ class Ppo : public Agent {
   Adam actor_opt_, critic_opt_, log_std_opt_;
   std::vector<float> log_std_, log_std_grad_;  // learned std (2)
   float var_;                                  // fixed std: current variance
+  // The buffers of one chunk width of a gradient step (workspaces, loss gradients). A run has
+  // at most four widths (minibatches of two sizes, each in full chunks and a shorter last
+  // one), so after the first update nothing reallocates.
+  struct ChunkBuffers {
+    Eigen::Index width = 0;  // 0: unused
+    Workspace actor_ws, critic_ws;
+    Matrix d_mean, d_value;
+  };
+  ChunkBuffers& chunk_buffers(Eigen::Index width);
+  void gather_minibatch(const std::vector<int64_t>& idx);
+  std::array<float, 2> sigma2() const;
+
   Workspace act_ws_, value_ws_, final_ws_;
-  Workspace train_actor_ws_[2], train_critic_ws_[2];  // full chunks, the shorter last chunk
+  std::array<ChunkBuffers, 4> chunks_;
   RolloutBuffer rollout_;
   int t_ = 0;  // steps stored in the current rollout
   int64_t updates_ = 0;
-  Matrix mb_obs_, mb_act_, d_mean_[2], d_value_[2];  // loss gradients: full, last chunk
+  Matrix mb_obs_, mb_act_;  // a minibatch's columns (grown to the largest minibatch)
   std::vector<float> mb_logp_, mb_adv_, mb_ret_;
+  std::vector<int64_t> perm_, idx_;  // update(): the sample order, one minibatch of it
   Matrix final_obs_;
   std::vector<int> trunc_idx_;
 };

@@ -1,27 +1,63 @@
 #include "learners/state_io.hpp"
 
+#include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
-
-#include "learners/ddpg_common.hpp"
 
 namespace batchnav {
 
 namespace {
-[[noreturn]] void fail(const TensorFile& f, const std::string& what) {
+
+std::string shape_text(const std::vector<int64_t>& s) {
+  std::string out = "[";
+  for (size_t k = 0; k < s.size(); ++k) out += (k ? ", " : "") + std::to_string(s[k]);
+  return out + "]";
+}
+
+// The tensor `name`, of exactly `shape`.
+const NamedTensor& tensor_of_shape(const TensorFile& f, const std::string& name,
+                                   const std::vector<int64_t>& shape, const std::string& hint) {
+  const NamedTensor& t = f.at(name);
+  if (t.shape != shape)
+    checkpoint_fail(f, "tensor '" + name + "' has shape " + shape_text(t.shape) +
+                           ", this configuration needs " + shape_text(shape) + hint);
+  return t;
+}
+
+void check_finite(const TensorFile& f, const NamedTensor& t) {
+  for (size_t k = 0; k < t.data.size(); ++k)
+    if (!std::isfinite(t.data[k]))
+      checkpoint_fail(f, "tensor '" + t.name + "' holds a non-finite value (" +
+                             std::to_string(t.data[k]) + " at index " + std::to_string(k) +
+                             "): the run diverged or the file is corrupted");
+}
+
+std::vector<int64_t> layer_shape(const Network::TensorView& tv) {
+  return tv.cols == 1 && tv.name.find(".bias") != std::string::npos
+             ? std::vector<int64_t>{tv.rows}
+             : std::vector<int64_t>{tv.rows, tv.cols};
+}
+
+const std::string& meta(const TensorFile& f, const std::string& key) {
+  auto it = f.metadata.find(key);
+  if (it == f.metadata.end()) checkpoint_fail(f, "metadata key '" + key + "' is missing");
+  return it->second;
+}
+
+}  // namespace
+
+void checkpoint_fail(const TensorFile& f, const std::string& what) {
   throw CheckpointError((f.path.empty() ? std::string("checkpoint") : f.path) + ": " + what);
 }
-}  // namespace
 
 void put_vector(TensorFile& f, const std::string& name, const std::vector<float>& v) {
   f.tensors.push_back({name, {int64_t(v.size())}, v});
 }
 
 void get_vector(const TensorFile& f, const std::string& name, std::vector<float>& v) {
-  const NamedTensor& t = f.at(name);
-  if (t.data.size() != v.size())
-    fail(f, "tensor '" + name + "' has " + std::to_string(t.data.size()) +
-                " values, this configuration needs " + std::to_string(v.size()));
+  const NamedTensor& t = tensor_of_shape(f, name, {int64_t(v.size())}, "");
+  check_finite(f, t);
   v = t.data;
 }
 
@@ -29,9 +65,7 @@ void put_network(TensorFile& f, const std::string& prefix, const Network& net) {
   for (const auto& tv : net.tensors()) {
     NamedTensor t;
     t.name = prefix + "." + tv.name;
-    t.shape = tv.cols == 1 && tv.name.find(".bias") != std::string::npos
-                  ? std::vector<int64_t>{tv.rows}
-                  : std::vector<int64_t>{tv.rows, tv.cols};
+    t.shape = layer_shape(tv);
     t.data.resize(size_t(tv.rows) * size_t(tv.cols));
     for (int r = 0; r < tv.rows; ++r)  // column-major storage -> row-major tensor
       for (int c = 0; c < tv.cols; ++c)
@@ -43,14 +77,19 @@ void put_network(TensorFile& f, const std::string& prefix, const Network& net) {
 void get_network(const TensorFile& f, const std::string& prefix, Network& net) {
   for (const auto& tv : net.tensors()) {
     const std::string name = prefix + "." + tv.name;
-    const NamedTensor& t = f.at(name);
-    if (t.data.size() != size_t(tv.rows) * size_t(tv.cols))
-      fail(f, "tensor '" + name + "' has " + std::to_string(t.data.size()) + " values, expected " +
-                  std::to_string(int64_t(tv.rows) * tv.cols) +
-                  " (the checkpoint's network differs from the configured one)");
+    const std::vector<int64_t> shape = layer_shape(tv);
+    const NamedTensor* t = f.find(name);
+    // A transposed weight ([in, out], as a y = x W layer stores it) has the right count.
+    const bool transposed = t && shape.size() == 2 && tv.rows != tv.cols &&
+                            t->shape == std::vector<int64_t>{tv.cols, tv.rows};
+    const NamedTensor& ok = tensor_of_shape(
+        f, name, shape,
+        transposed ? " (it is stored transposed: weights are [out, in], as PyTorch's nn.Linear)"
+                   : " (the checkpoint's network differs from the configured one)");
+    check_finite(f, ok);
     for (int r = 0; r < tv.rows; ++r)
       for (int c = 0; c < tv.cols; ++c)
-        net.params[size_t(tv.offset + int64_t(c) * tv.rows + r)] = t.data[size_t(r) * tv.cols + c];
+        net.params[size_t(tv.offset + int64_t(c) * tv.rows + r)] = ok.data[size_t(r) * tv.cols + c];
   }
 }
 
@@ -63,7 +102,11 @@ void put_adam(TensorFile& f, const std::string& prefix, const Adam& opt) {
 void get_adam(const TensorFile& f, const std::string& prefix, Adam& opt) {
   get_vector(f, prefix + ".adam_m", opt.m);
   get_vector(f, prefix + ".adam_v", opt.v);
-  opt.t = get_int(f, prefix + ".adam_t");
+  for (size_t k = 0; k < opt.v.size(); ++k)
+    if (opt.v[k] < 0.0f)
+      checkpoint_fail(f, "tensor '" + prefix + ".adam_v' (a second moment) holds " +
+                             std::to_string(opt.v[k]) + " < 0 at index " + std::to_string(k));
+  opt.t = get_int(f, prefix + ".adam_t", 0, int64_t(1) << 53);
 }
 
 void put_int(TensorFile& f, const std::string& key, int64_t v) {
@@ -76,19 +119,16 @@ void put_float(TensorFile& f, const std::string& key, double v) {
   f.metadata[key] = buf;
 }
 
-namespace {
-const std::string& meta(const TensorFile& f, const std::string& key) {
-  auto it = f.metadata.find(key);
-  if (it == f.metadata.end()) fail(f, "metadata key '" + key + "' is missing");
-  return it->second;
-}
-}  // namespace
-
-int64_t get_int(const TensorFile& f, const std::string& key) {
+int64_t get_int(const TensorFile& f, const std::string& key, int64_t lo, int64_t hi) {
   const std::string& s = meta(f, key);
   char* end = nullptr;
+  errno = 0;
   const long long v = std::strtoll(s.c_str(), &end, 10);
-  if (s.empty() || *end != '\0') fail(f, "metadata '" + key + "' = '" + s + "' is not an integer");
+  if (s.empty() || *end != '\0')
+    checkpoint_fail(f, "metadata '" + key + "' = '" + s + "' is not an integer");
+  if (errno == ERANGE || v < lo || v > hi)
+    checkpoint_fail(f, "metadata '" + key + "' = " + s + " is out of range [" + std::to_string(lo) +
+                           ", " + std::to_string(hi) + "]");
   return v;
 }
 
@@ -96,7 +136,19 @@ double get_float(const TensorFile& f, const std::string& key) {
   const std::string& s = meta(f, key);
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
-  if (s.empty() || *end != '\0') fail(f, "metadata '" + key + "' = '" + s + "' is not a number");
+  if (s.empty() || *end != '\0')
+    checkpoint_fail(f, "metadata '" + key + "' = '" + s + "' is not a number");
+  return v;
+}
+
+double get_finite(const TensorFile& f, const std::string& key, double lo, double hi) {
+  const double v = get_float(f, key);
+  if (!std::isfinite(v) || v < lo || v > hi) {
+    char range[96];
+    std::snprintf(range, sizeof range, "[%g, %g]", lo, hi);
+    checkpoint_fail(
+        f, "metadata '" + key + "' = " + meta(f, key) + " is not a finite number in " + range);
+  }
   return v;
 }
 
@@ -116,40 +168,31 @@ void put_replay(TensorFile& f, const std::string& prefix, const ReplayBuffer& rb
 
 void get_replay(const TensorFile& f, const std::string& prefix, ReplayBuffer& rb,
                 const std::string& capacity_key) {
-  const int64_t m = get_int(f, prefix + ".size"), next = get_int(f, prefix + ".next");
-  if (m < 0 || m > rb.capacity() || next < 0 || next >= rb.capacity())
-    throw CheckpointError(f.path + ": replay size " + std::to_string(m) + " does not fit " +
-                          capacity_key + " (a ring of " + std::to_string(rb.capacity()) + ")");
-  auto take = [&](const std::string& name, std::vector<float>& dst, int64_t width) {
-    const NamedTensor& t = f.at(prefix + name);
-    if (int64_t(t.data.size()) != m * width)
-      throw CheckpointError(f.path + ": tensor '" + prefix + name + "' has the wrong size");
+  const int64_t cap = rb.capacity();
+  const int64_t m = get_int(f, prefix + ".size");
+  if (m < 0 || m > cap)
+    checkpoint_fail(f, "metadata '" + prefix + ".size' = " + std::to_string(m) +
+                           ": the replay does not fit " + capacity_key + " (a ring of " +
+                           std::to_string(cap) + ")");
+  // A ring fills slot by slot: until it is full the next slot is its size.
+  const int64_t next = get_int(f, prefix + ".next", m < cap ? m : 0, m < cap ? m : cap - 1);
+  const int64_t od = rb.obs_dim(), ad = rb.act_dim();
+  auto take = [&](const std::string& name, std::vector<float>& dst, std::vector<int64_t> shape) {
+    const NamedTensor& t = tensor_of_shape(f, prefix + name, shape, "");
+    check_finite(f, t);
     std::copy(t.data.begin(), t.data.end(), dst.begin());
   };
-  take(".obs", rb.obs, rb.obs_dim());
-  take(".act", rb.act, rb.act_dim());
-  take(".rew", rb.rew, 1);
-  take(".next_obs", rb.next_obs, rb.obs_dim());
-  take(".done", rb.done, 1);
+  take(".obs", rb.obs, {m, od});
+  take(".act", rb.act, {m, ad});
+  take(".rew", rb.rew, {m});
+  take(".next_obs", rb.next_obs, {m, od});
+  take(".done", rb.done, {m});
+  for (int64_t k = 0; k < m; ++k)
+    if (rb.done[size_t(k)] != 0.0f && rb.done[size_t(k)] != 1.0f)
+      checkpoint_fail(f, "tensor '" + prefix + ".done' holds " +
+                             std::to_string(rb.done[size_t(k)]) + " at index " + std::to_string(k) +
+                             " (done flags are 0 or 1)");
   rb.restore(m, next);
-}
-
-void DdpgSchedule::save(TensorFile& f) const {
-  put_float(f, "ddpg.sigma", sigma);
-  put_int(f, "ddpg.gradient_steps", gradient_steps);
-  put_int(f, "ddpg.rounds", rounds);
-  put_int(f, "ddpg.rounds_due", rounds_due);
-  put_int(f, "ddpg.steps_since_round", steps_since_round);
-  put_int(f, "ddpg.env_steps", env_steps);
-}
-
-void DdpgSchedule::load(const TensorFile& f) {
-  sigma = float(get_float(f, "ddpg.sigma"));
-  gradient_steps = get_int(f, "ddpg.gradient_steps");
-  rounds = get_int(f, "ddpg.rounds");
-  rounds_due = get_int(f, "ddpg.rounds_due");
-  steps_since_round = get_int(f, "ddpg.steps_since_round");
-  env_steps = get_int(f, "ddpg.env_steps");
 }
 
 }  // namespace batchnav

@@ -1,4 +1,4 @@
-// learners/mddpg.hpp: MDDPG with one actor and one ring is DDPG (same seed, same weights);
+// learners/mddpg.hpp: DDPG is MDDPG with one actor and one ring under DDPG's tensor names;
 // instances are split among the actors in contiguous groups; each transition is filed in the
 // ring of its actor and of its step's outcome; minibatches draw the rings in the configured
 // proportions (a statistical test with a fixed seed) and fall back to the non-empty rings;
@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "core/batch_state.hpp"
@@ -51,7 +53,10 @@ std::vector<int> outcomes_at(int t, int n) {
 
 }  // namespace
 
-TEST(Mddpg, OneActorOneRingIsDdpgBitForBit) {
+// DDPG is MDDPG with one actor and one ring (one implementation): the same steps give the same
+// rounds and weights, and a DDPG checkpoint keeps DDPG's tensor names, in DDPG's order, each
+// holding what MDDPG stores under its own name for the same role.
+TEST(Mddpg, DdpgIsOneActorOneRingUnderDdpgNames) {
   const DdpgSettings d = small_ddpg();
   const int n = 4, obs = 5;
   Ddpg ref(d, n, obs, 77);
@@ -76,6 +81,65 @@ TEST(Mddpg, OneActorOneRingIsDdpgBitForBit) {
   ref.act_deterministic(s1.obs.data(), n, a1.data());
   m.act_deterministic(s2.obs.data(), n, a2.data());
   EXPECT_EQ(a1, a2);
+
+  TensorFile fd, fm;
+  ref.save(fd);
+  m.save(fm);
+  std::vector<std::string> names;
+  for (const NamedTensor& t : fd.tensors) names.push_back(t.name);
+  const std::vector<std::string> ddpg_names = {// the names DDPG checkpoints have always had
+                                               "actor.layer0.weight",
+                                               "actor.layer0.bias",
+                                               "actor.layer1.weight",
+                                               "actor.layer1.bias",
+                                               "critic.layer0.weight",
+                                               "critic.layer0.bias",
+                                               "critic.layer1.weight",
+                                               "critic.layer1.bias",
+                                               "critic.layer2.weight",
+                                               "critic.layer2.bias",
+                                               "actor_target.layer0.weight",
+                                               "actor_target.layer0.bias",
+                                               "actor_target.layer1.weight",
+                                               "actor_target.layer1.bias",
+                                               "critic_target.layer0.weight",
+                                               "critic_target.layer0.bias",
+                                               "critic_target.layer1.weight",
+                                               "critic_target.layer1.bias",
+                                               "critic_target.layer2.weight",
+                                               "critic_target.layer2.bias",
+                                               "actor.adam_m",
+                                               "actor.adam_v",
+                                               "critic.adam_m",
+                                               "critic.adam_v",
+                                               "ou_state",
+                                               "replay.obs",
+                                               "replay.act",
+                                               "replay.rew",
+                                               "replay.next_obs",
+                                               "replay.done"};
+  EXPECT_EQ(names, ddpg_names);
+  auto mddpg_name = [](const std::string& s) {
+    for (const auto& [from, to] :
+         std::vector<std::pair<std::string, std::string>>{{"actor_target.", "actor0_target."},
+                                                          {"actor.", "actor0."},
+                                                          {"replay.", "replay.0.0."}})
+      if (s.rfind(from, 0) == 0) return to + s.substr(from.size());
+    return s;
+  };
+  for (const NamedTensor& t : fd.tensors) {
+    const NamedTensor* u = fm.find(mddpg_name(t.name));
+    ASSERT_NE(u, nullptr) << t.name;
+    EXPECT_EQ(t.shape, u->shape) << t.name;
+    EXPECT_EQ(t.data, u->data) << t.name;
+  }
+  for (const auto& [k, v] : fd.metadata) EXPECT_EQ(fm.metadata.at(mddpg_name(k)), v) << k;
+  // Each reads its own names back.
+  Ddpg back(d, n, obs, 1);
+  back.load(fd);
+  EXPECT_EQ(back.actor().params, ref.actor().params);
+  EXPECT_EQ(back.replay().obs, ref.replay().obs);
+  EXPECT_THROW(back.load(fm), CheckpointError) << "MDDPG's names are not DDPG's";
 }
 
 TEST(Mddpg, ActorsDriveContiguousGroupsWithTheirOwnNetworks) {
