@@ -13,3 +13,7 @@ endif()
 # Eigen's matrix-product kernels (a known false positive of that compiler version).
 target_compile_options(batchnav_learners PUBLIC
   $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-maybe-uninitialized>)
+
+# The trainer's modules: checkpoints (write order, fsync, load checks), append-only run logs,
+# evaluation, the agent factory.
+target_sources(batchnav_learners PRIVATE durable_file.cpp run_log.cpp)
