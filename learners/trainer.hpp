@@ -1,59 +1,61 @@
 // The in-process trainer: one BatchEnv, one Agent, and the loop between them. Each batched step
-// the agent writes the actions of every instance into the env's action block, the env steps,
-// and the agent reads reward / terminated / truncated / final_obs in place; updates run when
-// the agent says they are due. Nothing is copied between the simulator and the learner except
-// into the learner's own buffers.
+// (Trainer::step) the agent writes the actions of every instance into the env's action block,
+// the env steps, the agent reads reward / terminated / truncated / final_obs in place, and then
+// whatever is due runs: update rounds, a selection evaluation, a checkpoint, a progress line.
+// Nothing is copied between the simulator and the learner except into the learner's own
+// buffers. A report callback sees every updates.csv row and selection result, and may stop the
+// run (the sweeps' early stopping).
 //
 // A run folder holds: config.yaml (the resolved config), episodes.csv (one row per segment),
-// updates.csv (one row per `train.log_every` updates), checkpoint/ (checkpoint.json naming the
-// current state-*.safetensors with its SHA-256, and config.yaml), and eval.json after the
-// final evaluation. Logs and checkpoints are rewritten atomically, so a run killed at any point
-// can be resumed from its last checkpoint (`--resume DIR`): the logs are cut back to it and the
-// run goes on exactly as an uninterrupted one would.
+// updates.csv (one row per `train.log_every` updates), selection.csv and best/ (with
+// train.select_every), checkpoint/ (learners/checkpoint.hpp), and eval.json after the final
+// evaluation. The logs are append-only (learners/run_log.hpp) and checkpoints kill-safe, so a
+// run killed at any moment resumes from its last checkpoint (`--resume DIR`): the logs are cut
+// back to it and the run goes on exactly as an uninterrupted one would.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
-#include <vector>
 
-#include "core/geometry.hpp"
 #include "envs/env.hpp"
 #include "learners/agent.hpp"
+#include "learners/checkpoint.hpp"
+#include "learners/evaluate.hpp"
 #include "learners/learner_settings.hpp"
+#include "learners/make_agent.hpp"
+#include "learners/run_log.hpp"
 
 namespace batchnav {
 
-std::unique_ptr<Agent> make_agent(const RunConfig& c, int obs_dim);
-
-struct EvalResult {
-  int episodes = 0, arrivals = 0, collisions = 0, timeouts = 0, impassables = 0;
-  int targets_per_episode = 1;        // target.count of a multi-stage world, else 1
-  double mean_targets_collected = 0;  // targets reached per episode
-  double impassable_rate = 0;
-  double success_rate = 0, collision_rate = 0, timeout_rate = 0;
-  double mean_path_length_m = 0;  // successful episodes: distance driven to the target
-  double mean_steps = 0;          // successful episodes: steps to the target
-  double mean_time_to_target_s = 0;
-  double mean_steps_all = 0;  // every episode
-  double wall_s = 0;
-  double arrival_radius_m = 0;  // env.test_arrival_radius when set, else env.arrival_radius
+// One updates.csv row: the statistics of train.log_every updates and of the segments that
+// ended since the previous row (NaN where undefined: no segment ended, DDPG's entropy).
+struct UpdateRow {
+  int64_t update = 0, env_steps = 0;
+  double elapsed_s = 0, env_steps_per_s = 0;  // wall clock
+  double policy_loss = 0, value_loss = 0, entropy = 0, noise_scale = 0;
+  int64_t episodes = 0;
+  double success_rate = 0, collision_rate = 0, avg_reward_per_step = 0;
 };
 
-// Runs `episodes` evaluation episodes of the deterministic policy, one per instance, all in
-// parallel: each starts at the start pose with a fresh target and ends at its first arrival,
-// collision, timeout or impassable zone. In a multi-stage world (target.count = K) an episode
-// is the whole tour: it succeeds when all K targets are reached, and the path length and
-// steps are the tour's. `paths` / `targets`, if given, receive each episode's trajectory.
-EvalResult evaluate(Agent& agent, Settings env_settings, int episodes, uint64_t seed,
-                    std::vector<std::vector<Vec2>>* paths = nullptr,
-                    std::vector<Vec2>* targets = nullptr);
-std::string eval_json(const EvalResult& r, const std::string& world, const std::string& source);
+// What a report callback sees: the run's counts, and the updates.csv row or the selection
+// evaluation that was just made (one of the two is set).
+struct TrainReport {
+  int64_t env_steps = 0, episodes = 0, updates = 0;
+  const UpdateRow* row = nullptr;
+  const EvalResult* selection = nullptr;
+};
+// Returns false to stop the run: it ends at the next update boundary with a checkpoint (so
+// `--resume` can take it on to train.steps) and without the final evaluation.
+using ReportFn = std::function<bool(const TrainReport&)>;
 
 struct TrainOptions {
   std::string out_dir;
   bool resume = false;  // continue the run in out_dir from its checkpoint
   bool quiet = false;   // no progress lines
+  ReportFn on_report;   // optional
 };
 
 struct TrainSummary {
@@ -61,19 +63,73 @@ struct TrainSummary {
   double wall_s = 0, env_steps_per_s = 0;
   EvalResult eval;
   bool evaluated = false;
+  bool stopped = false;  // a report callback stopped the run before train.steps
 };
 
-// Trains per `config` into opts.out_dir (created if needed). With opts.resume the config is
-// read from out_dir/config.yaml and `config` is ignored. Throws ConfigError / CheckpointError /
-// std::runtime_error with a message naming the file and the problem.
+class Trainer {
+ public:
+  // Starts a run in opts.out_dir (created if needed), or with opts.resume continues the run
+  // there from its checkpoint (the config is then the checkpoint's and `config` is ignored).
+  // Throws ConfigError / CheckpointError / std::runtime_error naming the file and the problem.
+  Trainer(const RunConfig& config, const TrainOptions& opts);
+  ~Trainer();
+  Trainer(const Trainer&) = delete;
+  Trainer& operator=(const Trainer&) = delete;
+
+  // True once train.steps are done (or a report asked to stop) at an update boundary (PPO
+  // runs on to the end of a rollout in progress).
+  bool done() const;
+  // One batched step: act, env step, observe, log the segments that ended, then each update
+  // round due, a selection evaluation, a checkpoint and a progress line when they fall due.
+  void step();
+  // The final checkpoint (unless the last step wrote one), then the evaluation.
+  TrainSummary finish();
+  // while (!done()) step(); return finish();
+  TrainSummary run();
+
+  const RunConfig& config() const { return c_; }
+  const Agent& agent() const { return *agent_; }
+  const BatchEnv& env() const { return *env_; }
+  const TrainerCounters& counters() const { return t_.k; }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct Window {  // segments since the last progress line
+    int64_t episodes = 0, arrivals = 0, collisions = 0;
+    double avg_sum = 0.0;
+  };
+
+  void start_fresh();
+  void start_resumed(CheckpointFiles& cf);
+  void open_logs(bool resume);
+  double elapsed() const;
+  void log_segment_ends();
+  bool run_due_updates();
+  void write_update_row();
+  void maybe_select();
+  void maybe_checkpoint(bool updated);
+  void save(const std::string& run_dir);
+  void print_progress();
+  void print_start() const;
+  void report(const TrainReport& r);
+
+  RunConfig c_;
+  TrainOptions opts_;
+  std::string dir_;
+  uint64_t seed_ = 0;
+  std::unique_ptr<BatchEnv> env_;
+  std::unique_ptr<Agent> agent_;
+  TrainerState t_;
+  RunLog episodes_log_, updates_log_, selection_log_;
+  double best_success_ = -1.0, best_steps_ = 0.0;  // the selection's best so far
+  int64_t saved_at_ = -1;  // env steps of the checkpoint on disk (-1: none yet)
+  bool stop_ = false;
+  Window line_;
+  double elapsed0_ = 0;  // run time before this process (a resumed run)
+  Clock::time_point t0_, last_print_, last_flush_, last_checkpoint_;
+};
+
+// Trains per `config` into opts.out_dir: Trainer(config, opts).run().
 TrainSummary train(const RunConfig& config, const TrainOptions& opts);
-
-// A checkpoint folder's config and agent (for eval). Verifies version and checksum.
-struct LoadedCheckpoint {
-  RunConfig config;
-  std::unique_ptr<Agent> agent;
-  int64_t env_steps = 0;
-};
-LoadedCheckpoint load_checkpoint(const std::string& dir);
 
 }  // namespace batchnav

@@ -112,7 +112,7 @@ RunConfig ddpg_config(int64_t steps, std::vector<std::string> extra = {}) {
 }
 
 TrainSummary run(const RunConfig& c, const std::string& dir, bool resume = false) {
-  return train(c, TrainOptions{dir, resume, true});
+  return train(c, TrainOptions{dir, resume, true, {}});
 }
 
 // The state file a checkpoint folder names.
@@ -545,7 +545,7 @@ TEST(CheckpointErrors, CorruptedTruncatedMissingAndForeign) {
     const std::string e = load_error(dir);
     EXPECT_TRUE(contains(e, "checksum")) << e;
     EXPECT_TRUE(contains(e, fs::path(p).filename().string())) << e;
-    EXPECT_THROW(train(ppo_config(512), TrainOptions{dir, true, true}), CheckpointError);
+    EXPECT_THROW(train(ppo_config(512), TrainOptions{dir, true, true, {}}), CheckpointError);
   }
   {  // truncated state file
     const std::string dir = fresh();
