@@ -20,3 +20,8 @@ target_sources(batchnav_learners PRIVATE checkpoint.cpp durable_file.cpp evaluat
   make_agent.cpp run_log.cpp)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(batchnav_learners PRIVATE nlohmann_json::nlohmann_json)
+# Eigen checks each of its heap allocations against a flag tests can clear
+# (Eigen::internal::set_is_malloc_allowed), so tests/test_no_alloc.cpp can show that the hot
+# paths allocate nothing; set everywhere the learners' headers are, so every copy of Eigen's
+# inline allocator is the same.
+target_compile_definitions(batchnav_learners PUBLIC EIGEN_RUNTIME_NO_MALLOC)
