@@ -148,6 +148,12 @@ void set_env(TensorFile& f, const std::string& column, size_t i, T value) {
   std::memcpy(reinterpret_cast<char*>(t.data.data()) + i * sizeof(T), &value, sizeof(T));
 }
 
+// Bit for bit (NaN payloads too: env-state columns are raw bytes packed into floats).
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+}
+
 template <class F>
 std::string error_of(F&& f) {
   try {
@@ -533,6 +539,13 @@ int run_child(const std::string& algo, const std::string& dir, bool resume, doub
   return status;
 }
 
+bool killed_by_us(int status) {  // SIGKILL (an ASan abort is SIGABRT: a failure)
+  return WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
+}
+bool exited_ok(int status) {
+  return WIFEXITED(status) && WEXITSTATUS(status) == 0;
+}
+
 // The final state of a run: its checkpoint (every tensor, every metadata value but the wall
 // clock), the trainer's in-memory state (the env's state hash, the agent's tensors), the logs
 // (updates.csv without its wall-clock columns) and eval.json.
@@ -604,9 +617,7 @@ void expect_same(const FinalState& a, const FinalState& b, const std::string& wh
   for (size_t k = 0; k < a.tensors.size(); ++k) {
     EXPECT_EQ(a.tensors[k].name, b.tensors[k].name) << what;
     EXPECT_EQ(a.tensors[k].shape, b.tensors[k].shape) << what << " " << a.tensors[k].name;
-    EXPECT_EQ(0, std::memcmp(
-                     a.tensors[k].data.data(), b.tensors[k].data.data(),
-                     std::min(a.tensors[k].data.size(), b.tensors[k].data.size()) * sizeof(float)))
+    EXPECT_TRUE(same_bits(a.tensors[k].data, b.tensors[k].data))
         << what << ": tensor " << a.tensors[k].name << " differs";
   }
   EXPECT_EQ(a.metadata, b.metadata) << what;
@@ -640,30 +651,37 @@ TEST(CheckpointKill, KilledRunsResumeToTheUninterruptedState) {
     std::cout << "[ kill     ] " << algo << ": an uninterrupted child takes " << full_s << " s\n";
     const FinalState ref = finish_in_process(algo, base / "ref");
     expect_same(ref, finish_in_process(algo, base / "child_ref"), "uninterrupted child");
-    std::uniform_real_distribution<double> delay(0.0, full_s);
+    std::uniform_real_distribution<double> delay(0.0, 0.9 * full_s);
     for (int k = 0; k < random_trials + hook_trials; ++k) {
       const std::string dir = base / ("trial" + std::to_string(k));
       std::string what;
       int status;
       if (k < random_trials) {
-        const double d = delay(rng);
-        what = "killed after " + std::to_string(d) + " s";
+        double d = delay(rng);
         status = run_child(algo, dir, false, d);
+        // It finished first (a faster run than the one measured): again, earlier.
+        for (int retry = 0; retry < 3 && exited_ok(status); ++retry) {
+          fs::remove_all(dir);
+          d *= 0.5;
+          status = run_child(algo, dir, false, d);
+        }
+        what = "killed after " + std::to_string(d) + " s";
         if (k % 3 == 2 && has_checkpoint(dir)) {  // and the resumed run killed too
           const double d2 = delay(rng);
           what += ", resumed and killed after " + std::to_string(d2) + " s";
-          run_child(algo, dir, true, d2);
+          const int s2 = run_child(algo, dir, true, d2);
+          ASSERT_TRUE(killed_by_us(s2) || exited_ok(s2)) << what << ": status " << s2;
         }
       } else {
         const std::string& point = points[size_t(k - random_trials) % points.size()];
         const int n = point == "checkpoint.config_synced" ? 1 : 1 + int(rng() % 6);
         what = "killed at " + point + ":" + std::to_string(n);
         status = run_child(algo, dir, false, -1, point + ":" + std::to_string(n));
-        EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << what;
+        EXPECT_TRUE(killed_by_us(status)) << what;
       }
-      ASSERT_TRUE(WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) == 0))
+      ASSERT_TRUE(killed_by_us(status) || exited_ok(status))
           << what << ": the child failed (status " << status << ")";
-      killed += WIFSIGNALED(status);
+      killed += killed_by_us(status);
       ++trials;
       expect_same(ref, finish_in_process(algo, dir), what);
       fs::remove_all(dir);
@@ -671,7 +689,7 @@ TEST(CheckpointKill, KilledRunsResumeToTheUninterruptedState) {
   }
   std::cout << "[ kill     ] " << trials << " runs, " << killed << " killed, each resumed\n";
   EXPECT_GE(trials, 20);
-  EXPECT_GE(killed, 15);
+  EXPECT_GE(killed, 20);
 }
 
 // ---- stopping from the report callback --------------------------------------------------
@@ -705,8 +723,6 @@ TEST(TrainerReportStop, AStoppedRunIsCheckpointedAndResumesToTheUninterruptedSta
   const TensorFile fb = load_safetensors(named_state(b.path.string()));
   for (const NamedTensor& t : fa.tensors) {
     const NamedTensor& u = fb.at(t.name);
-    ASSERT_EQ(t.data.size(), u.data.size()) << t.name;
-    EXPECT_EQ(0, std::memcmp(t.data.data(), u.data.data(), t.data.size() * sizeof(float)))
-        << t.name;
+    EXPECT_TRUE(same_bits(t.data, u.data)) << t.name;
   }
 }
