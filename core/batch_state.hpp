@@ -16,6 +16,7 @@
 // every i of that part, whichever kind the column is.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <string>
@@ -33,12 +34,12 @@ struct Range {
 };
 
 // Column flags.
-inline constexpr unsigned kExported = 1;   // a plain Column that learners read or write in place
-inline constexpr unsigned kHashed = 2;     // part of BatchState::hash() (the simulated state)
-inline constexpr unsigned kSaved = 4;      // written to checkpoints, required on restore
-inline constexpr unsigned kParameter = 8;  // a per-instance parameter, set when the env is
-                                           // built: saved, optional on restore (an older
-                                           // checkpoint keeps the configured value)
+inline constexpr unsigned kExported = 1;  // a plain Column that learners read or write in place
+inline constexpr unsigned kHashed = 2;    // part of BatchState::hash() (the simulated state)
+inline constexpr unsigned kSaved = 4;     // written to checkpoints
+inline constexpr unsigned kOptional = 8;  // may be missing on restore (a per-instance parameter,
+                                          // set when the env is built: an older checkpoint
+                                          // keeps the configured value)
 
 // Elements per instance of a column.
 enum class Width : uint8_t {
@@ -113,17 +114,17 @@ enum class Width : uint8_t {
   /* written by the caller before step() */                                                \
   X(action, float, kAct, kExported | kSaved)                                               \
   /* reward weights (envs/settings.hpp RewardWeights): one batch can hold many */          \
-  X(w_arrive, float, kOne, kParameter)                                                     \
-  X(w_collision, float, kOne, kParameter)                                                  \
-  X(w_progress, float, kOne, kParameter)                                                   \
-  X(w_regress, float, kOne, kParameter)                                                    \
-  X(w_regress_const, float, kOne, kParameter)                                              \
-  X(w_g_dis, float, kOne, kParameter)                                                      \
-  X(w_distance, float, kOne, kParameter)                                                   \
-  X(w_obstacle, float, kOne, kParameter)                                                   \
-  X(w_obstacle_gamma, float, kOne, kParameter)                                             \
-  X(w_step, float, kOne, kParameter)                                                       \
-  X(w_impassable, float, kOne, kParameter)                                                 \
+  X(w_arrive, float, kOne, kSaved | kOptional)                                             \
+  X(w_collision, float, kOne, kSaved | kOptional)                                          \
+  X(w_progress, float, kOne, kSaved | kOptional)                                           \
+  X(w_regress, float, kOne, kSaved | kOptional)                                            \
+  X(w_regress_const, float, kOne, kSaved | kOptional)                                      \
+  X(w_g_dis, float, kOne, kSaved | kOptional)                                              \
+  X(w_distance, float, kOne, kSaved | kOptional)                                           \
+  X(w_obstacle, float, kOne, kSaved | kOptional)                                           \
+  X(w_obstacle_gamma, float, kOne, kSaved | kOptional)                                     \
+  X(w_step, float, kOne, kSaved | kOptional)                                               \
+  X(w_impassable, float, kOne, kSaved | kOptional)                                         \
   /* the key of each instance's sensor-noise stream, derived from the seed at reset */     \
   X(noise_key, uint64_t, kOne, 0)
 
@@ -153,7 +154,12 @@ struct ColumnInfo {
   const char* name;
   unsigned flags;
   Width width;
+  std::size_t element_size;  // bytes per element
 };
+
+// f(ColumnInfo, column) for one row of the table (for_each_column below).
+#define BATCHNAV_VISIT_COLUMN(name, type, width, flags) \
+  f(ColumnInfo{#name, flags, Width::width, sizeof(type)}, name);
 
 struct BatchState {
   int n = 0;               // instances
@@ -197,16 +203,23 @@ struct BatchState {
   // SplitColumn: column_bytes and set_column_bytes take either).
   template <class F>
   void for_each_column(F&& f) {
-#define BATCHNAV_VISIT_COLUMN(name, type, width, flags) \
-  f(ColumnInfo{#name, flags, Width::width}, name);
     BATCHNAV_STATE_COLUMNS(BATCHNAV_VISIT_COLUMN)
   }
   template <class F>
   void for_each_column(F&& f) const {
     BATCHNAV_STATE_COLUMNS(BATCHNAV_VISIT_COLUMN)
-#undef BATCHNAV_VISIT_COLUMN
   }
 };
+#undef BATCHNAV_VISIT_COLUMN
+
+// Learners read and write the exported blocks whole, in place: they must be plain columns.
+static_assert(std::is_same_v<decltype(BatchState::obs), Column<float>> &&
+              std::is_same_v<decltype(BatchState::final_obs), Column<float>> &&
+              std::is_same_v<decltype(BatchState::action), Column<float>> &&
+              std::is_same_v<decltype(BatchState::reward), Column<float>> &&
+              std::is_same_v<decltype(BatchState::terminated), Column<uint8_t>> &&
+              std::is_same_v<decltype(BatchState::truncated), Column<uint8_t>> &&
+              std::is_same_v<decltype(BatchState::outcome), Column<uint8_t>>);
 
 // A column's elements as raw bytes, in index order, and back (checkpoints). set_column_bytes
 // returns false when the sizes differ.

@@ -14,6 +14,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #include "core/parallel.hpp"
 
@@ -137,59 +138,78 @@ int BatchEnv::rows_per_part(int n) const {
 std::vector<std::pair<std::string, std::string>> BatchEnv::save_state() {
   std::vector<std::pair<std::string, std::string>> out;
   state_.for_each_column([&](const ColumnInfo& info, const auto& c) {
-    if (info.flags & (kSaved | kParameter)) out.emplace_back(info.name, column_bytes(c));
+    if (info.flags & kSaved) out.emplace_back(info.name, column_bytes(c));
   });
   return out;
 }
 
 void BatchEnv::restore_state(uint64_t seed,
                              const std::vector<std::pair<std::string, std::string>>& cols) {
-  reset(seed);  // the derived per-instance keys
-  state_.for_each_column([&](const ColumnInfo& info, auto& c) {
-    if (!(info.flags & (kSaved | kParameter))) return;
-    for (const auto& [name, bytes] : cols)
-      if (name == info.name) {
-        if (!set_column_bytes(c, bytes))
-          throw std::invalid_argument(std::string("env state column '") + info.name + "' has " +
-                                      std::to_string(bytes.size()) + " bytes, expected " +
-                                      std::to_string(c.size() * sizeof(c[0])));
-        return;
-      }
-    if (info.flags & kParameter) return;  // an older checkpoint: the configured value stays
-    throw std::invalid_argument(std::string("env state column '") + info.name +
-                                "' is missing (a checkpoint written by an older batchnav can be "
-                                "evaluated but not resumed)");
+  // The parameters as they are, to put back if the restore is refused.
+  std::vector<std::string> params;
+  state_.for_each_column([&](const ColumnInfo& info, const auto& c) {
+    if (info.flags & kOptional) params.push_back(column_bytes(c));
   });
-  check_restored();
+  reset(seed);  // the derived per-instance keys
+  try {
+    state_.for_each_column([&](const ColumnInfo& info, auto& c) {
+      if (!(info.flags & kSaved)) return;
+      for (const auto& [name, bytes] : cols)
+        if (name == info.name) {
+          if (!set_column_bytes(c, bytes))
+            throw std::invalid_argument(std::string("env state column '") + info.name + "' has " +
+                                        std::to_string(bytes.size()) + " bytes, expected " +
+                                        std::to_string(c.size() * sizeof(c[0])));
+          return;
+        }
+      if (info.flags & kOptional) return;  // an older checkpoint: the configured value stays
+      throw std::invalid_argument(std::string("env state column '") + info.name +
+                                  "' is missing (a checkpoint written by an older batchnav can be "
+                                  "evaluated but not resumed)");
+    });
+    check_restored();
+  } catch (...) {
+    reset(seed);  // never left half restored
+    size_t k = 0;
+    state_.for_each_column([&](const ColumnInfo& info, auto& c) {
+      if (info.flags & kOptional) set_column_bytes(c, params[k++]);
+    });
+    throw;
+  }
 }
 
-// The restored values the step uses as indices or counts must be in range.
+// The restored values must be what a step can produce: finite floats, and in range where the
+// step uses them as indices, counts or flags.
 void BatchEnv::check_restored() const {
   const BatchState& st = state_;
   const StepModel& m = model_;
-  const int n_stages = std::max(1, m.n_stages);
+  auto fail = [](const char* column, size_t i, const std::string& v, const std::string& why) {
+    throw std::invalid_argument(std::string("env state column '") + column + "' [" +
+                                std::to_string(i) + "] = " + v + " " + why);
+  };
+  st.for_each_column([&](const ColumnInfo& info, const auto& c) {
+    if constexpr (std::is_same_v<std::decay_t<decltype(c[0])>, float>)
+      for (size_t k = 0; k < c.size(); ++k)
+        if (!std::isfinite(c[k])) fail(info.name, k, std::to_string(c[k]), "is not finite");
+  });
+  auto range = [&](const char* column, int i, long long v, long long lo, long long hi) {
+    if (v < lo || v > hi)
+      fail(column, size_t(i), std::to_string(v),
+           "is outside [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  };
+  const int last_stage = std::max(1, m.n_stages) - 1;
   // A goal-list index, or 0 for a world's fixed first goal, or -1 (none).
   const int max_index =
       std::max(int(m.world.goal_list.size()) - 1, m.world.has_first_goal ? 0 : -1);
-  auto fail = [](const char* column, int i, long long v, const std::string& range) {
-    throw std::invalid_argument(std::string("env state column '") + column + "' [" +
-                                std::to_string(i) + "] = " + std::to_string(v) + " is outside " +
-                                range);
-  };
   for (int i = 0; i < st.n; ++i) {
-    if (st.stage[i] < 0 || st.stage[i] >= n_stages)
-      fail("stage", i, st.stage[i], "[0, " + std::to_string(n_stages - 1) + "]");
-    if (st.ended_stage[i] < 0 || st.ended_stage[i] >= n_stages)
-      fail("ended_stage", i, st.ended_stage[i], "[0, " + std::to_string(n_stages - 1) + "]");
-    if (st.target_index[i] < -1 || st.target_index[i] > max_index)
-      fail("target_index", i, st.target_index[i], "[-1, " + std::to_string(max_index) + "]");
-    if (st.step_count[i] < 0 || st.step_count[i] > m.max_steps)
-      fail("step_count", i, st.step_count[i],
-           "[0, env.max_steps = " + std::to_string(m.max_steps) + "]");
-    if (st.outcome[i] > kImpassable) fail("outcome", i, st.outcome[i], "[0, 4]");
-    if (st.terminated[i] > 1 || st.truncated[i] > 1 || st.episode_end[i] > 1)
-      fail("terminated / truncated / episode_end", i,
-           std::max({st.terminated[i], st.truncated[i], st.episode_end[i]}), "{0, 1}");
+    range("stage", i, st.stage[i], 0, last_stage);
+    range("ended_stage", i, st.ended_stage[i], 0, last_stage);
+    range("target_index", i, st.target_index[i], -1, max_index);
+    range("step_count", i, st.step_count[i], 0, m.max_steps - 1);  // a timeout resets it
+    range("outcome", i, st.outcome[i], 0, kImpassable);
+    range("terminated", i, st.terminated[i], 0, 1);
+    range("truncated", i, st.truncated[i], 0, 1);
+    range("episode_end", i, st.episode_end[i], 0, 1);
   }
 }
 

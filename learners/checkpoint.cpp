@@ -56,41 +56,6 @@ void restore_env_state(const TensorFile& f, BatchEnv& env) {
   }
 }
 
-// The env columns the simulator indexes with, and the values the learner reads, after a
-// restore: what can be checked from here (BatchEnv::restore_state checks the sizes).
-void check_env_state(const TensorFile& f, const BatchEnv& env, const Settings& s) {
-  const BatchState& st = env.state();
-  auto range = [&](const char* col, int64_t v, int64_t lo, int64_t hi, int i, const char* why) {
-    if (v < lo || v >= hi)
-      checkpoint_fail(f, std::string("env state column '") + col + "' holds " + std::to_string(v) +
-                             " at instance " + std::to_string(i) + ", outside [" +
-                             std::to_string(lo) + ", " + std::to_string(hi) + ") (" + why + ")");
-  };
-  auto finite = [&](const char* col, const float* p, size_t n) {
-    for (size_t k = 0; k < n; ++k)
-      if (!std::isfinite(p[k]))
-        checkpoint_fail(f, std::string("env state column '") + col +
-                               "' holds a non-finite value at index " + std::to_string(k));
-  };
-  const int stages = std::max(1, st.n_stages);
-  for (int i = 0; i < st.n; ++i) {
-    range("stage", st.stage[i], 0, stages, i, "target.count");
-    range("ended_stage", st.ended_stage[i], 0, stages, i, "target.count");
-    range("step_count", st.step_count[i], 0, s.max_steps, i, "env.max_steps");
-    range("target_index", st.target_index[i], -1, std::numeric_limits<int32_t>::max(), i,
-          "-1: none");
-    range("outcome", st.outcome[i], 0, 5, i, "an Outcome");
-    range("terminated", st.terminated[i], 0, 2, i, "a flag");
-    range("truncated", st.truncated[i], 0, 2, i, "a flag");
-    range("episode_end", st.episode_end[i], 0, 2, i, "a flag");
-    const float pose[] = {st.x[i],       st.y[i],        st.yaw[i],      st.cos_yaw[i],
-                          st.sin_yaw[i], st.target_x[i], st.target_y[i], st.reward[i]};
-    finite("x, y, yaw, target or reward", pose, std::size(pose));
-  }
-  finite("obs", st.obs.data(), st.obs.size());
-  finite("final_obs", st.final_obs.data(), st.final_obs.size());
-}
-
 void check_counters(const TensorFile& f, const TrainerCounters& k, int n_envs) {
   auto fail_if = [&](bool bad, const std::string& what) {
     if (bad) checkpoint_fail(f, "trainer counters are inconsistent: " + what);
@@ -131,11 +96,9 @@ TensorFile checkpoint_state(const RunConfig& c, const Agent& agent, BatchEnv& en
   return f;
 }
 
-void restore_checkpoint_state(const TensorFile& f, const RunConfig& c, Agent& agent, BatchEnv& env,
-                              TrainerState& t) {
+void restore_checkpoint_state(const TensorFile& f, Agent& agent, BatchEnv& env, TrainerState& t) {
   agent.load(f);
-  restore_env_state(f, env);
-  check_env_state(f, env, c.env);
+  restore_env_state(f, env);  // BatchEnv checks the values it uses as indices, counts, flags
   get_vector(f, "trainer.segment_length", t.segment_length);
   get_vector(f, "trainer.segment_return", t.segment_return);
   for (float len : t.segment_length)

@@ -79,8 +79,7 @@ TensorFile checkpoint_state(const RunConfig& c, const Agent& agent, BatchEnv& en
                             const TrainerState& t);
 // The inverse, into an agent and env built from `c` (and t's vectors sized n_envs), with the
 // checks above. Throws CheckpointError naming the file and the value.
-void restore_checkpoint_state(const TensorFile& f, const RunConfig& c, Agent& agent, BatchEnv& env,
-                              TrainerState& t);
+void restore_checkpoint_state(const TensorFile& f, Agent& agent, BatchEnv& env, TrainerState& t);
 
 // Writes a checkpoint into run_dir/checkpoint (the order and names above).
 void write_checkpoint(const std::string& run_dir, const RunConfig& c, const TensorFile& state,

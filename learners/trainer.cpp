@@ -119,7 +119,7 @@ void Trainer::start_fresh() {
 }
 
 void Trainer::start_resumed(CheckpointFiles& cf) {
-  restore_checkpoint_state(cf.state, c_, *agent_, *env_, t_);
+  restore_checkpoint_state(cf.state, *agent_, *env_, t_);
   saved_at_ = t_.k.env_steps;
   open_logs(true);
 }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <limits>
 #include <set>
 #include <stdexcept>
 #include <string>
@@ -112,9 +113,13 @@ TEST(BatchState, SaveRestoreRoundTripsEverySavedColumn) {
   std::set<std::string> saved;
   for (const auto& [name, bytes] : cols) saved.insert(name);
   env->state().for_each_column([&](const ColumnInfo& info, const auto&) {
-    EXPECT_EQ(saved.count(info.name), (info.flags & (kSaved | kParameter)) ? 1u : 0u) << info.name;
+    EXPECT_EQ(saved.count(info.name), (info.flags & kSaved) ? 1u : 0u) << info.name;
   });
-  auto back = tst::make_env("robotis_stage3", ov);
+  // Built with another seed: the restore brings the seed and every key derived from it.
+  auto other = ov;
+  other.back() = "run.seed=99";
+  auto back = tst::make_env("robotis_stage3", other);
+  ASSERT_NE(column_bytes(back->state().noise_key), column_bytes(env->state().noise_key));
   back->restore_state(env->seed(), cols);
   EXPECT_EQ(back->state().hash(), env->state().hash());
   EXPECT_FLOAT_EQ(back->reward_weights(2).arrive, 77.0f);
@@ -135,30 +140,61 @@ TEST(BatchState, RestoreRejectsMissingColumnsAndBadIndices) {
     return out;
   };
   auto fresh = tst::make_env("tb3_8x8_simple", {"run.n_envs=4"});
-  // A parameter column may be missing (a checkpoint from before it was saved); a state column
-  // may not.
+  // A parameter column may be missing (a checkpoint from before it was saved): the configured
+  // value stays. A state column may not.
+  RewardWeights w;
+  w.arrive = 5.0f;
+  fresh->set_reward_weights(1, w);
   EXPECT_NO_THROW(fresh->restore_state(env->seed(), without("w_arrive")));
+  EXPECT_FLOAT_EQ(fresh->reward_weights(1).arrive, 5.0f);
+  EXPECT_FLOAT_EQ(fresh->reward_weights(0).arrive, 120.0f);
   try {
     fresh->restore_state(env->seed(), without("prev_dist"));
     ADD_FAILURE() << "a missing column was accepted";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("'prev_dist' is missing"), std::string::npos) << e.what();
   }
-  auto set_int = [&](const std::string& name, int i, int32_t v) {
+  auto set_at = [&](const std::string& name, size_t offset, const void* v, size_t n) {
     auto out = cols;
-    for (auto& [n, bytes] : out)
-      if (n == name) std::memcpy(bytes.data() + 4 * i, &v, 4);
+    for (auto& [c, bytes] : out)
+      if (c == name) std::memcpy(bytes.data() + offset, v, n);
     return out;
   };
-  for (const auto& [name, value] : std::vector<std::pair<std::string, int32_t>>{
-           {"stage", 1}, {"ended_stage", -1}, {"target_index", 5}, {"step_count", 100000}}) {
+  auto set_int = [&](const std::string& name, int i, int32_t v) {
+    return set_at(name, 4 * size_t(i), &v, 4);
+  };
+  auto set_byte = [&](const std::string& name, int i, uint8_t v) {
+    return set_at(name, size_t(i), &v, 1);
+  };
+  const float inf = std::numeric_limits<float>::infinity();
+  struct Bad {
+    std::string what;
+    std::vector<std::pair<std::string, std::string>> cols;
+  };
+  const std::vector<Bad> bad = {
+      {"'stage' [2] = 1 is outside [0, 0]", set_int("stage", 2, 1)},
+      {"'ended_stage' [2] = -1", set_int("ended_stage", 2, -1)},
+      {"'target_index' [2] = 5", set_int("target_index", 2, 5)},
+      {"'step_count' [2] = 100000", set_int("step_count", 2, 100000)},
+      {"'step_count' [3] = -2", set_int("step_count", 3, -2)},
+      {"'outcome' [1] = 9 is outside [0, 4]", set_byte("outcome", 1, 9)},
+      {"'terminated' [0] = 2", set_byte("terminated", 0, 2)},
+      {"'truncated' [3] = 7", set_byte("truncated", 3, 7)},
+      {"'episode_end' [1] = 3", set_byte("episode_end", 1, 3)},
+      {"'yaw' [2] = inf is not finite", set_at("yaw", 8, &inf, 4)},
+  };
+  const uint64_t clean = fresh->state().hash();
+  for (const Bad& b : bad) {
     try {
-      fresh->restore_state(env->seed(), set_int(name, 2, value));
-      ADD_FAILURE() << name << " = " << value << " was accepted";
+      fresh->restore_state(env->seed(), b.cols);
+      ADD_FAILURE() << b.what << " was accepted";
     } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("'" + name + "' [2] = " + std::to_string(value)),
-                std::string::npos)
+      EXPECT_NE(std::string(e.what()).find("env state column " + b.what), std::string::npos)
           << e.what();
     }
+    // A refused restore leaves the env as reset(seed) leaves it, never half restored, and the
+    // weights as they were.
+    EXPECT_EQ(fresh->state().hash(), clean) << b.what;
+    EXPECT_FLOAT_EQ(fresh->reward_weights(1).arrive, 5.0f) << b.what;
   }
 }

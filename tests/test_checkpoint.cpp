@@ -399,7 +399,7 @@ TEST(CheckpointLoad, EnvStateValuesUsedAsIndices) {
       {"ppo", "'outcome'", [](TensorFile& f) { set_env<uint8_t>(f, "outcome", 7, 9); }},
       {"ppo", "'terminated'", [](TensorFile& f) { set_env<uint8_t>(f, "terminated", 1, 2); }},
       {"ppo", "'obs'", [](TensorFile& f) { set_env<float>(f, "obs", 11, NAN); }},
-      {"ppo", "'x, y", [](TensorFile& f) { set_env<float>(f, "x", 0, INFINITY); }},
+      {"ppo", "'x'", [](TensorFile& f) { set_env<float>(f, "x", 0, INFINITY); }},
       {"ppo", "'x'", [](TensorFile& f) { f.metadata["env_state.x.bytes"] = "3"; }},
   };
   for (const Case& c : cases) {
