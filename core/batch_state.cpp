@@ -69,6 +69,14 @@ int BatchState::width(Width w) const {
   return 0;
 }
 
+std::size_t BatchState::bytes_per_instance() const {
+  std::size_t bytes = 0;
+  for_each_column([&](const ColumnInfo& info, const auto&) {
+    bytes += std::size_t(width(info.width)) * info.element_size;
+  });
+  return bytes;
+}
+
 void BatchState::resize(int n_instances, int obs_width, int readings, int moving, int stages,
                         bool zones, int rows_per_part) {
   n = n_instances;

@@ -194,6 +194,9 @@ struct BatchState {
     return ranges.row(size_t(i));
   }
   int width(Width w) const;
+  // Bytes of every column for one instance, at the shapes above (set by resize first, so that
+  // a resize that cannot allocate can say what it needed).
+  std::size_t bytes_per_instance() const;
 
   // FNV-1a over the bytes of every kHashed column, in table order and index order (the same
   // for any parts; determinism tests).

@@ -173,30 +173,31 @@ namespace {
 // name twice in one map, or `reward: {arrive: ..}` beside `reward.arrive: ..`) is an error
 // rather than the last one silently winning.
 void walk_yaml(const ConfigSchema& schema, const YAML::Node& node, const std::string& prefix,
-               const std::string& path, std::map<std::string, int>& seen) {
+               const std::string& path, std::map<std::string, int>& seen, int key_line) {
   const int line = node.Mark().line + 1;
   const std::string where = path + ":" + std::to_string(line);
   if (node.IsMap()) {
     std::map<std::string, int> names;  // this map's own keys (a map given twice, too)
     for (const auto& kv : node) {
-      const int key_line = kv.first.Mark().line + 1;
+      const int entry_line = kv.first.Mark().line + 1;
       if (!kv.first.IsScalar())
-        throw ConfigError(path + ":" + std::to_string(key_line) + ": a key must be a plain name");
+        throw ConfigError(path + ":" + std::to_string(entry_line) + ": a key must be a plain name");
       const std::string key = kv.first.Scalar();
-      const auto [it, fresh] = names.emplace(key, key_line);
+      const auto [it, fresh] = names.emplace(key, entry_line);
       if (!fresh)
-        throw ConfigError(path + ":" + std::to_string(key_line) + ": key '" +
+        throw ConfigError(path + ":" + std::to_string(entry_line) + ": key '" +
                           (prefix.empty() ? key : prefix + "." + key) +
                           "' is given twice (also at line " + std::to_string(it->second) + ")");
-      walk_yaml(schema, kv.second, prefix.empty() ? key : prefix + "." + key, path, seen);
+      walk_yaml(schema, kv.second, prefix.empty() ? key : prefix + "." + key, path, seen,
+                entry_line);
     }
     return;
   }
   if (!prefix.empty()) {
-    const auto [it, fresh] = seen.emplace(prefix, line);
+    const auto [it, fresh] = seen.emplace(prefix, key_line);
     if (!fresh)
-      throw ConfigError(where + ": key '" + prefix + "' is given twice (also at line " +
-                        std::to_string(it->second) + ")");
+      throw ConfigError(path + ":" + std::to_string(key_line) + ": key '" + prefix +
+                        "' is given twice (also at line " + std::to_string(it->second) + ")");
   }
   if (node.IsScalar()) {
     schema.set(prefix, node.Scalar(), where);
@@ -225,7 +226,7 @@ void ConfigSchema::load_yaml_file(const std::string& path) const {
   if (!root.IsMap() && !root.IsNull())
     throw ConfigError(path + ": the top level must be a map of keys");
   std::map<std::string, int> seen;
-  walk_yaml(*this, root, "", path, seen);
+  walk_yaml(*this, root, "", path, seen, 0);
 }
 
 bool yaml_file_lookup(const std::string& path, const std::string& dotted_key, std::string& value) {

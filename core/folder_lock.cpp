@@ -11,6 +11,7 @@
 namespace batchnav {
 
 FolderLock::FolderLock(const std::string& dir, const std::string& what) {
+  if (dir.empty()) throw std::runtime_error("a folder to lock is needed (the path is empty)");
   const std::string path = dir + "/" + kFileName;
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0)
@@ -24,9 +25,11 @@ FolderLock::FolderLock(const std::string& dir, const std::string& what) {
     fd_ = -1;
     if (err != EWOULDBLOCK)
       throw std::runtime_error(dir + ": cannot lock " + path + ": " + std::strerror(err));
-    const std::string pid = got > 0 ? std::string(buf, size_t(got)) : std::string("?");
-    throw std::runtime_error(dir + " is in use by process " +
-                             pid.substr(0, pid.find_first_of("\n ")) + " (" + what +
+    const std::string pid = got > 0 ? std::string(buf, size_t(got)) : std::string();
+    const std::string holder = pid.empty() || pid[0] < '0' || pid[0] > '9'
+                                   ? std::string("another process")
+                                   : "process " + pid.substr(0, pid.find_first_of("\n "));
+    throw std::runtime_error(dir + " is in use by " + holder + " (" + what +
                              "); wait for it to finish or stop it first");
   }
   const std::string me = std::to_string(::getpid()) + "\n";

@@ -36,6 +36,12 @@ struct Aabb {
   float min_x, min_y, max_x, max_y;
 };
 
+// The length of (dx, dy), as sqrt(dx^2 + dy^2) in float: the one formula for the distance to a
+// target, so that the reward's progress term (d_{t-1} - d_t) compares like with like.
+inline float distance(float dx, float dy) {
+  return std::sqrt(dx * dx + dy * dy);
+}
+
 inline float squared_distance_point_aabb(float px, float py, const Aabb& b) {
   const float dx = max_val(max_val(b.min_x - px, 0.0f), px - b.max_x);
   const float dy = max_val(max_val(b.min_y - py, 0.0f), py - b.max_y);

@@ -49,13 +49,15 @@ void resolve_contacts(const StepModel& m, BatchState& st, Range r, ChunkScratch&
     for (int i = 0; i < n; ++i)
       contact[i] |= circle_hits_moving(moving_of(m, st, b + i), x[b + i], y[b + i], rad);
   const int k = points_along_step(m);
-  for (int i = 0; i < n && k > 1; ++i)
+  for (int i = 0; i < n && k > 1; ++i) {
+    const MovingSpan moving = moving_of(m, st, b + i);
     for (int j = 1; j < k && !contact[i]; ++j) {
       const float f = float(j) / float(k);
       const float qx = s.px[i] + f * (x[b + i] - s.px[i]), qy = s.py[i] + f * (y[b + i] - s.py[i]);
-      contact[i] = circle_hits_map(m.world.map, qx, qy, rad) ||
-                   circle_hits_moving(moving_of(m, st, b + i), qx, qy, rad);
+      contact[i] =
+          circle_hits_map(m.world.map, qx, qy, rad) || circle_hits_moving(moving, qx, qy, rad);
     }
+  }
   if (m.collision_rule == CollisionRule::kLidar) {
     const float* px = s.px;
     const float* py = s.py;

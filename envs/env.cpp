@@ -17,6 +17,7 @@
 #include <type_traits>
 
 #include "core/parallel.hpp"
+#include "envs/pipeline.hpp"
 
 namespace batchnav {
 
@@ -26,19 +27,30 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), model_(make_step_model(s))
     state_.resize(s.n_envs, m.obs_dim, m.n_readings, int(m.world.moving.size()), m.n_stages,
                   m.zone_readings, rows_per_part(s.n_envs));
   } catch (const std::bad_alloc&) {
-    const double floats = double(s.n_envs) * (2.0 * m.obs_dim + (m.n_readings + 15) / 16 * 16 + 40 +
-                                              3.0 * m.world.moving.size());
+    const double gib = double(s.n_envs) * double(state_.bytes_per_instance()) / (1 << 30);
     std::ostringstream os;
-    os << "run.n_envs = " << s.n_envs << " with " << m.n_readings << " readings needs about "
-       << floats * 4.0 / (1 << 30) << " GiB, more than this machine can allocate";
+    os << "run.n_envs = " << s.n_envs << " with " << m.n_readings << " readings needs about " << gib
+       << " GiB, more than this machine can allocate";
     throw ConfigError(os.str());
   }
-  for (int i = 0; i < state_.n; ++i) batchnav::set_reward_weights(state_, i, m.reward);
+  for (int i = 0; i < state_.n; ++i) batchnav::set_reward_weights(state_, i, s.reward);
   reset(uint64_t(s.seed));
 }
 
 void BatchEnv::reset(uint64_t seed) {
   reset_all(model_, state_, seed);
+}
+
+void BatchEnv::set_reward_weights(int i, const RewardWeights& w) {
+  batchnav::set_reward_weights(state_, i, w);
+}
+
+RewardWeights BatchEnv::reward_weights(int i) const {
+  return batchnav::reward_weights(state_, i);
+}
+
+void BatchEnv::observe(int i, float* out) const {
+  observe_one(model_, state_, i, out);
 }
 
 void BatchEnv::step(std::span<const float> actions) {

@@ -26,7 +26,6 @@
 
 #include "core/batch_state.hpp"
 #include "envs/model.hpp"
-#include "envs/pipeline.hpp"
 #include "envs/settings.hpp"
 
 namespace batchnav {
@@ -70,10 +69,8 @@ class BatchEnv {
   uint64_t seed() const { return state_.seed; }
 
   // Per-instance reward weights (all instances start with the settings' reward.*).
-  void set_reward_weights(int i, const RewardWeights& w) {
-    batchnav::set_reward_weights(state_, i, w);
-  }
-  RewardWeights reward_weights(int i) const { return batchnav::reward_weights(state_, i); }
+  void set_reward_weights(int i, const RewardWeights& w);
+  RewardWeights reward_weights(int i) const;
 
   // Checkpoints: every saved state column as raw bytes, by name, and back. restore() needs an
   // env built from the same settings; it throws std::invalid_argument on a missing or resized
@@ -82,7 +79,7 @@ class BatchEnv {
   void restore_state(uint64_t seed, const std::vector<std::pair<std::string, std::string>>& cols);
 
   // Observation of instance i computed from its current state into out (obs_dim floats).
-  void observe(int i, float* out) const { observe_one(model_, state_, i, out); }
+  void observe(int i, float* out) const;
 
  private:
   friend struct EnvDiagnostics;  // bench/: per-chunk timings (envs/diagnostics.hpp)

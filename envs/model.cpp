@@ -65,7 +65,6 @@ void resolve_episode(StepModel& m, const Settings& s) {
   m.max_steps = s.max_steps;
   m.arrival_radius = s.arrival_radius, m.collision_range = s.collision_range;
   m.start_x = s.start_x, m.start_y = s.start_y, m.start_yaw = s.start_yaw;
-  m.reward = s.reward;
 }
 
 void resolve_targets(StepModel& m, const Settings& s) {

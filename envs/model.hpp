@@ -13,6 +13,20 @@
 
 namespace batchnav {
 
+// What ended a segment in a step (BatchState::outcome).
+enum Outcome : uint8_t {
+  kNoOutcome = 0,
+  kArrival = 1,
+  kCollision = 2,
+  kTimeout = 3,
+  kImpassable = 4,
+};
+
+// Robots per chunk of the step, at most (128 steps 5-8 % faster than 64 on one or two threads;
+// docs/BENCHMARKS.md).
+inline constexpr int kChunk = 128;
+inline constexpr int kMaxStages = 64;  // target.count
+
 enum class Drive : uint8_t { kUnicycle, kDiffDrive };              // robot.drive
 enum class CollisionRule : uint8_t { kLidar, kContact, kEither };  // env.collision_rule
 enum class NonfiniteAction : uint8_t { kError, kZero };            // env.nonfinite_action
@@ -22,50 +36,49 @@ enum class TargetReject : uint8_t { kNone, kNavBars, kRobotis };   // target.rej
 enum class TargetOrder : uint8_t { kGiven, kNearest };             // target.order
 
 struct StepModel {
-  StepModel(World w, const LidarSpec& sensor);
+  StepModel(World w, const LidarSpec& sensor);  // the rest is set by make_step_model
 
   World world;       // map, impassable zones, moving obstacles, goal rules
   Lidar lidar;       // the sensor
   Lidar zone_lidar;  // the same rays against the impassable zones, noiseless (obs.zone_readings)
-  bool has_zones = false;  // the world has impassable zones
+  bool has_zones{};  // the world has impassable zones
 
   // Robot and motion.
-  Drive drive = Drive::kUnicycle;
-  int substeps = 1;
-  float dt = 0.2f;  // s per step; each substep integrates dt / substeps
-  float v_max = 0.25f, w_max = 1.0f, radius = 0.105f;
+  Drive drive{};
+  int substeps{};
+  float dt{};  // s per step; each substep integrates dt / substeps
+  float v_max{}, w_max{}, radius{};
   DiffDriveParams wheels;
-  float sensor_offset = 0.0f;  // sensor.offset_x
-  float moving_omega = 0.0f, moving_speed = 0.0f;
+  float sensor_offset{};  // sensor.offset_x
+  float moving_omega{}, moving_speed{};
 
   // Observation.
-  ObsLayout layout = ObsLayout::kRef16;
-  bool round_angles = true;
-  bool zone_readings = false;
-  int n_readings = 0, obs_dim = 0;
-  float range_scale = 1.0f;        // readings are multiplied by this (ref16: 1 / obs.range_norm)
-  float inv_distance_norm = 1.0f;  // the distance feature is multiplied by this
-  float no_return = 3.5f;
+  ObsLayout layout{};
+  bool round_angles{};
+  bool zone_readings{};
+  int n_readings{}, obs_dim{};
+  float range_scale{};        // readings are multiplied by this (ref16: 1 / obs.range_norm)
+  float inv_distance_norm{};  // the distance feature is multiplied by this
+  float no_return{};
 
   // Episode.
-  CollisionRule collision_rule = CollisionRule::kLidar;
-  NonfiniteAction nonfinite_action = NonfiniteAction::kError;
-  bool reward_exclusive = true;
-  int max_steps = 800;
-  float arrival_radius = 0.2f, collision_range = 0.2f;
-  float start_x = 0.0f, start_y = 0.0f, start_yaw = 0.0f;
-  RewardWeights reward;  // every instance's weights after a reset
+  CollisionRule collision_rule{};
+  NonfiniteAction nonfinite_action{};
+  bool reward_exclusive{};
+  int max_steps{};
+  float arrival_radius{}, collision_range{};
+  float start_x{}, start_y{}, start_yaw{};
 
   // Targets.
-  TargetMode target_mode = TargetMode::kUniform;
-  TargetReject target_reject = TargetReject::kNone;
-  TargetOrder target_order = TargetOrder::kGiven;
-  float target_x_min = 0.0f, target_x_max = 0.0f, target_y_min = 0.0f, target_y_max = 0.0f;
-  float target_grid = 0.1f, target_clearance = 0.0f, target_noise = 0.0f;
-  int n_stages = 0;  // target.count
+  TargetMode target_mode{};
+  TargetReject target_reject{};
+  TargetOrder target_order{};
+  float target_x_min{}, target_x_max{}, target_y_min{}, target_y_max{};
+  float target_grid{}, target_clearance{}, target_noise{};
+  int n_stages{};  // target.count
 
   // Fewest robots worth a thread of the step (about 5-10 us of work).
-  int min_per_thread = 8;
+  int min_per_thread{};
 };
 
 // Builds the world and the sensors and resolves every setting. Throws ConfigError naming the

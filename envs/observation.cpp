@@ -17,10 +17,6 @@ namespace batchnav {
 
 namespace {
 
-inline float distance(float dx, float dy) {
-  return std::sqrt(dx * dx + dy * dy);
-}
-
 // Angle in [-pi, pi] to degrees in [0, 360).
 inline float rad_to_deg_0_360(float a) {
   const float d = a * (180.0f / kPi);

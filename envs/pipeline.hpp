@@ -22,19 +22,6 @@
 
 namespace batchnav {
 
-enum Outcome : uint8_t {
-  kNoOutcome = 0,
-  kArrival = 1,
-  kCollision = 2,
-  kTimeout = 3,
-  kImpassable = 4,
-};
-
-// Robots per chunk of the step, at most (128 steps 5-8 % faster than 64 on one or two threads;
-// docs/BENCHMARKS.md).
-inline constexpr int kChunk = 128;
-inline constexpr int kMaxStages = 64;  // target.count
-
 // What one chunk's stages hand on to the next ones (on the stack of the thread stepping it).
 struct ChunkScratch {
   float px[kChunk], py[kChunk];  // positions before the move

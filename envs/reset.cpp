@@ -74,8 +74,7 @@ void reset_instance(const StepModel& m, BatchState& st, int i, bool full) {
   }
   st.target_x[i] = t.x;
   st.target_y[i] = t.y;
-  const float dx = t.x - st.x[i], dy = t.y - st.y[i];
-  st.prev_dist[i] = std::sqrt(dx * dx + dy * dy);
+  st.prev_dist[i] = distance(t.x - st.x[i], t.y - st.y[i]);
   st.step_count[i] = 0;
   st.segment_return[i] = 0.0f;
   see_target(m, st, i);

@@ -119,8 +119,7 @@ void score_step(const StepModel& m, BatchState& st, Range r, const ChunkScratch&
     const float w_arrive = wa[i], w_collision = wc[i], w_progress = wp[i];
     const float w_regress = wr[i], w_regress_const = wrc[i], w_gdis = wg[i];
     const float w_distance = wd[i], w_step = ws[i], w_obstacle = wo[i], w_zone = wi[i];
-    const float dx = tx[i] - x[i], dy = ty[i] - y[i];
-    const float d = std::sqrt(dx * dx + dy * dy);
+    const float d = distance(tx[i] - x[i], ty[i] - y[i]);
     const float dd = prev[i] - d;
     const bool lidar_hit = lidar_hit_f[i - b] != 0.0f;
     const bool touch = contact_f[i - b] != 0.0f;

@@ -16,11 +16,15 @@ namespace {
 // the idle lanes cost more than the one-robot kernel (measured: 10, 30 and 360 rays).
 constexpr int kMinRayMajor = 12;
 
+// The sensor's origin: sensor.offset_x ahead of the robot centre along its heading.
+Vec2 sensor_origin(const StepModel& m, const BatchState& st, int i) {
+  return {st.x[i] + m.sensor_offset * st.cos_yaw[i], st.y[i] + m.sensor_offset * st.sin_yaw[i]};
+}
+
 void sense_zones(const StepModel& m, BatchState& st, int i) {
   alignas(64) float dist[kMaxRays];
-  const float ox = st.x[i] + m.sensor_offset * st.cos_yaw[i];
-  const float oy = st.y[i] + m.sensor_offset * st.sin_yaw[i];
-  m.zone_lidar.cast(m.world.zones, {}, ox, oy, st.cos_yaw[i], st.sin_yaw[i], dist);
+  const Vec2 o = sensor_origin(m, st, i);
+  m.zone_lidar.cast(m.world.zones, {}, o.x, o.y, st.cos_yaw[i], st.sin_yaw[i], dist);
   m.zone_lidar.to_readings_padded(dist, 0u, st.zone_ranges.row(size_t(i)));
 }
 
@@ -53,9 +57,8 @@ MovingSpan moving_of(const StepModel& m, const BatchState& st, int i) {
 
 void sense_one(const StepModel& m, BatchState& st, int i) {
   alignas(64) float dist[kMaxRays];
-  const float ox = st.x[i] + m.sensor_offset * st.cos_yaw[i];
-  const float oy = st.y[i] + m.sensor_offset * st.sin_yaw[i];
-  m.lidar.cast(m.world.map, moving_of(m, st, i), ox, oy, st.cos_yaw[i], st.sin_yaw[i], dist);
+  const Vec2 o = sensor_origin(m, st, i);
+  m.lidar.cast(m.world.map, moving_of(m, st, i), o.x, o.y, st.cos_yaw[i], st.sin_yaw[i], dist);
   const uint32_t word = uint32_t(mix64(st.noise_key[i] ^ st.rng_counter[i]));
   ++st.rng_counter[i];
   m.lidar.to_readings_padded(dist, word, st.ranges.row(size_t(i)));

@@ -11,6 +11,7 @@
 #include "core/lidar.hpp"
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
+#include "envs/pipeline.hpp"  // tile_rows
 #include "test_helpers.hpp"
 
 namespace {

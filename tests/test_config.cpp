@@ -350,6 +350,11 @@ TEST(ResolveSettings, YamlDuplicateKeysNameBothLines) {
       dir.write("dotted.yaml", "reward:\n  arrive: 100\n  collision: -10\nreward.arrive: 5\n");
   EXPECT_CONTAINS(config_error([&] { resolve_settings("", y3, {}); }),
                   y3 + ":4: key 'reward.arrive' is given twice (also at line 2)");
+  // The lines are the keys' lines, also where a value is on the next line.
+  const std::string y4 =
+      dir.write("nextline.yaml", "reward:\n  arrive:\n    100\nreward.arrive:\n  5\n");
+  EXPECT_CONTAINS(config_error([&] { resolve_settings("", y4, {}); }),
+                  y4 + ":4: key 'reward.arrive' is given twice (also at line 2)");
   // Different keys under one map given once each are fine.
   const std::string ok = dir.write("ok.yaml", "reward:\n  arrive: 100\nreward.collision: -3\n");
   const Settings s = resolve_settings("", ok, {});

@@ -86,6 +86,15 @@ TEST(FolderLock, AKilledHolderReleasesTheLock) {
   close(ready[1]);
 }
 
+TEST(FolderLock, AnEmptyPathIsAnError) {
+  try {
+    FolderLock lock("", "a training run");
+    ADD_FAILURE() << "locked an empty path";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("the path is empty"), std::string::npos) << e.what();
+  }
+}
+
 TEST(FolderLock, MissingFolderIsAnError) {
   try {
     FolderLock lock("/nonexistent/batchnav/run", "a training run");
