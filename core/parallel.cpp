@@ -10,9 +10,11 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <cstdlib>
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -34,7 +36,7 @@ struct alignas(64) Share {
 // a while (kSpinFor) before they sleep on it, so that the next call, typically 20-100 us later,
 // starts them in well under a microsecond. oneTBB's workers leave the arena when its work runs
 // out and come back through its market, about 2.5 us after the call on this machine
-// (docs/BENCHMARKS.md, "Our own workers"). Only one call at a time uses the pool; a call made
+// (docs/BENCHMARKS.md, "Threads"). Only one call at a time uses the pool; a call made
 // while it is busy (from another thread, or from inside a chunk) goes to oneTBB instead.
 class Pool {
  public:
@@ -255,8 +257,14 @@ void run_chunks(int chunks, int threads, void (*chunk)(void*, int), void* ctx, v
   struct Work {
     decltype(work)* f;
   } w{&work};
-  if (!Pool::get().run(
-          threads, [](void* p, int me) { (*static_cast<Work*>(p)->f)(me); }, &w))
+  // BATCHNAV_POOL=0 in the environment sends every call to oneTBB: the A/B of the two
+  // (docs/BENCHMARKS.md, "Threads").
+  static const bool use_pool = [] {
+    const char* v = std::getenv("BATCHNAV_POOL");
+    return !(v && std::string(v) == "0");
+  }();
+  if (!use_pool || !Pool::get().run(
+                       threads, [](void* p, int me) { (*static_cast<Work*>(p)->f)(me); }, &w))
     tbb::parallel_for(
         tbb::blocked_range<int>(0, threads, 1),
         [&](const tbb::blocked_range<int>& r) {

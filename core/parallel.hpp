@@ -4,7 +4,7 @@
 // for 200 us after a call, then sleep until the next one, so that the two do not oversubscribe
 // the cores for long. The pool is kept because it measurably wins on the step: it starts its
 // workers in 1.3-1.4 us against oneTBB's 2.7-3.2 us, +4-5 % on 2 threads at 4096 robots and
-// +13 % at 1024 (docs/BENCHMARKS.md, "Our own workers"). There is no OpenMP runtime: the
+// +13 % at 1024 (docs/BENCHMARKS.md, "Threads"). There is no OpenMP runtime: the
 // `omp simd` hints are compiled with -fopenmp-simd.
 //
 // Work is split into fixed chunks of instances and every instance's update depends only on its
@@ -107,8 +107,8 @@ void for_chunks(int n, int grain, F& f, int min_per_thread, void (*first)(void*)
 // (another tenant, an interrupt) then delays the step by one chunk, not by its whole share.
 // Which thread runs a chunk never changes its result. The threads are the pool's (core/
 // parallel.cpp): its workers spin for a while after each call, so the next one starts them
-// within about a microsecond (bench: BM_ParallelChunks/2/2; docs/BENCHMARKS.md, "Our own
-// workers"). A call made while the pool is in use, from another thread or from inside a
+// within about a microsecond (bench: BM_ParallelChunks/2/2; docs/BENCHMARKS.md, "Threads").
+// A call made while the pool is in use, from another thread or from inside a
 // chunk, runs on oneTBB, one task per share. oneTBB's workers are capped at the budget too, but
 // apart from the pool's: two threads stepping envs at the same time can have up to
 // 2 x (budget - 1) workers besides themselves.

@@ -22,8 +22,8 @@ enum Outcome : uint8_t {
   kImpassable = 4,
 };
 
-// Robots per chunk of the step, at most (128 steps 5-8 % faster than 64 on one or two threads;
-// docs/BENCHMARKS.md).
+// Robots per chunk of the step, at most: a chunk's columns stay in the core's cache from stage to
+// stage (128 measured 5-8 % faster than 64 on one or two threads when it was chosen).
 inline constexpr int kChunk = 128;
 inline constexpr int kMaxStages = 64;  // target.count
 
