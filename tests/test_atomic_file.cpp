@@ -25,25 +25,12 @@
 #include <vector>
 
 #include "core/atomic_file.hpp"
+#include "test_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace batchnav;
 
 namespace {
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::string t = (fs::temp_directory_path() / "batchnav_atomic_XXXXXX").string();
-    if (!mkdtemp(t.data())) throw std::runtime_error("mkdtemp failed");
-    path = t;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path / name).string(); }
-};
 
 std::string slurp(const std::string& p) {
   std::ifstream in(p, std::ios::binary);
@@ -70,7 +57,7 @@ std::string error_of(const std::function<void()>& f) {
 }  // namespace
 
 TEST(AtomicFile, ReplacesOnCommitOnlyAndLeavesNoTemporary) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   const std::string p = d / "out.txt";
   write_file_atomic(p, "old");
   {
@@ -85,7 +72,7 @@ TEST(AtomicFile, ReplacesOnCommitOnlyAndLeavesNoTemporary) {
 }
 
 TEST(AtomicFile, FollowsSymbolicLinksAndReplacesTheTarget) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   fs::create_directory(d.path / "real");
   const std::string target = d / "real/data.csv";
   write_file_atomic(target, "old");
@@ -107,7 +94,7 @@ TEST(AtomicFile, DevicesAndFifosAreWrittenInPlace) {
   struct stat st;
   ASSERT_EQ(stat("/dev/null", &st), 0);
   EXPECT_TRUE(S_ISCHR(st.st_mode)) << "/dev/null is still a device";
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   // A device node of our own (needs root or CAP_MKNOD; skipped where not permitted).
   const std::string node = d / "null_node";
   if (mknod(node.c_str(), S_IFCHR | 0666, makedev(1, 3)) == 0) {
@@ -152,7 +139,7 @@ TEST(AtomicFile, AFullDeviceIsAWriteError) {
 // A disk that fills up after 1000 bytes (the file-size limit of a child process): the commit
 // fails with a message, the old file is intact and no temporary is left.
 TEST(AtomicFile, DiskFullKeepsTheOldFile) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   const std::string p = d / "state.bin";
   write_file_atomic(p, "the old content");
   const pid_t child = fork();
@@ -175,7 +162,7 @@ TEST(AtomicFile, DiskFullKeepsTheOldFile) {
 }
 
 TEST(AtomicFile, DirectoriesAndMissingFoldersAreErrorsNamingThePath) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   std::string m = error_of([&] { write_file_atomic(d.path.string(), "x"); });
   EXPECT_NE(m.find(d.path.string() + ": is a directory"), std::string::npos) << m;
   const std::string missing = d / "no/such/folder/out.csv";
@@ -191,7 +178,7 @@ TEST(AtomicFile, DirectoriesAndMissingFoldersAreErrorsNamingThePath) {
 }
 
 TEST(AtomicFile, StaleTemporariesOfDeadWritersAreRemoved) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   const pid_t child = fork();
   ASSERT_GE(child, 0);
   if (child == 0) _exit(0);
@@ -211,7 +198,7 @@ TEST(AtomicFile, StaleTemporariesOfDeadWritersAreRemoved) {
 }
 
 TEST(AtomicFile, KeepsTheOldFilesPermissions) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   const std::string p = d / "private.yaml";
   write_file_atomic(p, "secret: 1\n");
   ASSERT_EQ(chmod(p.c_str(), 0600), 0);
@@ -224,7 +211,7 @@ TEST(AtomicFile, KeepsTheOldFilesPermissions) {
 // `--out /dev/stdout > log`: the output is appended to the log after what was printed before,
 // which stays; the log is not replaced.
 TEST(AtomicFile, StdoutRedirectedToAFileIsAppendedTo) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   const std::string log = d / "log.txt";
   const pid_t child = fork();
   ASSERT_GE(child, 0);
@@ -244,7 +231,7 @@ TEST(AtomicFile, StdoutRedirectedToAFileIsAppendedTo) {
 }
 
 TEST(AtomicFile, LinkLoopsSocketsAndUnwritableFilesAreErrors) {
-  TempDir d;
+  tst::TempDir d("batchnav_atomic");
   fs::create_symlink("b", d.path / "a");
   fs::create_symlink("a", d.path / "b");
   std::string m = error_of([&] { write_file_atomic(d / "a", "x"); });

@@ -10,24 +10,12 @@
 #include <string>
 
 #include "core/folder_lock.hpp"
+#include "test_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace batchnav;
 
 namespace {
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::string t = (fs::temp_directory_path() / "batchnav_lock_XXXXXX").string();
-    if (!mkdtemp(t.data())) throw std::runtime_error("mkdtemp failed");
-    path = t;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
 
 std::string lock_error(const std::string& dir) {
   try {
@@ -41,7 +29,7 @@ std::string lock_error(const std::string& dir) {
 }  // namespace
 
 TEST(FolderLock, SecondHolderIsRefusedWithTheHoldersPid) {
-  TempDir d;
+  tst::TempDir d("batchnav_lock");
   const std::string dir = d.path.string();
   {
     FolderLock lock(dir, "a training run");
@@ -64,7 +52,7 @@ TEST(FolderLock, SecondHolderIsRefusedWithTheHoldersPid) {
 }
 
 TEST(FolderLock, AKilledHolderReleasesTheLock) {
-  TempDir d;
+  tst::TempDir d("batchnav_lock");
   const std::string dir = d.path.string();
   int ready[2];
   ASSERT_EQ(pipe(ready), 0);

@@ -13,6 +13,7 @@
 #include "core/parallel.hpp"
 #include "env_scenarios.hpp"
 #include "envs/env.hpp"
+#include "envs/pipeline.hpp"
 #include "test_helpers.hpp"
 
 using namespace batchnav;
@@ -200,4 +201,38 @@ TEST(Rewards, PerInstanceRewardColumns) {
   tst::step_all(*arr, 1.0f, 0.0f);
   EXPECT_FLOAT_EQ(arr->state().reward[0], 120.0f);
   EXPECT_FLOAT_EQ(arr->state().reward[1], 1000.0f);
+}
+
+// The stage on its own, on a state made by hand (no BatchEnv): three robots that make progress,
+// collide (a reading below c_o) and arrive.
+TEST(Rewards, ScoreStepOnAHandMadeState) {
+  const StepModel m = make_step_model(resolve_settings("tb3_8x8_simple", "", {}));
+  BatchState st;
+  st.resize(3, m.obs_dim, m.n_readings, 0);
+  ChunkScratch s{};
+  for (int i = 0; i < 3; ++i) {
+    set_reward_weights(st, i, RewardWeights{});
+    st.x[i] = 0.0f, st.y[i] = 0.0f;
+    st.target_x[i] = 1.9f, st.target_y[i] = 0.0f;
+    st.prev_dist[i] = 2.0f;
+    s.min_reading[i] = 3.5f;
+  }
+  s.min_reading[1] = 0.15f;  // below env.collision_range = 0.2
+  st.target_x[2] = 0.1f;     // within env.arrival_radius = 0.2
+  st.step_count[0] = 799;    // the 800th step: a timeout unless something else happened
+  score_step(m, st, Range{0, 3, 0}, s);
+  EXPECT_NEAR(st.reward[0], 500.0 * (2.0 - 1.9), 1e-4);  // progress * (d_{t-1} - d_t)
+  EXPECT_EQ(st.outcome[0], kTimeout);
+  EXPECT_EQ(st.truncated[0], 1);
+  EXPECT_EQ(st.terminated[0], 0);
+  EXPECT_FLOAT_EQ(st.reward[1], -100.0f);  // exclusive: the collision reward alone
+  EXPECT_EQ(st.outcome[1], kCollision);
+  EXPECT_EQ(st.terminated[1], 1);
+  EXPECT_FLOAT_EQ(st.reward[2], 120.0f);
+  EXPECT_EQ(st.outcome[2], kArrival);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_FLOAT_EQ(st.segment_return[i], st.reward[i]) << i;
+    EXPECT_FLOAT_EQ(st.prev_dist[i], distance(st.target_x[i], 0.0f)) << i;
+  }
+  EXPECT_EQ(st.step_count[1], 1);
 }
