@@ -299,23 +299,21 @@ void save_safetensors(const std::string& path, const TensorFile& f) {
   }
 }
 
-TensorFile load_safetensors(const std::string& path) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) fail(path, "is a directory, not a file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) fail(path, "cannot open for reading");
-  in.seekg(0, std::ios::end);
-  const std::streamoff end_pos = in.tellg();
-  if (end_pos < 0) fail(path, "cannot determine the file size");
-  in.seekg(0, std::ios::beg);
-  const auto size = static_cast<uint64_t>(end_pos);
+namespace {
 
+struct Entry {
+  NamedTensor tensor;
+  uint64_t begin = 0, end = 0;
+};
+
+// The 8-byte length and the header after it; `n` is set to the header length.
+std::string read_header(std::ifstream& in, const std::string& path, uint64_t size, uint64_t& n) {
   if (size < 8)
     fail(path, "truncated: file has " + std::to_string(size) +
                    " bytes, fewer than the 8-byte header length");
   unsigned char len_bytes[8];
   if (!in.read(reinterpret_cast<char*>(len_bytes), 8)) fail(path, "read error");
-  uint64_t n = 0;
+  n = 0;
   for (int i = 7; i >= 0; --i) n = (n << 8) | len_bytes[i];
   if (n > size - 8)
     fail(path, "truncated: header length says " + std::to_string(n) + " bytes, file has " +
@@ -326,81 +324,66 @@ TensorFile load_safetensors(const std::string& path) {
   if (n == 0) fail(path, "header is empty");
   std::string header(n, '\0');
   if (!in.read(header.data(), std::streamsize(n))) fail(path, "read error in the header");
+  return header;
+}
 
-  std::vector<std::string> order;  // the top-level keys in document order
-  const Json root = parse_header(path, header, order);
-  if (!root.is_object()) fail(path, "header is " + kind_name(root) + ", not a JSON object");
-
-  struct Entry {
-    NamedTensor tensor;
-    uint64_t begin = 0, end = 0;
-  };
-  std::vector<Entry> entries;
-  TensorFile result;
-  result.path = path;
-  try {
-    for (const std::string& name : order) {
-      const Json& v = *root.find(name);
-      if (name == "__metadata__") {
-        if (!v.is_object()) fail(path, "__metadata__ is " + kind_name(v) + ", not an object");
-        for (const auto& [key, value] : v.items()) {
-          if (!value.is_string())
-            fail(path, "__metadata__ value for key '" + key + "' is " + kind_name(value) +
-                           ", not a string");
-          result.metadata[key] = value.get<std::string>();
-        }
-        continue;
-      }
-      if (name.empty()) fail(path, "a tensor has an empty name");
-      if (name.rfind("__", 0) == 0)
-        fail(path, "unknown reserved key '" + name + "' (only __metadata__ is allowed)");
-      const std::string what = "tensor '" + name + "'";
-      if (!v.is_object()) fail(path, what + ": entry is " + kind_name(v) + ", not an object");
-      for (const auto& [field, ignored] : v.items())
-        if (field != "dtype" && field != "shape" && field != "data_offsets")
-          fail(path, what + ": unexpected field '" + field + "'");
-      const auto dtype = v.find("dtype"), shape = v.find("shape"), offsets = v.find("data_offsets");
-      if (dtype == v.end()) fail(path, what + ": missing field 'dtype'");
-      if (shape == v.end()) fail(path, what + ": missing field 'shape'");
-      if (offsets == v.end()) fail(path, what + ": missing field 'data_offsets'");
-      if (!dtype->is_string())
-        fail(path, what + ": dtype is " + kind_name(*dtype) + ", not a string");
-      if (dtype->get_ref<const std::string&>() != "F32")
-        fail(path, what + ": dtype " + dtype->get<std::string>() + " is not supported (only F32)");
-      if (!shape->is_array())
-        fail(path, what + ": shape is " + kind_name(*shape) + ", not an array");
-      if (!offsets->is_array() || offsets->size() != 2)
-        fail(path, what + ": data_offsets must be an array of two integers");
-
-      Entry e;
-      e.tensor.name = name;
-      for (const Json& d : *shape) {
-        const uint64_t dim = to_unsigned(path, what + ": shape dimension", d);
-        if (dim > uint64_t(std::numeric_limits<int64_t>::max()))
-          fail(path, what + ": shape dimension " + std::to_string(dim) + " is too large");
-        e.tensor.shape.push_back(int64_t(dim));
-      }
-      uint64_t count;
-      if (!element_count(e.tensor.shape, count))
-        fail(path, what + ": shape " + shape_str(e.tensor.shape) + " is too large");
-      e.begin = to_unsigned(path, what + ": data_offsets", (*offsets)[0]);
-      e.end = to_unsigned(path, what + ": data_offsets", (*offsets)[1]);
-      if (e.end < e.begin)
-        fail(path,
-             what + ": data_offsets " + offsets_str(e.begin, e.end) + " end before they begin");
-      if (e.end - e.begin != count * sizeof(float))
-        fail(path, what + ": shape " + shape_str(e.tensor.shape) + " needs " +
-                       std::to_string(count * sizeof(float)) + " bytes but data_offsets " +
-                       offsets_str(e.begin, e.end) + " span " + std::to_string(e.end - e.begin));
-      entries.push_back(std::move(e));
-    }
-  } catch (const Json::exception& e) {  // not expected: every type is checked before it is read
-    fail(path, "header: " + library_message(e));
+void read_metadata(const std::string& path, const Json& v, TensorFile& result) {
+  if (!v.is_object()) fail(path, "__metadata__ is " + kind_name(v) + ", not an object");
+  for (const auto& [key, value] : v.items()) {
+    if (!value.is_string())
+      fail(path,
+           "__metadata__ value for key '" + key + "' is " + kind_name(value) + ", not a string");
+    result.metadata[key] = value.get<std::string>();
   }
+}
 
-  // The tensors must tile the byte buffer exactly: in offset order, each starts where the
-  // previous one ended, the first at 0 and the last at the end of the file.
-  const uint64_t buffer = size - 8 - n;
+// One tensor's entry {"dtype","shape","data_offsets"}, every field checked.
+Entry read_entry(const std::string& path, const std::string& name, const Json& v) {
+  if (name.empty()) fail(path, "a tensor has an empty name");
+  if (name.rfind("__", 0) == 0)
+    fail(path, "unknown reserved key '" + name + "' (only __metadata__ is allowed)");
+  const std::string what = "tensor '" + name + "'";
+  if (!v.is_object()) fail(path, what + ": entry is " + kind_name(v) + ", not an object");
+  for (const auto& [field, ignored] : v.items())
+    if (field != "dtype" && field != "shape" && field != "data_offsets")
+      fail(path, what + ": unexpected field '" + field + "'");
+  const auto dtype = v.find("dtype"), shape = v.find("shape"), offsets = v.find("data_offsets");
+  if (dtype == v.end()) fail(path, what + ": missing field 'dtype'");
+  if (shape == v.end()) fail(path, what + ": missing field 'shape'");
+  if (offsets == v.end()) fail(path, what + ": missing field 'data_offsets'");
+  if (!dtype->is_string()) fail(path, what + ": dtype is " + kind_name(*dtype) + ", not a string");
+  if (dtype->get_ref<const std::string&>() != "F32")
+    fail(path, what + ": dtype " + dtype->get<std::string>() + " is not supported (only F32)");
+  if (!shape->is_array()) fail(path, what + ": shape is " + kind_name(*shape) + ", not an array");
+  if (!offsets->is_array() || offsets->size() != 2)
+    fail(path, what + ": data_offsets must be an array of two integers");
+
+  Entry e;
+  e.tensor.name = name;
+  for (const Json& d : *shape) {
+    const uint64_t dim = to_unsigned(path, what + ": shape dimension", d);
+    if (dim > uint64_t(std::numeric_limits<int64_t>::max()))
+      fail(path, what + ": shape dimension " + std::to_string(dim) + " is too large");
+    e.tensor.shape.push_back(int64_t(dim));
+  }
+  uint64_t count;
+  if (!element_count(e.tensor.shape, count))
+    fail(path, what + ": shape " + shape_str(e.tensor.shape) + " is too large");
+  e.begin = to_unsigned(path, what + ": data_offsets", (*offsets)[0]);
+  e.end = to_unsigned(path, what + ": data_offsets", (*offsets)[1]);
+  if (e.end < e.begin)
+    fail(path, what + ": data_offsets " + offsets_str(e.begin, e.end) + " end before they begin");
+  if (e.end - e.begin != count * sizeof(float))
+    fail(path, what + ": shape " + shape_str(e.tensor.shape) + " needs " +
+                   std::to_string(count * sizeof(float)) + " bytes but data_offsets " +
+                   offsets_str(e.begin, e.end) + " span " + std::to_string(e.end - e.begin));
+  return e;
+}
+
+// The tensors must tile the byte buffer exactly: in offset order, each starts where the
+// previous one ended, the first at 0 and the last at the end of the file. Sorts `entries` into
+// that order.
+void check_tiling(const std::string& path, std::vector<Entry>& entries, uint64_t buffer) {
   const Entry* last = nullptr;
   for (const Entry& e : entries)
     if (!last || e.end > last->end) last = &e;
@@ -428,7 +411,41 @@ TensorFile load_safetensors(const std::string& path) {
     fail(path, std::to_string(buffer - covered) + " trailing bytes after the tensor data (" +
                    "tensors end at byte " + std::to_string(covered) + " of " +
                    std::to_string(buffer) + ")");
+}
 
+}  // namespace
+
+TensorFile load_safetensors(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) fail(path, "is a directory, not a file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(path, "cannot open for reading");
+  in.seekg(0, std::ios::end);
+  const std::streamoff end_pos = in.tellg();
+  if (end_pos < 0) fail(path, "cannot determine the file size");
+  in.seekg(0, std::ios::beg);
+  const auto size = static_cast<uint64_t>(end_pos);
+  uint64_t n = 0;
+  const std::string header = read_header(in, path, size, n);
+
+  std::vector<std::string> order;  // the top-level keys in document order
+  const Json root = parse_header(path, header, order);
+  if (!root.is_object()) fail(path, "header is " + kind_name(root) + ", not a JSON object");
+  std::vector<Entry> entries;
+  TensorFile result;
+  result.path = path;
+  try {
+    for (const std::string& name : order) {
+      const Json& v = *root.find(name);
+      if (name == "__metadata__")
+        read_metadata(path, v, result);
+      else
+        entries.push_back(read_entry(path, name, v));
+    }
+  } catch (const Json::exception& e) {  // not expected: every type is checked before it is read
+    fail(path, "header: " + library_message(e));
+  }
+  check_tiling(path, entries, size - 8 - n);
   result.tensors.reserve(entries.size());
   for (Entry& e : entries) {
     e.tensor.data.resize((e.end - e.begin) / sizeof(float));
