@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <ext/stdio_filebuf.h>
 #include <filesystem>
@@ -156,7 +157,7 @@ AtomicFile::~AtomicFile() {
   }
 }
 
-void AtomicFile::commit() {
+void AtomicFile::commit(const char* kill_before_rename) {
   out_.flush();
   bool ok = bool(out_);
   if (file_.is_open()) {
@@ -169,19 +170,59 @@ void AtomicFile::commit() {
   if (tmp_.empty()) return;  // a device, a FIFO or a descriptor: written in place
   done_ = false;             // the destructor removes the temporary if what follows throws
   if (!sync_path(tmp_, O_RDONLY)) fail(path_, "cannot sync the new file to disk: " + errno_text());
+  if (kill_before_rename) kill_point(kill_before_rename);
   if (std::rename(tmp_.c_str(), target_.c_str()) != 0)
     fail(path_, "cannot rename the temporary file into place: " + errno_text());
   done_ = true;
-  // The rename is durable once the folder is synced. Some file systems cannot sync a folder
-  // (EINVAL) or open one for reading (EACCES): the file itself is complete either way.
-  if (!sync_path(folder_of(target_), O_RDONLY | O_DIRECTORY) && errno != EINVAL && errno != EACCES)
-    fail(path_, "cannot sync the folder after the rename: " + errno_text());
+  // The rename is durable once the folder is synced.
+  sync_folder(folder_of(target_));
 }
 
-void write_file_atomic(const std::string& path, const std::string& content) {
+void write_file_atomic(const std::string& path, const std::string& content,
+                       const char* kill_before_rename) {
   AtomicFile f(path);
   f.stream() << content;
-  f.commit();
+  f.commit(kill_before_rename);
+}
+
+void sync_folder(const std::string& dir) {
+  // Some file systems cannot sync a folder (EINVAL) or open one for reading (EACCES): the
+  // files themselves are complete either way.
+  if (!sync_path(dir, O_RDONLY | O_DIRECTORY) && errno != EINVAL && errno != EACCES)
+    fail(dir, "cannot sync the folder to disk: " + errno_text());
+}
+
+void create_directories_durable(const std::string& dir) {
+  std::error_code ec;
+  const fs::path p = fs::absolute(fs::path(dir), ec);
+  if (ec) fail(dir, ec.message());
+  // The first existing ancestor: every folder below it is new and its entry must be synced.
+  fs::path existing = p;
+  while (!existing.empty() && !fs::exists(existing, ec)) existing = existing.parent_path();
+  fs::create_directories(p, ec);
+  if (ec) fail(dir, "cannot create the folder: " + ec.message());
+  if (!fs::is_directory(p, ec)) fail(dir, "exists and is not a folder");
+  for (fs::path q = p; !q.empty() && q != existing; q = q.parent_path())
+    sync_folder(q.parent_path().string());
+}
+
+void kill_point(const char* point) {
+  // Parsed once: "<point>:<n>".
+  static const struct Hook {
+    std::string point;
+    long n = 0;
+    Hook() {
+      const char* e = std::getenv("BATCHNAV_KILL_AT");
+      if (!e) return;
+      const char* colon = std::strrchr(e, ':');
+      if (!colon) return;
+      point.assign(e, size_t(colon - e));
+      n = std::strtol(colon + 1, nullptr, 10);
+    }
+  } hook;
+  if (hook.n <= 0 || hook.point != point) return;
+  static std::atomic<long> seen{0};
+  if (++seen == hook.n) ::raise(SIGKILL);
 }
 
 void check_writable(const std::string& path) {

@@ -36,8 +36,9 @@ class AtomicFile {
 
   std::ostream& stream() { return out_; }
   // Flushes, checks for write errors, syncs and renames; throws std::runtime_error naming the
-  // path on failure (the old file is then intact).
-  void commit();
+  // path on failure (the old file is then intact). `kill_before_rename` names a kill_point
+  // (below) between the sync and the rename (nullptr: none).
+  void commit(const char* kill_before_rename = nullptr);
   // The file that is written (the symbolic link's target, or the path itself).
   const std::string& target() const { return target_; }
 
@@ -50,7 +51,20 @@ class AtomicFile {
 };
 
 // Whole-file convenience.
-void write_file_atomic(const std::string& path, const std::string& content);
+void write_file_atomic(const std::string& path, const std::string& content,
+                       const char* kill_before_rename = nullptr);
+
+// Creates `dir` and its parents, each new folder's entry synced to disk.
+void create_directories_durable(const std::string& dir);
+// fsync of a folder (after files were created, renamed or removed in it); throws
+// std::runtime_error naming it, except where the file system cannot sync folders.
+void sync_folder(const std::string& dir);
+
+// A test hook: with BATCHNAV_KILL_AT=<point>:<n> in the environment, the process kills itself
+// (SIGKILL) the n-th time (from 1) it reaches kill_point(<point>), so that tests stop a run at
+// a chosen moment of a write (tests/test_checkpoint.cpp, tests/test_run_folder.cpp). Does
+// nothing otherwise.
+void kill_point(const char* point);
 
 // Checks up front that `path` can be written as AtomicFile would (its folder exists and is
 // writable, it is not a directory): throws std::runtime_error naming the path and the reason,

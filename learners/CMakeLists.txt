@@ -21,7 +21,7 @@ target_compile_options(batchnav_learners PUBLIC
 
 # The trainer's modules: checkpoints (write order, fsync, load checks), append-only run logs,
 # evaluation, the agent factory.
-target_sources(batchnav_learners PRIVATE checkpoint.cpp durable_file.cpp evaluate.cpp
+target_sources(batchnav_learners PRIVATE checkpoint.cpp evaluate.cpp
   make_agent.cpp run_log.cpp)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(batchnav_learners PRIVATE nlohmann_json::nlohmann_json)

@@ -10,7 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <type_traits>
 
-#include "learners/durable_file.hpp"
+#include "core/atomic_file.hpp"
 #include "learners/make_agent.hpp"
 #include "learners/state_io.hpp"
 
@@ -166,7 +166,7 @@ void remove_unnamed(const fs::path& cdir, const std::string& state, const std::s
                       fn.rfind("checkpoint.json.tmp", 0) == 0;
     if (ours) fs::remove(e.path());
   }
-  fsync_path(cdir.string());
+  sync_folder(cdir.string());
 }
 
 }  // namespace
@@ -179,10 +179,7 @@ void write_checkpoint(const std::string& run_dir, const RunConfig& c, const Tens
   std::snprintf(stem, sizeof stem, "state-%012lld", (long long)env_steps);
   // 1. The state, under a name no file has.
   const std::string state_name = unused_name(cdir, stem, ".safetensors");
-  const std::string state_tmp = (cdir / (state_name + ".tmp")).string();
-  save_safetensors(state_tmp, state);
-  kill_point("checkpoint.state_written");
-  rename_durable(state_tmp, (cdir / state_name).string());
+  save_safetensors((cdir / state_name).string(), state, "checkpoint.state_written");
   kill_point("checkpoint.state_renamed");
   // 2. The config: the file the manifest names if it holds this text, else a new file.
   RunConfig bound = c;
@@ -190,7 +187,7 @@ void write_checkpoint(const std::string& run_dir, const RunConfig& c, const Tens
   std::string config_name = named_config(cdir);
   if (config_name.empty() || read_bytes(cdir / config_name) != yaml) {
     config_name = unused_name(cdir, "config", ".yaml");
-    write_file_durable((cdir / config_name).string(), yaml, "checkpoint.config_synced");
+    write_file_atomic((cdir / config_name).string(), yaml, "checkpoint.config_synced");
   }
   kill_point("checkpoint.config_written");
   // 3. The manifest: from its rename on, the checkpoint is the new one.
@@ -205,9 +202,9 @@ void write_checkpoint(const std::string& run_dir, const RunConfig& c, const Tens
   j["algo"] = c.train.algo;
   j["env_steps"] = env_steps;
   j["updates"] = updates;
-  write_file_durable((cdir / "checkpoint.json").string(),
-                     j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n",
-                     "checkpoint.manifest_synced");
+  write_file_atomic((cdir / "checkpoint.json").string(),
+                    j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n",
+                    "checkpoint.manifest_synced");
   kill_point("checkpoint.manifest_written");
   // 4. Then the files it no longer names.
   remove_unnamed(cdir, state_name, config_name);

@@ -9,7 +9,7 @@
 #include <fstream>
 #include <stdexcept>
 
-#include "learners/durable_file.hpp"
+#include "core/atomic_file.hpp"
 
 namespace batchnav {
 
@@ -100,7 +100,10 @@ void RunLog::sync() {
   flush();
   errno = 0;
   if (::fsync(::fileno(f_)) != 0 && errno != EINVAL) fail(path_, "fsync failed");
-  if (new_entry_) fsync_parent(path_);
+  if (new_entry_) {  // the file's entry in its folder
+    const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
+    sync_folder(folder.empty() ? "." : folder.string());
+  }
   new_entry_ = false;
 }
 

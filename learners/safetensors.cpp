@@ -229,7 +229,8 @@ const NamedTensor& TensorFile::at(const std::string& name) const {
   throw CheckpointError(msg + ")");
 }
 
-void save_safetensors(const std::string& path, const TensorFile& f) {
+void save_safetensors(const std::string& path, const TensorFile& f,
+                      const char* kill_before_rename) {
   // nlohmann's dump() rejects malformed UTF-8; checking each string on its own names it.
   const auto check_utf8 = [&](const std::string& s, const std::string& what) {
     try {
@@ -291,7 +292,7 @@ void save_safetensors(const std::string& path, const TensorFile& f) {
     for (const NamedTensor& t : f.tensors)
       s.write(reinterpret_cast<const char*>(t.data.data()),
               std::streamsize(t.data.size() * sizeof(float)));
-    out.commit();
+    out.commit(kill_before_rename);
   } catch (const CheckpointError&) {
     throw;
   } catch (const std::exception& e) {

@@ -51,8 +51,9 @@ struct TensorFile {
 
 // Writes atomically. Throws CheckpointError on bad input (shape/data size mismatch, duplicate or
 // empty names, names starting with "__", negative dimensions, strings that are not UTF-8) or
-// when the file cannot be written.
-void save_safetensors(const std::string& path, const TensorFile& f);
+// when the file cannot be written. `kill_before_rename`: AtomicFile::commit's test hook.
+void save_safetensors(const std::string& path, const TensorFile& f,
+                      const char* kill_before_rename = nullptr);
 
 // Reads and validates the whole file; every problem is a CheckpointError whose message starts
 // with the path.

@@ -8,9 +8,9 @@
 #include <stdexcept>
 #include <vector>
 
+#include "core/atomic_file.hpp"
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
-#include "learners/durable_file.hpp"
 
 namespace fs = std::filesystem;
 
@@ -114,7 +114,7 @@ Trainer::~Trainer() = default;
 void Trainer::start_fresh() {
   env_->reset(seed_);
   RunConfig bound = c_;
-  write_file_durable((fs::path(dir_) / "config.yaml").string(), bind_run_config(bound).to_yaml());
+  write_file_atomic((fs::path(dir_) / "config.yaml").string(), bind_run_config(bound).to_yaml());
   open_logs(false);
 }
 
@@ -383,9 +383,9 @@ TrainSummary Trainer::finish() {
   if (use_best) best = load_checkpoint((dir / "best").string()).agent;
   sum.eval = evaluate(use_best ? *best : *agent_, c_.env, ts.eval_episodes, seed_);
   sum.evaluated = true;
-  write_file_durable((dir / "eval.json").string(),
-                     eval_json(sum.eval, c_.env.world,
-                               (dir / (use_best ? "best/checkpoint" : "checkpoint")).string()));
+  write_file_atomic((dir / "eval.json").string(),
+                    eval_json(sum.eval, c_.env.world,
+                              (dir / (use_best ? "best/checkpoint" : "checkpoint")).string()));
   if (!opts_.quiet)
     std::printf(
         "eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  impassable %.3f  "
