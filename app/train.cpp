@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "app/common.hpp"
+#include "core/stop_signal.hpp"
 #include "learners/trainer.hpp"
 
 namespace batchnav {
@@ -17,7 +18,7 @@ struct TrainArgs {
   std::vector<std::string> overrides;
   int envs = -1, threads = -1;
   long long steps = -1, seed = -1;
-  bool quiet = false, print_config = false, describe = false, list = false;
+  bool quiet = false, print_config = false, describe = false, list = false, force = false;
 };
 
 void add_train_options(CLI::App* cmd, TrainArgs& a) {
@@ -32,12 +33,22 @@ void add_train_options(CLI::App* cmd, TrainArgs& a) {
   cmd->add_option("--seed", a.seed, "seed (run.seed)")->check(CLI::Range(0LL, 1LL << 62));
   cmd->add_option("--out", a.out, "run folder (default runs/<preset>-seed<S>)");
   cmd->add_option("--resume", a.resume, "continue the run in this folder from its checkpoint");
+  cmd->add_flag("--force", a.force,
+                "start in a non-empty --out folder that is not a run (its files may be replaced)");
   cmd->add_flag("--quiet", a.quiet, "no progress lines");
   cmd->add_flag("--print-config", a.print_config, "print the resolved config and exit");
   cmd->add_flag("--describe", a.describe,
                 "with --print-config: add each key's help and allowed range");
   cmd->add_flag("--list", a.list, "list the training presets and exit");
   cmd->add_option("overrides", a.overrides, "config overrides, key=value");
+}
+
+// Ctrl-C or SIGTERM stops the run with a checkpoint; the exit status is then 128 + the
+// signal's number, as a shell reports a process the signal ended.
+int run_with_signals(const RunConfig& c, const TrainOptions& opts) {
+  StopSignals signals;
+  const TrainSummary s = train(c, opts);
+  return s.signal ? 128 + s.signal : 0;
 }
 
 int run_train(const TrainArgs& a) {
@@ -48,17 +59,18 @@ int run_train(const TrainArgs& a) {
   }
   TrainOptions opts;
   opts.quiet = a.quiet;
+  opts.stop_on_signals = true;
   if (!a.resume.empty()) {
     if (!a.preset.empty() || !a.config_file.empty() || !a.overrides.empty() || a.envs >= 0 ||
-        a.steps >= 0 || a.seed >= 0)
+        a.steps >= 0 || a.seed >= 0 || a.force || !a.out.empty())
       throw std::runtime_error(
-          "--resume continues a run with its own config: drop --preset, --config, --envs, "
-          "--steps, --seed and key=value overrides");
+          "--resume continues a run with its own config in its own folder: drop --preset, "
+          "--config, --envs, --steps, --seed, --out, --force and key=value overrides (--threads "
+          "may change: the results do not depend on it)");
     opts.out_dir = a.resume;
     opts.resume = true;
-    RunConfig unused;
-    const TrainSummary s = train(unused, opts);
-    return s.env_steps > 0 ? 0 : 1;
+    opts.threads = a.threads;
+    return run_with_signals(RunConfig{}, opts);
   }
   std::vector<std::string> ov = a.overrides;
   if (a.envs >= 0) ov.push_back("run.n_envs=" + std::to_string(a.envs));
@@ -76,12 +88,9 @@ int run_train(const TrainArgs& a) {
   if (opts.out_dir.empty())
     opts.out_dir = "runs/" + (c.preset.empty() ? c.env.world + "_" + c.train.algo : c.preset) +
                    "-seed" + std::to_string(c.env.seed);
-  if (std::filesystem::exists(std::filesystem::path(opts.out_dir) / "checkpoint" /
-                              "checkpoint.json"))
-    throw std::runtime_error(opts.out_dir + " already holds a run: continue it with --resume " +
-                             opts.out_dir + ", or choose another --out");
-  train(c, opts);
-  return 0;
+  opts.force = a.force;
+  opts.config_file = a.config_file;
+  return run_with_signals(c, opts);
 }
 
 }  // namespace

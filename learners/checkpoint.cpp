@@ -79,6 +79,13 @@ TensorFile checkpoint_state(const RunConfig& c, const Agent& agent, BatchEnv& en
                             const TrainerState& t) {
   TensorFile f;
   agent.save(f);
+  // Loading refuses a non-finite tensor: a state that could not be resumed is not written.
+  for (const NamedTensor& x : f.tensors)
+    for (size_t i = 0; i < x.data.size(); ++i)
+      if (!std::isfinite(x.data[i]))
+        throw std::runtime_error("cannot write a checkpoint: tensor '" + x.name + "' holds " +
+                                 std::to_string(x.data[i]) + " at element " + std::to_string(i) +
+                                 " (the training diverged); the last checkpoint stays as it was");
   put_env_state(f, env);
   put_vector(f, "trainer.segment_length", t.segment_length);
   put_vector(f, "trainer.segment_return", t.segment_return);
@@ -262,15 +269,35 @@ CheckpointFiles read_checkpoint(const std::string& run_dir) {
   const std::string sum = sha256_file_hex(state);
   if (sum != field("sha256"))
     throw CheckpointError(state + ": checksum mismatch (file sha256 " + sum + ", " + jpath +
-                          " says " + field("sha256") + "): the file is corrupted");
+                          " says " + field("sha256") +
+                          "): the file is not the one the manifest names (changed or damaged "
+                          "after it was written)");
   if (!fs::exists(config)) throw CheckpointError(config + ": missing (named by " + jpath + ")");
   if (sha256_hex(read_bytes(config)) != field("config_sha256"))
-    throw CheckpointError(config + ": checksum mismatch: the config was changed or corrupted");
+    throw CheckpointError(config + ": checksum mismatch with " + jpath +
+                          ": the config is not the one the manifest names (edited or damaged "
+                          "after it was written)");
+  auto counter = [&](const char* k) {
+    if (!j.contains(k) || !j[k].is_number_integer() || j[k].get<int64_t>() < 0)
+      throw CheckpointError(jpath + ": field '" + k + "' is missing or not a count");
+    return j[k].get<int64_t>();
+  };
   CheckpointFiles out;
+  out.env_steps = counter("env_steps");
+  out.updates = counter("updates");
   out.config = resolve_run_config("", config, {});
   out.config.preset = field("preset");
   out.state = load_safetensors(state);
   return out;
+}
+
+void check_manifest_counters(const CheckpointFiles& cf, int64_t env_steps, int64_t updates) {
+  if (cf.env_steps != env_steps || cf.updates != updates)
+    checkpoint_fail(cf.state, "checkpoint.json says " + std::to_string(cf.env_steps) +
+                                  " env steps and " + std::to_string(cf.updates) +
+                                  " updates, the state holds " + std::to_string(env_steps) +
+                                  " and " + std::to_string(updates) +
+                                  ": the manifest is not this state's");
 }
 
 LoadedCheckpoint load_checkpoint(const std::string& run_dir) {
@@ -280,6 +307,7 @@ LoadedCheckpoint load_checkpoint(const std::string& run_dir) {
   out.agent = make_agent(out.config, observation_dim(out.config.env));
   out.agent->load(cf.state);
   out.env_steps = get_int(cf.state, "trainer.env_steps", 0, kMaxInt);
+  check_manifest_counters(cf, out.env_steps, out.agent->updates());
   return out;
 }
 

@@ -87,12 +87,17 @@ void write_checkpoint(const std::string& run_dir, const RunConfig& c, const Tens
 
 bool has_checkpoint(const std::string& run_dir);  // run_dir/checkpoint/checkpoint.json exists
 
-// A checkpoint's config and state file, verified (manifest, names, checksums, version).
+// A checkpoint's config and state file, verified (manifest, names, checksums, version), and
+// the manifest's counters.
 struct CheckpointFiles {
   RunConfig config;
   TensorFile state;
+  int64_t env_steps = 0, updates = 0;  // as checkpoint.json says
 };
 CheckpointFiles read_checkpoint(const std::string& run_dir);
+// Throws CheckpointError unless the manifest's counters are those of the state it names (the
+// env steps and updates the state holds, once loaded).
+void check_manifest_counters(const CheckpointFiles& cf, int64_t env_steps, int64_t updates);
 
 // A checkpoint folder's config and agent (for eval).
 struct LoadedCheckpoint {

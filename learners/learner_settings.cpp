@@ -23,6 +23,8 @@ void add_train_keys(ConfigSchema& k, TrainSettings& t) {
         "deterministic episodes per selection evaluation (targets apart from eval's)");
   k.add("train.eval_episodes", &t.eval_episodes, 0, 1 << 24,
         "deterministic-policy evaluation episodes after training (0: none)");
+  k.add("train.on_nonfinite", &t.on_nonfinite, {"stop", "continue"},
+        "a NaN or infinite loss: stop (the last checkpoint stays) or continue past it");
 }
 
 void add_ppo_keys(ConfigSchema& k, PpoSettings& p) {

@@ -88,6 +88,7 @@ struct TrainSettings {
   int eval_episodes = 200;    // evaluation after training (0: none)
   int64_t select_every = 0;   // env steps between selection evaluations (0: keep the last policy)
   int select_episodes = 100;  // episodes per selection evaluation
+  std::string on_nonfinite = "stop";  // a NaN or infinite loss: stop | continue
   PpoSettings ppo;
   DdpgSettings ddpg;
   MddpgSettings mddpg;

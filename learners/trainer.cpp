@@ -5,12 +5,15 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <stdexcept>
 #include <vector>
 
 #include "core/atomic_file.hpp"
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
+#include "core/stop_signal.hpp"
 
 namespace fs = std::filesystem;
 
@@ -81,6 +84,21 @@ bool best_of_row(const std::string& row, double& success, double& steps) {
   return !f[2].empty() && !f[5].empty() && *e1 == '\0' && *e2 == '\0';
 }
 
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// The files a run writes before its first checkpoint, episodes.csv with its header.
+bool stopped_before_first_checkpoint(const std::string& dir) {
+  const fs::path d(dir);
+  std::error_code ec;
+  if (!fs::is_regular_file(d / "config.yaml", ec)) return false;
+  std::ifstream in(d / "episodes.csv");
+  std::string header;
+  return std::getline(in, header) && header == kEpisodesHeader;
+}
+
 }  // namespace
 
 // ---- starting and resuming --------------------------------------------------------------
@@ -90,10 +108,29 @@ Trainer::Trainer(const RunConfig& config, const TrainOptions& opts)
   if (dir_.empty()) throw std::runtime_error("train: an output folder is needed (--out)");
   CheckpointFiles cf;
   if (opts.resume) {
+    std::error_code ec;
+    if (!fs::is_directory(dir_, ec))
+      throw std::runtime_error(dir_ + ": no such folder (--resume takes the folder of a run)");
+    lock_ = std::make_unique<FolderLock>(dir_, "a training run");
+    // What a writer killed mid-write left behind (the lock says no writer is at work here).
+    const fs::path d(dir_);
+    for (const fs::path& sub : {d, d / "checkpoint", d / "best", d / "best" / "checkpoint"})
+      remove_stale_temporaries(sub.string());
+    if (!has_checkpoint(dir_) && stopped_before_first_checkpoint(dir_))
+      throw CheckpointError(
+          dir_ +
+          ": this run stopped before its first checkpoint (it writes one every "
+          "train.checkpoint_every updates, train.checkpoint_s seconds, on Ctrl-C and at "
+          "the end), so there is nothing to resume: start it again with `batchnav train "
+          "--config " +
+          (d / "config.yaml").string() + " --out " + dir_ + "`");
     cf = read_checkpoint(dir_);
     c_ = cf.config;
+    if (opts.threads >= 0) c_.env.threads = opts.threads;
+  } else {
+    prepare_fresh_folder();
   }
-  create_directories_durable(dir_);
+  continue_nonfinite_ = c_.train.on_nonfinite == "continue";
   set_thread_budget(c_.env.threads);
   seed_ = uint64_t(c_.env.seed);
   env_ = std::make_unique<BatchEnv>(c_.env);
@@ -111,15 +148,77 @@ Trainer::Trainer(const RunConfig& config, const TrainOptions& opts)
 
 Trainer::~Trainer() = default;
 
+// A fresh run's folder, created and locked: new or empty (but for a lock file), a run that
+// stopped before its first checkpoint, or with opts_.force anything but a run with one.
+void Trainer::prepare_fresh_folder() {
+  const fs::path d(dir_);
+  std::error_code ec;
+  const bool exists = fs::exists(d, ec);
+  if (exists && !fs::is_directory(d, ec))
+    throw std::runtime_error(dir_ + ": exists and is not a folder (--out names the run's folder)");
+  auto holds_run = [&] {
+    if (has_checkpoint(dir_))
+      throw std::runtime_error(dir_ + " already holds a run: continue it with --resume " + dir_ +
+                               ", or choose another --out");
+  };
+  if (exists) {
+    holds_run();
+    bool empty = true;
+    for (const auto& e : fs::directory_iterator(d, ec))
+      if (e.path().filename() != FolderLock::kFileName) empty = false;
+    if (!empty && !opts_.force && !stopped_before_first_checkpoint(dir_))
+      throw std::runtime_error(
+          dir_ +
+          " is not empty and holds no batchnav run: its files could be replaced "
+          "(config.yaml, episodes.csv, updates.csv, eval.json, ...); choose another "
+          "--out, or pass --force to start the run there");
+  }
+  // The config file is never written: not as config.yaml (which must then hold this config
+  // already), nor as any other file of the run.
+  if (!opts_.config_file.empty()) {
+    for (const char* name : {"config.yaml", "episodes.csv", "updates.csv", "selection.csv",
+                             "eval.json", "checkpoint", "best"}) {
+      const fs::path ours = d / name;
+      const fs::path given = fs::weakly_canonical(opts_.config_file, ec);
+      const fs::path canon = fs::weakly_canonical(ours, ec);
+      const bool same = fs::exists(ours, ec) && fs::equivalent(opts_.config_file, ours, ec);
+      const auto rel = given.lexically_relative(canon);
+      const bool inside = !rel.empty() && *rel.begin() != ".." && rel != ".";
+      if (same && std::string(name) == "config.yaml") continue;  // checked in start_fresh
+      if (same || inside)
+        throw std::runtime_error("the --config file " + opts_.config_file + " is " + ours.string() +
+                                 (inside ? "/..." : "") +
+                                 ", which the run writes: copy it elsewhere or choose another "
+                                 "--out");
+    }
+  }
+  create_directories_durable(dir_);
+  lock_ = std::make_unique<FolderLock>(dir_, "a training run");
+  holds_run();  // again under the lock: another process may have started one meanwhile
+}
+
 void Trainer::start_fresh() {
   env_->reset(seed_);
   RunConfig bound = c_;
-  write_file_atomic((fs::path(dir_) / "config.yaml").string(), bind_run_config(bound).to_yaml());
+  const std::string yaml = bind_run_config(bound).to_yaml();
+  const fs::path config = fs::path(dir_) / "config.yaml";
+  std::error_code ec;
+  if (!opts_.config_file.empty() && fs::exists(config, ec) &&
+      fs::equivalent(opts_.config_file, config, ec)) {
+    if (read_text(config.string()) != yaml)
+      throw std::runtime_error(
+          "the --config file " + opts_.config_file + " is " + config.string() +
+          ", where the run writes its resolved config, and its text differs (comments, key "
+          "order, overrides): copy it elsewhere or choose another --out");
+  } else {
+    write_file_atomic(config.string(), yaml);
+  }
   open_logs(false);
 }
 
 void Trainer::start_resumed(CheckpointFiles& cf) {
   restore_checkpoint_state(cf.state, *agent_, *env_, t_);
+  check_manifest_counters(cf, t_.k.env_steps, agent_->updates());
   saved_at_ = t_.k.env_steps;
   open_logs(true);
 }
@@ -193,6 +292,7 @@ void Trainer::step() {
   const bool updated = run_due_updates();
   maybe_select();
   maybe_checkpoint(updated);
+  if (opts_.stop_on_signals) poll_signals();
   const float every = c_.train.progress_s;
   if (!opts_.quiet && every > 0 && seconds_since(last_print_) >= every) print_progress();
 }
@@ -230,6 +330,7 @@ bool Trainer::run_due_updates() {
   bool updated = false;
   while (agent_->update_due()) {
     const UpdateStats u = agent_->update();
+    check_finite(u);
     updated = true;
     k.rollouts = agent_->rollouts();
     k.acc_policy += u.policy_loss, k.acc_value += u.value_loss;
@@ -238,6 +339,44 @@ bool Trainer::run_due_updates() {
     if (k.acc_n >= std::max(1, c_.train.log_every)) write_update_row();
   }
   return updated;
+}
+
+// A NaN or infinite loss: stop (the checkpoint on disk is the last good one) or, with
+// train.on_nonfinite=continue, count it and go on (a checkpoint is still refused while a
+// parameter is not finite: it could not be resumed).
+void Trainer::check_finite(const UpdateStats& u) {
+  if (std::isfinite(u.policy_loss) && std::isfinite(u.value_loss)) return;
+  const bool policy_bad = !std::isfinite(u.policy_loss);
+  const double v = policy_bad ? u.policy_loss : u.value_loss;
+  const std::string what = std::string(policy_bad ? "the policy loss" : "the value loss") + " is " +
+                           (std::isnan(v) ? "NaN" : "infinite");
+  if (continue_nonfinite_) {
+    if (nonfinite_updates_++ == 0)  // once, on stderr even with --quiet
+      std::fprintf(stderr, "train: warning: update %lld: %s (train.on_nonfinite=continue)\n",
+                  (long long)agent_->updates(), what.c_str());
+    return;
+  }
+  throw NonFiniteError(
+      "update " + std::to_string(agent_->updates()) + " (env step " +
+      std::to_string(t_.k.env_steps) + "): " + what + ": the run stopped; " +
+      (saved_at_ >= 0 ? "its last good checkpoint (env step " + std::to_string(saved_at_) +
+                            ") is in " + (fs::path(dir_) / "checkpoint").string() + " as it was"
+                      : std::string("no checkpoint had been written yet")) +
+      " (lower the learning rates, or train.on_nonfinite=continue to go on past such updates)");
+}
+
+// The first SIGINT or SIGTERM: stop at the next update boundary, with a checkpoint.
+void Trainer::poll_signals() {
+  if (signal_ || !StopSignals::received()) return;
+  signal_ = StopSignals::received();
+  stop_ = true;
+  if (!opts_.quiet) {
+    std::printf(
+        "train: %s: stopping at the next update boundary with a checkpoint (again: "
+        "stop at once)\n",
+        StopSignals::name(signal_));
+    std::fflush(stdout);
+  }
 }
 
 void Trainer::write_update_row() {
@@ -369,11 +508,17 @@ TrainSummary Trainer::finish() {
   sum.wall_s = elapsed();
   sum.env_steps_per_s = double(k.env_steps) / std::max(1e-9, sum.wall_s);
   sum.stopped = stop_ && k.env_steps < c_.train.steps;
+  sum.signal = sum.stopped ? signal_ : 0;
   if (!opts_.quiet)
     std::printf("train: %s: %s env steps, %lld episodes, %lld updates in %s (%s steps/s)\n",
                 sum.stopped ? "stopped" : "done", human(double(k.env_steps)).c_str(),
                 (long long)k.episodes, (long long)sum.updates, clock_text(sum.wall_s).c_str(),
                 human(sum.env_steps_per_s).c_str());
+  if (sum.stopped && !opts_.quiet)
+    std::printf(
+        "train: the checkpoint at %lld env steps is in %s: continue with `batchnav train "
+        "--resume %s`\n",
+        (long long)k.env_steps, (fs::path(dir_) / "checkpoint").c_str(), dir_.c_str());
   const TrainSettings& ts = c_.train;
   if (ts.eval_episodes <= 0 || sum.stopped) return sum;
   // With selection on, the final evaluation is of the kept policy (DIR/best).

@@ -18,8 +18,10 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
+#include "core/folder_lock.hpp"
 #include "envs/env.hpp"
 #include "learners/agent.hpp"
 #include "learners/checkpoint.hpp"
@@ -51,11 +53,22 @@ struct TrainReport {
 // `--resume` can take it on to train.steps) and without the final evaluation.
 using ReportFn = std::function<bool(const TrainReport&)>;
 
+// The run folder: a fresh run starts only in a new or empty folder, in the folder of a run that
+// stopped before its first checkpoint, or (force) in any other folder that holds no run with
+// a checkpoint; it never overwrites the file its config was read from. The folder is locked
+// (core/folder_lock.hpp) while the Trainer lives: a second process gets an error naming this
+// one's PID.
 struct TrainOptions {
   std::string out_dir;
-  bool resume = false;  // continue the run in out_dir from its checkpoint
-  bool quiet = false;   // no progress lines
-  ReportFn on_report;   // optional
+  bool resume = false;      // continue the run in out_dir from its checkpoint
+  bool force = false;       // start in a non-empty folder that is not a run (files may be replaced)
+  std::string config_file;  // the file the config was read from, if any: never written
+  int threads = -1;    // with resume: the thread budget (>= 0; the results do not depend on it)
+  bool quiet = false;  // no progress lines
+  // SIGINT or SIGTERM (core/stop_signal.hpp, installed by the caller) stops the run at the next
+  // update boundary with a checkpoint and without the final evaluation.
+  bool stop_on_signals = false;
+  ReportFn on_report;  // optional
 };
 
 struct TrainSummary {
@@ -63,7 +76,14 @@ struct TrainSummary {
   double wall_s = 0, env_steps_per_s = 0;
   EvalResult eval;
   bool evaluated = false;
-  bool stopped = false;  // a report callback stopped the run before train.steps
+  bool stopped = false;  // a report callback or a signal stopped the run before train.steps
+  int signal = 0;        // the signal that stopped it (0: none)
+};
+
+// A loss or a parameter became NaN or infinite (train.on_nonfinite=stop, the default): the
+// run stops and its last checkpoint stays as it was.
+struct NonFiniteError : std::runtime_error {
+  using std::runtime_error::runtime_error;
 };
 
 class Trainer {
@@ -99,8 +119,11 @@ class Trainer {
     double avg_sum = 0.0;
   };
 
+  void prepare_fresh_folder();
   void start_fresh();
   void start_resumed(CheckpointFiles& cf);
+  void check_finite(const UpdateStats& u);
+  void poll_signals();
   void open_logs(bool resume);
   double elapsed() const;
   void log_segment_ends();
@@ -117,6 +140,7 @@ class Trainer {
   TrainOptions opts_;
   std::string dir_;
   uint64_t seed_ = 0;
+  std::unique_ptr<FolderLock> lock_;
   std::unique_ptr<BatchEnv> env_;
   std::unique_ptr<Agent> agent_;
   TrainerState t_;
@@ -124,6 +148,9 @@ class Trainer {
   double best_success_ = -1.0, best_steps_ = 0.0;  // the selection's best so far
   int64_t saved_at_ = -1;  // env steps of the checkpoint on disk (-1: none yet)
   bool stop_ = false;
+  int signal_ = 0;                   // the signal that asked to stop
+  bool continue_nonfinite_ = false;  // train.on_nonfinite=continue
+  int64_t nonfinite_updates_ = 0;    // updates with a non-finite loss (continue)
   Window line_;
   double elapsed0_ = 0;  // run time before this process (a resumed run)
   Clock::time_point t0_, last_print_, last_flush_, last_checkpoint_;

@@ -42,6 +42,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+TrainOptions quiet_options(const std::string& dir, bool resume) {
+  TrainOptions o;
+  o.out_dir = dir, o.resume = resume, o.quiet = true;
+  return o;
+}
+
 struct TempDir {
   fs::path path;
   explicit TempDir(const std::string& name) {
@@ -106,7 +112,7 @@ RunConfig park_config(int64_t steps) {
 }
 
 TrainSummary run(const RunConfig& c, const std::string& dir, bool resume = false) {
-  return train(c, TrainOptions{dir, resume, true, {}});
+  return train(c, quiet_options(dir, resume));
 }
 
 nlohmann::json manifest(const std::string& dir) {
@@ -166,7 +172,7 @@ std::string error_of(F&& f) {
   return "(no error)";
 }
 std::string resume_error(const std::string& dir) {
-  return error_of([&] { Trainer t(RunConfig{}, TrainOptions{dir, true, true, {}}); });
+  return error_of([&] { Trainer t(RunConfig{}, quiet_options(dir, true)); });
 }
 std::string load_error(const std::string& dir) {
   return error_of([&] { load_checkpoint(dir); });
@@ -497,7 +503,7 @@ class KillChild : public ::testing::Environment {
     std::string algo, dir, resume;
     std::getline(ss, algo, ','), std::getline(ss, dir, ','), std::getline(ss, resume, ',');
     try {
-      train(kill_config(algo), TrainOptions{dir, resume == "1", true, {}});
+      train(kill_config(algo), quiet_options(dir, resume == "1"));
     } catch (const std::exception& ex) {
       std::fprintf(stderr, "kill child: %s\n", ex.what());
       std::_Exit(3);
@@ -607,7 +613,7 @@ FinalState outcome_of(const std::string& dir, const Trainer& t) {
 // Finishes a run the way a user would: --resume where a checkpoint exists, else a new start.
 FinalState finish_in_process(const std::string& algo, const std::string& dir) {
   const bool resume = has_checkpoint(dir);
-  Trainer t(kill_config(algo), TrainOptions{dir, resume, true, {}});
+  Trainer t(kill_config(algo), quiet_options(dir, resume));
   t.run();
   return outcome_of(dir, t);
 }
@@ -699,11 +705,12 @@ TEST(TrainerReportStop, AStoppedRunIsCheckpointedAndResumesToTheUninterruptedSta
   const RunConfig c = ddpg_config(800, {"train.eval_episodes=4"});
   const TrainSummary full = run(c, a.path.string());
   int rows = 0;
-  TrainOptions o{b.path.string(), false, true, [&](const TrainReport& r) {
-                   EXPECT_NE(r.row, nullptr);
-                   EXPECT_EQ(r.row->env_steps, r.env_steps);
-                   return ++rows < 10;
-                 }};
+  TrainOptions o = quiet_options(b.path.string(), false);
+  o.on_report = [&](const TrainReport& r) {
+    EXPECT_NE(r.row, nullptr);
+    EXPECT_EQ(r.row->env_steps, r.env_steps);
+    return ++rows < 10;
+  };
   const TrainSummary stopped = train(c, o);
   EXPECT_TRUE(stopped.stopped);
   EXPECT_FALSE(stopped.evaluated);

@@ -32,6 +32,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+TrainOptions quiet_options(const std::string& dir, bool resume) {
+  TrainOptions o;
+  o.out_dir = dir, o.resume = resume, o.quiet = true;
+  return o;
+}
+
 const char* kEpisodesHeader =
     "episode,env_steps,instance,length,return,avg_reward_per_step,outcome,stage,episode_end";
 const char* kUpdatesHeader =
@@ -112,7 +118,7 @@ RunConfig ddpg_config(int64_t steps, std::vector<std::string> extra = {}) {
 }
 
 TrainSummary run(const RunConfig& c, const std::string& dir, bool resume = false) {
-  return train(c, TrainOptions{dir, resume, true, {}});
+  return train(c, quiet_options(dir, resume));
 }
 
 // The state file a checkpoint folder names.
@@ -545,7 +551,7 @@ TEST(CheckpointErrors, CorruptedTruncatedMissingAndForeign) {
     const std::string e = load_error(dir);
     EXPECT_TRUE(contains(e, "checksum")) << e;
     EXPECT_TRUE(contains(e, fs::path(p).filename().string())) << e;
-    EXPECT_THROW(train(ppo_config(512), TrainOptions{dir, true, true, {}}), CheckpointError);
+    EXPECT_THROW(train(ppo_config(512), quiet_options(dir, true)), CheckpointError);
   }
   {  // truncated state file
     const std::string dir = fresh();
