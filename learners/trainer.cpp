@@ -89,14 +89,22 @@ std::string read_text(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
-// The files a run writes before its first checkpoint, episodes.csv with its header.
+// A folder a run started in that holds no checkpoint yet: the lock file (written before
+// anything else, and not by users) and nothing but the files a run writes, or their
+// temporaries (a run killed before its first checkpoint).
 bool stopped_before_first_checkpoint(const std::string& dir) {
   const fs::path d(dir);
   std::error_code ec;
-  if (!fs::is_regular_file(d / "config.yaml", ec)) return false;
-  std::ifstream in(d / "episodes.csv");
-  std::string header;
-  return std::getline(in, header) && header == kEpisodesHeader;
+  if (!fs::exists(d / FolderLock::kFileName, ec) || has_checkpoint(dir)) return false;
+  for (const auto& e : fs::directory_iterator(d, ec)) {
+    const std::string name = e.path().filename().string();
+    bool ours = false;
+    for (const char* f : {FolderLock::kFileName, "config.yaml", "episodes.csv", "updates.csv",
+                          "selection.csv", "eval.json", "checkpoint", "best"})
+      ours = ours || name == f || name.rfind(std::string(f) + ".tmp.", 0) == 0;
+    if (!ours) return false;
+  }
+  return true;
 }
 
 }  // namespace
@@ -116,14 +124,16 @@ Trainer::Trainer(const RunConfig& config, const TrainOptions& opts)
     const fs::path d(dir_);
     for (const fs::path& sub : {d, d / "checkpoint", d / "best", d / "best" / "checkpoint"})
       remove_stale_temporaries(sub.string());
-    if (!has_checkpoint(dir_) && stopped_before_first_checkpoint(dir_))
+    if (!has_checkpoint(dir_) && stopped_before_first_checkpoint(dir_)) {
+      const std::string config = (d / "config.yaml").string();
       throw CheckpointError(
           dir_ +
-          ": this run stopped before its first checkpoint (it writes one every "
+          ": this run stopped before its first checkpoint (one is written every "
           "train.checkpoint_every updates, train.checkpoint_s seconds, on Ctrl-C and at "
-          "the end), so there is nothing to resume: start it again with `batchnav train "
-          "--config " +
-          (d / "config.yaml").string() + " --out " + dir_ + "`");
+          "the end), so there is nothing to resume: start it again with " +
+          (fs::exists(config, ec) ? "`batchnav train --config " + config + " --out " + dir_ + "`"
+                                  : "the `batchnav train` command that started it"));
+    }
     cf = read_checkpoint(dir_);
     c_ = cf.config;
     if (opts.threads >= 0) c_.env.threads = opts.threads;
@@ -353,7 +363,7 @@ void Trainer::check_finite(const UpdateStats& u) {
   if (continue_nonfinite_) {
     if (nonfinite_updates_++ == 0)  // once, on stderr even with --quiet
       std::fprintf(stderr, "train: warning: update %lld: %s (train.on_nonfinite=continue)\n",
-                  (long long)agent_->updates(), what.c_str());
+                   (long long)agent_->updates(), what.c_str());
     return;
   }
   throw NonFiniteError(

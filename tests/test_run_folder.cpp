@@ -85,7 +85,7 @@ bool contains(const std::string& s, const std::string& sub) {
 
 // A child: BATCHNAV_RUN_FOLDER_CHILD=<dir>,<resume 0|1>,<block 0|1>. It trains rf_config() in
 // <dir> with the CLI's signal handling; with block, its first report waits for the file
-// <dir>/go (so that the parent can act while the child holds the folder, mid-run). It exits
+// <dir>.go (so that the parent can act while the child holds the folder, mid-run). It exits
 // with 128 + the signal that stopped it, 0 when done, 3 on an error (printed).
 class RunFolderChild : public ::testing::Environment {
  public:
@@ -102,8 +102,8 @@ class RunFolderChild : public ::testing::Environment {
       bool waited = false;
       if (block == "1")
         o.on_report = [&](const TrainReport&) {
-          if (!waited) std::ofstream(dir + "/ready") << "ready\n";
-          for (int i = 0; !waited && i < 120000 && !fs::exists(dir + "/go"); ++i)
+          if (!waited) std::ofstream(dir + ".ready") << "ready\n";
+          for (int i = 0; !waited && i < 120000 && !fs::exists(dir + ".go"); ++i)
             std::this_thread::sleep_for(std::chrono::milliseconds(1));
           waited = true;
           return true;
@@ -157,7 +157,7 @@ int wait_child(pid_t pid) {
 // after a minute.
 bool wait_for_first_row(const std::string& dir) {
   for (int i = 0; i < 6000; ++i) {
-    if (fs::exists(dir + "/ready")) return true;
+    if (fs::exists(dir + ".ready")) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   return false;
@@ -248,7 +248,7 @@ TEST(RunFolder, SigintStopsWithACheckpointAndResumeReachesTheUninterruptedRun) {
     const pid_t child = start_child(dir, false, true);
     ASSERT_TRUE(wait_for_first_row(dir));
     ::kill(child, sig);                    // while the child waits in its first report
-    std::ofstream(dir + "/go") << "go\n";  // then it goes on, sees the signal, stops
+    std::ofstream(dir + ".go") << "go\n";  // then it goes on, sees the signal, stops
     const int status = wait_child(child);
     ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 128 + sig)
         << StopSignals::name(sig) << ": status " << status;
@@ -256,7 +256,7 @@ TEST(RunFolder, SigintStopsWithACheckpointAndResumeReachesTheUninterruptedRun) {
     const auto m = nlohmann::json::parse(read_text(dir + "/checkpoint/checkpoint.json"));
     EXPECT_LT(m["env_steps"].get<int64_t>(), rf_config().train.steps);
     EXPECT_FALSE(fs::exists(dir + "/eval.json")) << "a stopped run is not evaluated";
-    fs::remove(dir + "/go"), fs::remove(dir + "/ready");
+    fs::remove(dir + ".go"), fs::remove(dir + ".ready");
     const TrainSummary s = train(RunConfig{}, options(dir, true));
     EXPECT_TRUE(s.evaluated);
     expect_same(outcome_of(dir), uninterrupted());
@@ -278,7 +278,7 @@ TEST(RunFolder, ASecondSignalEndsTheRunAtOnce) {
   // message says works (the config in the folder is the --config file, left as it is).
   const std::string msg = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
   EXPECT_TRUE(contains(msg, "stopped before its first checkpoint")) << msg;
-  fs::remove(dir + "/ready");
+  fs::remove(dir + ".ready");
   const std::string config = dir + "/config.yaml", before = read_text(config);
   TrainOptions again = options(dir, false);
   again.config_file = config;
