@@ -16,6 +16,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -204,8 +206,13 @@ void expect_same(const Outcome& a, const Outcome& b) {
   for (size_t k = 0; k < a.tensors.size(); ++k) {
     EXPECT_EQ(a.tensors[k].name, b.tensors[k].name);
     EXPECT_EQ(a.tensors[k].shape, b.tensors[k].shape);
-    EXPECT_EQ(0, std::memcmp(a.tensors[k].data.data(), b.tensors[k].data.data(),
-                             a.tensors[k].data.size() * sizeof(float)))
+    const auto& x = a.tensors[k].data;
+    const auto& y = b.tensors[k].data;
+    EXPECT_TRUE(x.size() == y.size() && std::equal(x.begin(), x.end(), y.begin(),
+                                                   [](float u, float v) {
+                                                     return std::bit_cast<uint32_t>(u) ==
+                                                            std::bit_cast<uint32_t>(v);
+                                                   }))
         << "tensor " << a.tensors[k].name;
   }
 }
