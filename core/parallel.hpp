@@ -2,10 +2,12 @@
 // parallel loop (parallel_for_chunks); a call made while the pool is busy (from another thread,
 // or nested inside a chunk) runs on oneTBB, capped to the same number. The pool's workers spin
 // for 200 us after a call, then sleep until the next one, so that the two do not oversubscribe
-// the cores for long. The pool is kept because it measurably wins on the step: it starts its
-// workers in 1.3-1.4 us against oneTBB's 2.7-3.2 us, +4-5 % on 2 threads at 4096 robots and
-// +13 % at 1024 (docs/BENCHMARKS.md, "Threads"). There is no OpenMP runtime: the
-// `omp simd` hints are compiled with -fopenmp-simd.
+// the cores for long. The pool is kept because it measurably wins on the step on a quiet
+// machine: it starts its workers in 1.3-1.4 us against oneTBB's 2.7-3.2 us, +11 % on 2 threads
+// at 1024 robots, +4 % at 4096, +1 % at 16384 (docs/BENCHMARKS.md, "Threads", with its loss on
+// small batches when another process takes a core). BATCHNAV_POOL=0 in the environment sends
+// every call to oneTBB (scripts/ab_pool.py). There is no OpenMP runtime: the `omp simd` hints
+// are compiled with -fopenmp-simd.
 //
 // Work is split into fixed chunks of instances and every instance's update depends only on its
 // own state and its own counter-based random stream, so results are bit-identical for any
