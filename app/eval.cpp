@@ -9,6 +9,7 @@
 #include "app/common.hpp"
 #include "app/picture.hpp"
 #include "core/atomic_file.hpp"
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 #include "learners/trainer.hpp"
 
@@ -80,8 +81,16 @@ void draw_paths(const Settings& s, const EvalResult& r, const std::vector<std::v
 
 int run_eval(const EvalArgs& a) {
   namespace fs = std::filesystem;
+  // The run folder D, or its checkpoint folder D/checkpoint (with or without a trailing
+  // slash): both stand for D.
   std::string dir = a.checkpoint;
-  if (fs::path(dir).filename() == "checkpoint") dir = fs::path(dir).parent_path().string();
+  fs::path given(dir);
+  if (given.filename().empty() && given.has_parent_path()) given = given.parent_path();
+  if (given.filename() == "checkpoint")
+    dir = given.has_parent_path() ? given.parent_path().string() : ".";
+  // The outputs are checked before the evaluation, which may take minutes.
+  if (!a.json.empty()) check_writable(a.json);
+  if (!a.render.empty()) check_picture_path(a.render);
   LoadedCheckpoint ck = load_checkpoint(dir);
   Settings s = ck.config.env;
   if (!a.world.empty() && a.world != s.world) {
@@ -93,19 +102,28 @@ int run_eval(const EvalArgs& a) {
   }
   if (a.threads >= 0) s.threads = a.threads;
   set_thread_budget(s.threads);
-  s.n_envs = a.episodes;
+  const bool draw = !a.render.empty();
   {
+    s.n_envs = 1;
     BatchEnv probe(s);  // the observation must be the one the policy was trained on
     const int want = observation_dim(ck.config.env);
     if (probe.obs_dim() != want)
       throw std::runtime_error(
           "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
           "-wide observations; the checkpoint's policy takes " + std::to_string(want));
+    // One instance per episode: its env state, the policy's activations and, when drawing,
+    // its path (a point per step, with the vector's room to grow).
+    const double path_points = double(s.max_steps) * std::max(1, s.target_count) + 2;
+    const double per_episode = double(probe.state().bytes_per_instance()) +
+                               ck.agent->deterministic_bytes_per_instance() +
+                               (draw ? path_points * 2 * sizeof(Vec2) : 0.0);
+    check_memory(double(a.episodes) * per_episode,
+                 "eval --episodes " + std::to_string(a.episodes) + (draw ? " with --render" : ""));
   }
+  s.n_envs = a.episodes;
   warn_on_observation_change(ck.config.env, s);
   std::vector<std::vector<Vec2>> paths;
   std::vector<Vec2> targets;
-  const bool draw = !a.render.empty();
   const EvalResult r = evaluate(*ck.agent, s, a.episodes, uint64_t(a.seed), draw ? &paths : nullptr,
                                 draw ? &targets : nullptr);
   const std::string json = eval_json(r, s.world, dir);

@@ -6,6 +6,7 @@
 
 #include "app/common.hpp"
 #include "app/picture.hpp"
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace batchnav {
@@ -23,9 +24,16 @@ bool ends_with(const std::string& s, const std::string& end) {
 
 int run_render(const RenderArgs& a) {
   const RolloutArgs& r = a.rollout;
-  if (!ends_with(r.out, ".svg") && !ends_with(r.out, ".png"))
-    throw std::runtime_error(r.out + ": unknown picture format (use .svg or .png)");
+  check_picture_path(r.out);  // before the rollout, which may take minutes
   const Settings s = rollout_settings(a.common, r);
+  // Every env's path keeps a point per step until the picture is drawn: about 16 bytes per
+  // point in the scene (a Vec2 and the vector's room to grow) and, for an SVG, about 160 more
+  // in Cairo's drawing and the file's text (measured: 64 envs x 100000 steps).
+  const double points = double(s.n_envs) * (double(r.steps) + 1);
+  check_memory(points * (ends_with(r.out, ".svg") ? 176 : 16),
+               "render of run.n_envs = " + std::to_string(s.n_envs) + " x --steps " +
+                   std::to_string(r.steps) + " (" + std::to_string(int64_t(points)) +
+                   " path points)");
   set_thread_budget(s.threads);
   BatchEnv env(s);
   const BatchState& st = env.state();

@@ -1,4 +1,4 @@
-add_library(batchnav_core atomic_file.cpp folder_lock.cpp
+add_library(batchnav_core atomic_file.cpp folder_lock.cpp memory.cpp
   batch_state.cpp box2d_bridge.cpp collision.cpp config.cpp lidar.cpp map.cpp parallel.cpp)
 target_include_directories(batchnav_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(batchnav_core PRIVATE box2d::box2d TBB::tbb yaml-cpp)

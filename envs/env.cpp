@@ -11,11 +11,11 @@
 #include <cmath>
 #include <cstring>
 #include <new>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
 
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 #include "envs/pipeline.hpp"
 
@@ -23,15 +23,21 @@ namespace batchnav {
 
 BatchEnv::BatchEnv(const Settings& s) : settings_(s), model_(make_step_model(s)) {
   const StepModel& m = model_;
+  auto resize = [&](int n) {
+    state_.resize(n, m.obs_dim, m.n_readings, int(m.world.moving.size()), m.n_stages,
+                  m.zone_readings, rows_per_part(n));
+  };
+  // The shapes first (no rows), so that the columns' bytes per instance are known before the
+  // allocation.
+  resize(0);
+  const double bytes = double(s.n_envs) * double(state_.bytes_per_instance());
+  const std::string what = "run.n_envs = " + std::to_string(s.n_envs) + " with " +
+                           std::to_string(m.n_readings) + " readings";
+  check_memory(bytes, what);
   try {
-    state_.resize(s.n_envs, m.obs_dim, m.n_readings, int(m.world.moving.size()), m.n_stages,
-                  m.zone_readings, rows_per_part(s.n_envs));
+    resize(s.n_envs);
   } catch (const std::bad_alloc&) {
-    const double gib = double(s.n_envs) * double(state_.bytes_per_instance()) / (1 << 30);
-    std::ostringstream os;
-    os << "run.n_envs = " << s.n_envs << " with " << m.n_readings << " readings needs about " << gib
-       << " GiB, more than this machine can allocate";
-    throw ConfigError(os.str());
+    memory_fail(bytes, what);
   }
   for (int i = 0; i < state_.n; ++i) batchnav::set_reward_weights(state_, i, s.reward);
   reset(uint64_t(s.seed));

@@ -34,6 +34,9 @@ class Agent {
   virtual void act(const BatchState& st, float* actions, int64_t step) = 0;
   // Deterministic policy (the mean action): obs (n x obs_dim, row-major) -> actions (n x 2).
   virtual void act_deterministic(const float* obs, int n, float* actions) = 0;
+  // Bytes act_deterministic holds per instance (the actor's activations), for the memory
+  // estimate of an evaluation (core/memory.hpp).
+  virtual double deterministic_bytes_per_instance() const { return 0; }
   // The transition the env just made, read from st.
   virtual void observe(const BatchState& st, int64_t env_steps) = 0;
   virtual bool update_due() const = 0;

@@ -1,5 +1,6 @@
 #include "learners/learner_settings.hpp"
 
+#include <algorithm>
 #include <sstream>
 
 #include "envs/worlds.hpp"
@@ -171,6 +172,28 @@ void validate_run_config(const RunConfig& c) {
       throw ConfigError(
           "mddpg.p_arrival + p_exploration + p_collision + p_impassable is 0: "
           "no buffer would ever be sampled");
+  }
+  if (t.algo != "ppo") {
+    // The first update waits for learning_starts stored transitions: a replay memory that
+    // cannot hold them never updates (MDDPG: ddpg.buffer / mddpg.actors per ring, one ring per
+    // actor or four by outcome).
+    const int64_t actors = t.algo == "mddpg" ? t.mddpg.actors : 1;
+    const int64_t rings = t.algo == "mddpg" && t.mddpg.replay == "outcome" ? 4 : 1;
+    const int64_t ring = std::max<int64_t>(1, t.ddpg.buffer / actors);
+    const int64_t capacity = actors * rings * ring;
+    const std::string how = t.algo == "mddpg"
+                                ? "mddpg.actors = " + std::to_string(actors) + " x " +
+                                      std::to_string(rings) +
+                                      " ring(s) (mddpg.replay = " + t.mddpg.replay +
+                                      ") of ddpg.buffer / mddpg.actors = " + std::to_string(ring) +
+                                      ", ddpg.buffer = " + std::to_string(t.ddpg.buffer)
+                                : "ddpg.buffer = " + std::to_string(t.ddpg.buffer);
+    if (t.ddpg.learning_starts > capacity)
+      throw ConfigError("ddpg.learning_starts = " + std::to_string(t.ddpg.learning_starts) +
+                        " exceeds the replay capacity of " + std::to_string(capacity) +
+                        " transitions (" + how +
+                        "): no update would ever run; raise ddpg.buffer or lower "
+                        "ddpg.learning_starts");
   }
   if (t.algo != "ppo" && t.ddpg.critic_join == 1 &&
       parse_widths("ddpg.critic_hidden", t.ddpg.critic_hidden).size() < 2)

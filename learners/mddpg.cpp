@@ -5,6 +5,7 @@
 #include <limits>
 #include <string>
 
+#include "core/memory.hpp"
 #include "envs/env.hpp"
 #include "learners/state_io.hpp"
 
@@ -14,6 +15,22 @@ namespace {
 // Stream names (DDPG's: one actor is DDPG).
 constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
 constexpr uint64_t kInit = 0x444450ull;      // "DDP"
+
+// The replay rings (n actors x `rings` rings of `cap` transitions: s, s', a, r, done) and the
+// minibatch (its columns, the critic's workspaces over the whole batch, its policy pass and
+// the actors' over each actor's share) against the memory available, before they are
+// allocated: a ddpg.buffer or ddpg.batch in range may still not fit.
+void check_ddpg_memory(const DdpgSettings& d, int n, int rings, int64_t cap, int obs_dim,
+                       const Network& actor, const Network& critic) {
+  const double f = sizeof(float), b = d.batch, share = double(d.batch / n);
+  const double replay = double(n) * rings * double(cap) * (2.0 * obs_dim + 2 + 2) * f;
+  const double batch = b * (2.0 * obs_dim + 8) * f + 2 * workspace_bytes(critic, b) +
+                       workspace_bytes(critic, share) + 2 * n * workspace_bytes(actor, share);
+  check_memory(replay + batch, "ddpg.buffer = " + std::to_string(d.buffer) + " (replay memory, " +
+                                   gib_text(replay) +
+                                   " GiB) with ddpg.batch = " + std::to_string(d.batch) +
+                                   " (minibatch, " + gib_text(batch) + " GiB)");
+}
 }  // namespace
 
 int replay_kind(uint8_t outcome) {
@@ -64,6 +81,7 @@ Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_
   critic_target_ = critic_;
   critic_opt_.reset(critic_.n_params(), ca);
   const int64_t cap = std::max<int64_t>(1, d.buffer / n);
+  check_ddpg_memory(d, n, n_rings(), cap, obs_dim, actors_[0], critic_);
   rings_.resize(size_t(n));
   for (auto& rs : rings_)
     for (int r = 0; r < n_rings(); ++r) rs[size_t(r)].reset(cap, obs_dim, BatchState::kActDim);

@@ -54,6 +54,9 @@ class Mddpg : public Agent {
 
   void act(const BatchState& st, float* actions, int64_t step) override;
   void act_deterministic(const float* obs, int n, float* actions) override;
+  double deterministic_bytes_per_instance() const override {
+    return workspace_bytes(actors_[0], 1.0);
+  }
   void observe(const BatchState& st, int64_t env_steps) override;
   bool update_due() const override;
   UpdateStats update() override;  // one round of updates_per_round gradient steps

@@ -153,6 +153,12 @@ std::vector<Network::TensorView> Network::tensors() const {
   return out;
 }
 
+double workspace_bytes(const Network& net, double batch) {
+  double rows = 0;
+  for (int i = 0; i < net.n_buffers(); ++i) rows += net.buffer_dim(i);
+  return 2.0 * rows * batch * sizeof(float);
+}
+
 void Workspace::prepare(const Network& net, int batch) {
   // Which ops run fused: recomputed every call (a few dozen comparisons), as another network
   // of the same buffer shapes may have used this workspace.

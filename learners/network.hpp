@@ -121,6 +121,10 @@ class Workspace {
   Eigen::VectorXf bias_scratch_;
 };
 
+// Bytes a Workspace of `net` holds over `batch` samples (a value and a gradient buffer per
+// network buffer): for memory estimates (core/memory.hpp).
+double workspace_bytes(const Network& net, double batch);
+
 // Soft target update (Polyak): target = (1 - tau) * target + tau * online. One loop.
 void soft_update(std::vector<float>& target, const std::vector<float>& online, float tau);
 

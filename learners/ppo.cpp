@@ -5,6 +5,7 @@
 #include <limits>
 #include <numeric>
 
+#include "core/memory.hpp"
 #include "learners/state_io.hpp"
 
 namespace batchnav {
@@ -48,6 +49,14 @@ Ppo::Ppo(const PpoSettings& s, int n_envs, int obs_dim, uint64_t seed)
   log_std_.assign(BatchState::kActDim, s.log_std_init);
   log_std_grad_.assign(BatchState::kActDim, 0.0f);
   log_std_opt_.reset(BatchState::kActDim, adam(s.lr_actor, 0.0f));
+  // The rollout (obs, act, six floats and two flags per sample), the update's sample order and
+  // one minibatch's copy of its columns, before they are allocated.
+  const double samples = double(s.steps_per_env) * n_envs, f = sizeof(float);
+  const double per_sample = (obs_dim + 2 + 6) * f + 2 + sizeof(int64_t) +
+                            ((obs_dim + 2 + 3) * f + sizeof(int64_t)) / s.minibatches;
+  check_memory(samples * per_sample,
+               "ppo.steps_per_env x run.n_envs = " + std::to_string(int64_t(samples)) +
+                   " samples (the rollout)");
   rollout_.reset(n_envs, s.steps_per_env, obs_dim, BatchState::kActDim);
   trunc_idx_.reserve(size_t(n_envs));
 }
