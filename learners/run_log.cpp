@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
@@ -20,20 +21,35 @@ namespace {
   throw std::runtime_error(path + ": " + what + (e ? std::string(": ") + std::strerror(e) : ""));
 }
 
-// The env_steps column (the second) of a data row; false if the row has none.
-bool env_steps_of(const std::string& row, int64_t& out) {
-  const size_t a = row.find(',');
-  if (a == std::string::npos) return false;
-  const size_t b = row.find(',', a + 1);
-  const std::string cell =
-      row.substr(a + 1, b == std::string::npos ? std::string::npos : b - a - 1);
-  if (cell.empty()) return false;
-  errno = 0;
-  char* end = nullptr;
-  const long long v = std::strtoll(cell.c_str(), &end, 10);
-  if (errno != 0 || *end != '\0') return false;
-  out = v;
-  return true;
+size_t fields_of(const std::string& row) {
+  return size_t(std::count(row.begin(), row.end(), ',')) + 1;
+}
+
+// Field k (from 0) of a row.
+std::string field(const std::string& row, int k) {
+  size_t a = 0;
+  for (int i = 0; i < k; ++i) a = row.find(',', a) + 1;
+  const size_t b = row.find(',', a);
+  return row.substr(a, b == std::string::npos ? std::string::npos : b - a);
+}
+
+// What is wrong with data row `row` of a log with `header` ("" when nothing): it must have the
+// header's fields, and its first two (the row's index and env_steps) must be counts, the second
+// going to `steps`.
+std::string row_problem(const std::string& row, const std::string& header, int64_t& steps) {
+  if (fields_of(row) != fields_of(header))
+    return std::to_string(fields_of(row)) + " fields, the header has " +
+           std::to_string(fields_of(header));
+  for (int k = 0; k < 2; ++k) {
+    const std::string cell = field(row, k);
+    errno = 0;
+    char* end = nullptr;
+    steps = std::strtoll(cell.c_str(), &end, 10);
+    if (cell.empty() || errno != 0 || *end != '\0' || steps < 0)
+      return field(header, k) + " (field " + std::to_string(k + 1) + ") '" + cell +
+             "' is not a count";
+  }
+  return "";
 }
 
 }  // namespace
@@ -63,11 +79,32 @@ int64_t RunLog::resume(const std::string& path, const std::string& header, int64
   if (!std::getline(in, line) || in.eof() || line != header)
     throw std::runtime_error(path + ": the first line is not the header '" + header +
                              "': not this version's log");
-  int64_t keep = int64_t(line.size()) + 1, kept = 0;
+  int64_t keep = int64_t(line.size()) + 1, kept = 0, line_no = 1, previous = 0;
+  auto at = [&](int64_t n) { return path + ":" + std::to_string(n) + ": "; };
+  std::string bad;  // the first whole row that is not a log row: the cut, unless rows follow
+  int64_t bad_line = 0;
   while (std::getline(in, line)) {
     if (in.eof()) break;  // no newline: a row cut short by a kill
+    ++line_no;
     int64_t steps = 0;
-    if (!env_steps_of(line, steps) || steps > env_steps) break;
+    const std::string problem = row_problem(line, header, steps);
+    if (!problem.empty()) {
+      if (bad.empty()) bad = problem, bad_line = line_no;
+      continue;
+    }
+    if (!bad.empty()) {
+      // A good row up to the checkpoint after a bad one: the bad one was inside the part the
+      // checkpoint counts (synced before it), not a torn tail.
+      if (steps <= env_steps)
+        throw std::runtime_error(at(bad_line) + bad + ": the log was edited or corrupted");
+      continue;
+    }
+    if (steps < previous)
+      throw std::runtime_error(at(line_no) + "env_steps (field 2) " + std::to_string(steps) +
+                               " is below the previous row's " + std::to_string(previous) +
+                               ": the log was edited or corrupted");
+    previous = steps;
+    if (steps > env_steps) break;
     if (row) row(line);
     keep += int64_t(line.size()) + 1;
     ++kept;

@@ -31,8 +31,13 @@ class RunLog {
   // Continues the log at `path` from a checkpoint at `env_steps`: checks the header, cuts the
   // file after the last row with env_steps <= `env_steps` (at the first row past it, or the
   // first that is not a whole row), calls `row` with each row kept (no newline), and returns
-  // how many were kept. Throws std::runtime_error naming the path when the file is missing or
-  // its header is another one.
+  // how many were kept. A whole row that is not a log row (another number of fields than the
+  // header, a first or second field, the row's index or env_steps, that is not a count) is cut
+  // with the rest as a torn tail (a crash may leave garbage past the last sync) when no row up
+  // to `env_steps` follows it. Throws std::runtime_error naming the path when the file is
+  // missing or its header is another one, and naming the path, the line and the field when a
+  // bad row comes before rows up to `env_steps` (the checkpoint counts those rows: they were
+  // synced before it, so the log was edited) or a row's env_steps is below the row before's.
   int64_t resume(const std::string& path, const std::string& header, int64_t env_steps,
                  const std::function<void(const std::string&)>& row = {});
 

@@ -1,7 +1,8 @@
 // learners/run_log.hpp: a log is its header and the rows appended, in order, byte for byte;
 // resuming at S keeps the rows with env_steps <= S (a row cut short by a kill and every row
 // after S go), hands them back, and appends after them; a missing file or another header is
-// an error naming the file.
+// an error naming the file; a bad row before rows the checkpoint counts is an error naming the
+// file, the line and the field.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -92,7 +93,11 @@ TEST(RunLog, ResumeCutsBackToTheCheckpointAndAppendsAfterIt) {
 }
 
 TEST(RunLog, ResumeDropsARowCutShortByAKill) {
-  for (const std::string tail : {"3,24,d", "3,2", "3", "3,", "3,x,y\n4,24,e\n"}) {
+  // Without a newline; or whole rows that are not log rows (garbage a crash may leave past the
+  // last sync) followed by nothing or only rows past the checkpoint.
+  const std::vector<std::string> tails = {
+      "3,24,d", "3,2", "3", "3,", "3,x,y\n4,124,e\n", "3,24\n", std::string("\0\0\0\n", 4)};
+  for (const std::string& tail : tails) {
     SCOPED_TRACE(tail);
     TempFile f("torn");
     write_file(f.path, std::string("row,env_steps,value\n0,8,a\n1,16,b\n") + tail);
@@ -101,6 +106,34 @@ TEST(RunLog, ResumeDropsARowCutShortByAKill) {
     log.append("2,24,c");
     log.close();
     EXPECT_EQ(read_file(f.path), "row,env_steps,value\n0,8,a\n1,16,b\n2,24,c\n");
+  }
+}
+
+TEST(RunLog, ABadRowTheCheckpointCountsNamesTheLineAndTheField) {
+  struct Case {
+    std::string rows, message;
+  };
+  const std::vector<Case> cases = {
+      {"0,8,a\n1,1x6,b\n2,24,c\n", ":3: env_steps (field 2) '1x6' is not a count"},
+      {"0,8,a\nabc,16,b\n2,24,c\n", ":3: row (field 1) 'abc' is not a count"},
+      {"0,8,a\n1,-16,b\n2,24,c\n", ":3: env_steps (field 2) '-16' is not a count"},
+      {"0,8,a,z\n1,16,b\n", ":2: 4 fields, the header has 3"},
+      {"0,8,a\n1,16\n2,24,c\n", ":3: 2 fields, the header has 3"},
+      {"0,8,a\n1,6,b\n", ":3: env_steps (field 2) 6 is below the previous row's 8"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.rows);
+    TempFile f("bad_row");
+    const std::string text = std::string(kHeader) + "\n" + c.rows;
+    write_file(f.path, text);
+    RunLog log;
+    try {
+      log.resume(f.path, kHeader, 100);
+      ADD_FAILURE() << "no error";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(f.path + c.message), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(read_file(f.path), text) << "a refused log is left as it was";
   }
 }
 
