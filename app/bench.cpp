@@ -133,7 +133,9 @@ int run_bench(BenchArgs a) {
     throw std::invalid_argument(
         "bench: --torch-json compares the learner rows, which --no-learners or named cases "
         "leave out");
-  // Read first: a bad file is an error before minutes of measuring.
+  // Read and check first: a bad file or an output that cannot be written is an error before
+  // minutes of measuring.
+  if (!a.json.empty()) check_writable(a.json);
   const std::vector<LearnerRow> trows =
       a.torch_json.empty() ? std::vector<LearnerRow>{} : read_torch_rows(a.torch_json);
   const auto grid = a.only_learners ? std::vector<BenchCase>{}

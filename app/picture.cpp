@@ -219,17 +219,27 @@ std::string picture_svg(const Scene& scene, int pixels) {
   return out;
 }
 
+namespace {
+bool has_extension(const std::string& path, const std::string& ext) {
+  return path.size() >= ext.size() && path.compare(path.size() - ext.size(), ext.size(), ext) == 0;
+}
+[[noreturn]] void unknown_format(const std::string& path) {
+  throw std::runtime_error(path + ": unknown picture format (use .svg or .png)");
+}
+}  // namespace
+
 void render_scene(const Scene& scene, const std::string& path, int pixels) {
-  auto ends_with = [&](const char* ext) {
-    const std::string e = ext;
-    return path.size() >= e.size() && path.compare(path.size() - e.size(), e.size(), e) == 0;
-  };
-  if (ends_with(".svg"))
+  if (has_extension(path, ".svg"))
     write_file_atomic(path, picture_svg(scene, pixels));
-  else if (ends_with(".png"))
+  else if (has_extension(path, ".png"))
     write_file_atomic(path, picture_png(scene, pixels));
   else
-    throw std::runtime_error(path + ": unknown picture format (use .svg or .png)");
+    unknown_format(path);
+}
+
+void check_picture_path(const std::string& path) {
+  if (!has_extension(path, ".svg") && !has_extension(path, ".png")) unknown_format(path);
+  check_writable(path);
 }
 
 }  // namespace batchnav

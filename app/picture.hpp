@@ -61,4 +61,8 @@ std::string picture_svg(const Scene& scene, int pixels = 800);
 // unknown extension or a write failure.
 void render_scene(const Scene& scene, const std::string& path, int pixels = 800);
 
+// What render_scene would refuse, checked before the work that makes the scene: an unknown
+// extension, or a path that cannot be written (core/atomic_file.hpp check_writable).
+void check_picture_path(const std::string& path);
+
 }  // namespace batchnav

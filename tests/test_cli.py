@@ -328,6 +328,18 @@ def render_png():
     check(len(bar) > 50 and bar[0] < 20, f"no scale bar at the bottom left ({len(bar)} px)")
     error_of(["render", "--world", "robotis_stage4", "--out", path("paths.jpg")],
              f"{path('paths.jpg')}: unknown picture format (use .svg or .png)")
+    # A directory as --out fails before the rollout.
+    os.makedirs(path("a_dir.png"), exist_ok=True)
+    _, err = run(["render", "--world", "robotis_stage4", "--envs", 4096, "--steps", 100000,
+                  "--out", path("a_dir.png")], rc=1, timeout=60)
+    check(f"{path('a_dir.png')}: is a directory" in err, f"a directory as --out: {err!r}")
+    # 4096 envs x 100000 steps as an SVG: about 67 GiB of paths and drawing, refused at once
+    # (where the machine has that much, the render would run: not tried).
+    if available_memory() < 60 * 2**30:
+        _, err = run(["render", "--world", "robotis_stage4", "--envs", 4096, "--steps", 100000,
+                      "--out", path("big.svg")], rc=1, timeout=60)
+        check("render of run.n_envs = 4096 x --steps 100000" in err and "needs about" in err,
+              f"4096 x 100000: {err!r}")
 
 
 @case
@@ -391,8 +403,57 @@ def train_eval():
     error_of(["eval", "--checkpoint", run_dir, "--world", "tb3_4x4_simple", "sensor.n_rays=20"],
              "-wide observations")
     error_of(["eval", "--checkpoint", path("no_run")], "no_run")
+    eval_inputs(run_dir)
     out, _ = run(["train", "--list"])
     check("tb3_4x4_simple_ppo_mlp_fast" in out, "train --list")
+
+
+def available_memory():
+    """MemAvailable + SwapFree of /proc/meminfo in bytes, as core/memory.cpp reads them."""
+    kib = 0
+    with open("/proc/meminfo") as f:
+        for line in f:
+            key, value = line.split()[:2]
+            if key in ("MemAvailable:", "SwapFree:"):
+                kib += int(value)
+    return kib * 1024
+
+
+def fails_up_front(args, *needles):
+    """A command that must fail before its work: nothing on stdout, the error on stderr."""
+    out, _ = run(args, rc=1)
+    check(out == "", f"{' '.join(map(str, args))}: printed {out!r} before failing")
+    error_of(args, *needles)
+
+
+def eval_inputs(run_dir):
+    """eval's inputs that used to fail late or unclearly, on a trained run."""
+    # The checkpoint folder with a trailing slash is the run folder.
+    out, _ = run(["eval", "--checkpoint", os.path.join(run_dir, "checkpoint") + "/",
+                  "--episodes", 3])
+    check(json.loads(out)["checkpoint"] == run_dir, f"checkpoint/ with a slash: {out}")
+    # Outputs that cannot be written fail before the evaluation.
+    os.makedirs(path("a_dir.json"), exist_ok=True)
+    os.makedirs(path("a_dir.png"), exist_ok=True)
+    fails_up_front(["eval", "--checkpoint", run_dir, "--json", path("a_dir.json")],
+                   f"{path('a_dir.json')}: is a directory")
+    fails_up_front(["eval", "--checkpoint", run_dir, "--render", path("a_dir.png")],
+                   f"{path('a_dir.png')}: is a directory")
+    fails_up_front(["eval", "--checkpoint", run_dir, "--json", path("no_such_dir/e.json")],
+                   "does not exist")
+    fails_up_front(["eval", "--checkpoint", run_dir, "--render", path("e.jpg")],
+                   "unknown picture format")
+    # 2^20 episodes of 10^6 steps, each path kept for --render: terabytes, refused at once.
+    fails_up_front(["eval", "--checkpoint", run_dir, "--episodes", 1048576, "--render",
+                    path("e.png"), "env.max_steps=1000000"],
+                   "eval --episodes 1048576 with --render needs about", "GiB this machine has")
+    # A run folder whose name holds a quote and a backslash: eval.json stays valid JSON.
+    odd = path('run "quoted" \\ back')
+    shutil.rmtree(odd, ignore_errors=True)
+    shutil.copytree(run_dir, odd)
+    out, _ = run(["eval", "--checkpoint", odd, "--episodes", 3, "--json", path("odd.json")])
+    check(json.loads(out)["checkpoint"] == odd, f"odd path: {out}")
+    check(json.load(open(path("odd.json")))["checkpoint"] == odd, "odd path in --json")
 
 
 @case
@@ -465,6 +526,9 @@ def bench_bad_inputs():
     with open(path("t.json"), "w") as f:
         f.write("[{\"algo\": \"ddpg\", ")
     error_of(["bench", "--learners-only", "--torch-json", path("t.json")], f"{path('t.json')}: not JSON")
+    # An output that cannot be written fails before minutes of measuring.
+    fails_up_front(["bench", "--json", path("no_such_dir/b.json")],
+                   f"{path('no_such_dir/b.json')}: its folder", "does not exist")
 
 
 def fake_python(name, torch_ok):
