@@ -373,7 +373,7 @@ void DdpgSchedule::save(TensorFile& f) const {
 }
 
 void DdpgSchedule::load(const TensorFile& f, const DdpgSettings& s, int n_envs) {
-  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  constexpr int64_t kMax = kMaxLoadedCount;  // the counters go up by one from here
   sigma = float(get_finite(f, "ddpg.sigma", 0.0, std::numeric_limits<float>::max()));
   gradient_steps = get_int(f, "ddpg.gradient_steps", 0, kMax);
   rounds = get_int(f, "ddpg.rounds", 0, kMax);

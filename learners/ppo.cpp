@@ -324,9 +324,11 @@ void Ppo::load(const TensorFile& f) {
   get_adam(f, "log_std", log_std_opt_);
   var_ = float(get_finite(f, "ppo.var", std::numeric_limits<float>::min(),
                           std::numeric_limits<float>::max()));
-  updates_ = get_int(f, "ppo.updates", 0, std::numeric_limits<int64_t>::max());
-  if (get_int(f, "ppo.rollout_t") != 0)
-    checkpoint_fail(f, "PPO checkpoint taken inside a rollout (ppo.rollout_t is not 0)");
+  updates_ = get_int(f, "ppo.updates", 0, kMaxLoadedCount);  // ++ at each update
+  const int64_t t = get_int(f, "ppo.rollout_t");
+  if (t != 0)
+    checkpoint_fail(f, "PPO checkpoint taken inside a rollout (ppo.rollout_t = " +
+                           std::to_string(t) + ", checkpoints hold 0)");
   t_ = 0;
 }
 

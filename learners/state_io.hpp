@@ -43,6 +43,10 @@ void put_replay(TensorFile& f, const std::string& prefix, const ReplayBuffer& rb
 void get_replay(const TensorFile& f, const std::string& prefix, ReplayBuffer& rb,
                 const std::string& capacity_key);
 
+// The largest a loaded count of steps, updates or rounds may be: far above any run (2^62), with
+// room for the run's own increments without a signed overflow.
+inline constexpr int64_t kMaxLoadedCount = int64_t(1) << 62;
+
 void put_int(TensorFile& f, const std::string& key, int64_t v);
 void put_float(TensorFile& f, const std::string& key, double v);
 int64_t get_int(const TensorFile& f, const std::string& key,

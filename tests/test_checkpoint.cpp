@@ -339,6 +339,11 @@ TEST(CheckpointLoad, IntegersOutOfTheirRangeNoSaturation) {
       {"ppo", "actor.adam_t", "99999999999999999999"},  // past int64: strtoll saturates
       {"ppo", "critic.adam_t", "-1"},
       {"ppo", "ppo.updates", "-3"},
+      {"ppo", "ppo.updates", "9223372036854775807"},  // ++ at the next update would overflow
+      {"ppo", "ppo.rollout_t", "5"},
+      {"ddpg", "ddpg.rounds", "9223372036854775807"},
+      {"ddpg", "ddpg.gradient_steps", "9223372036854775807"},
+      {"ddpg", "ddpg.env_steps", "-1"},
       {"ddpg", "ddpg.rounds_due", "1000000000"},  // resume would run 10^9 rounds
       {"ddpg", "ddpg.steps_since_round", "16"},   // update_every = 16
       {"ddpg", "ddpg.gradient_steps", "-1"},
