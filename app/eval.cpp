@@ -9,6 +9,7 @@
 #include "app/common.hpp"
 #include "app/picture.hpp"
 #include "core/atomic_file.hpp"
+#include "core/folder_lock.hpp"
 #include "core/memory.hpp"
 #include "core/parallel.hpp"
 #include "learners/trainer.hpp"
@@ -79,6 +80,15 @@ void draw_paths(const Settings& s, const EvalResult& r, const std::vector<std::v
   std::fprintf(stderr, "eval: drew %zu paths -> %s\n", scene.paths.size(), out.c_str());
 }
 
+// Whether `out` is a file inside the run folder `dir` (or a folder below it).
+bool inside_run(const std::string& out, const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path run = fs::weakly_canonical(dir, ec);
+  const fs::path rel = fs::weakly_canonical(out, ec).lexically_relative(run);
+  return !ec && !rel.empty() && *rel.begin() != "..";
+}
+
 int run_eval(const EvalArgs& a) {
   namespace fs = std::filesystem;
   // The run folder D, or its checkpoint folder D/checkpoint (with or without a trailing
@@ -91,6 +101,12 @@ int run_eval(const EvalArgs& a) {
   // The outputs are checked before the evaluation, which may take minutes.
   if (!a.json.empty()) check_writable(a.json);
   if (!a.render.empty()) check_picture_path(a.render);
+  // Writing into the run folder (D/eval.json, as the trainer does): only while no training
+  // run holds it, and the folder is held meanwhile.
+  std::unique_ptr<FolderLock> lock;
+  if ((!a.json.empty() && inside_run(a.json, dir)) ||
+      (!a.render.empty() && inside_run(a.render, dir)))
+    lock = std::make_unique<FolderLock>(dir, "an evaluation writing into the run");
   LoadedCheckpoint ck = load_checkpoint(dir);
   Settings s = ck.config.env;
   if (!a.world.empty() && a.world != s.world) {

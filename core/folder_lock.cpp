@@ -19,20 +19,25 @@ FolderLock::FolderLock(const std::string& dir, const std::string& what) {
                              std::strerror(errno));
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int err = errno;
-    char buf[32] = {};
+    char buf[256] = {};
     const ssize_t got = ::pread(fd_, buf, sizeof buf - 1, 0);
     ::close(fd_);
     fd_ = -1;
     if (err != EWOULDBLOCK)
       throw std::runtime_error(dir + ": cannot lock " + path + ": " + std::strerror(err));
-    const std::string pid = got > 0 ? std::string(buf, size_t(got)) : std::string();
-    const std::string holder = pid.empty() || pid[0] < '0' || pid[0] > '9'
-                                   ? std::string("another process")
-                                   : "process " + pid.substr(0, pid.find_first_of("\n "));
-    throw std::runtime_error(dir + " is in use by " + holder + " (" + what +
-                             "); wait for it to finish or stop it first");
+    // The file's first line: "<pid> <what the holder does>".
+    std::string line = got > 0 ? std::string(buf, size_t(got)) : std::string();
+    line = line.substr(0, line.find('\n'));
+    const size_t space = line.find(' ');
+    const std::string pid = line.substr(0, space);
+    const bool known = !pid.empty() && pid.find_first_not_of("0123456789") == std::string::npos;
+    const std::string doing = known && space != std::string::npos ? line.substr(space + 1) : "";
+    throw std::runtime_error(
+        dir + " is in use by " + (known ? "process " + pid : std::string("another process")) +
+        (doing.empty() ? "" : " (" + doing + ")") + ", so it cannot be used for " + what +
+        "; wait for that to finish or stop it first");
   }
-  const std::string me = std::to_string(::getpid()) + "\n";
+  const std::string me = std::to_string(::getpid()) + " " + what + "\n";
   if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, me.data(), me.size(), 0) != ssize_t(me.size())) {
     // The lock holds without the PID; only a second process's message loses it.
   }

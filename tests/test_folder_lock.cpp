@@ -19,7 +19,7 @@ namespace {
 
 std::string lock_error(const std::string& dir) {
   try {
-    FolderLock again(dir, "a training run");
+    FolderLock again(dir, "an evaluation");
   } catch (const std::runtime_error& e) {
     return e.what();
   }
@@ -34,9 +34,9 @@ TEST(FolderLock, SecondHolderIsRefusedWithTheHoldersPid) {
   {
     FolderLock lock(dir, "a training run");
     const std::string m = lock_error(dir);  // a second lock in this process conflicts too
-    EXPECT_NE(
-        m.find(dir + " is in use by process " + std::to_string(getpid()) + " (a training run)"),
-        std::string::npos)
+    EXPECT_NE(m.find(dir + " is in use by process " + std::to_string(getpid()) +
+                     " (a training run), so it cannot be used for an evaluation"),
+              std::string::npos)
         << m;
     // And in another process.
     const pid_t child = fork();
