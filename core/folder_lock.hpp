@@ -1,10 +1,11 @@
 // An exclusive lock on a folder, held by one process at a time: flock(2) on the file
-// ".batchnav.lock" in the folder, which also holds the holder's PID and purpose for the message a second
-// process gets. The lock goes with the open file: a kill -9 of the holder releases it (unless
-// the holder forked children that still hold the descriptor; it is opened close-on-exec). The
-// file stays and is reused; deleting it while it is held lets a second process in. flock is
-// local to one machine on some network file systems (older NFS): folders shared between
-// machines need each machine's processes to write apart (the sweeps give each trial a folder).
+// ".batchnav.lock" in the folder, which also holds the holder's PID and purpose for the
+// message a second process gets. The lock goes with the open file: a kill -9 of the holder releases
+// it (unless the holder forked children that still hold the descriptor; it is opened
+// close-on-exec). The file stays and is reused; deleting it while it is held lets a second process
+// in. flock is local to one machine on some network file systems (older NFS): folders shared
+// between machines need each machine's processes to write apart (the sweeps give each trial a
+// folder).
 #pragma once
 
 #include <string>

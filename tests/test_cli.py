@@ -18,6 +18,7 @@ import math
 import os
 import re
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -406,6 +407,76 @@ def train_eval():
     eval_inputs(run_dir)
     out, _ = run(["train", "--list"])
     check("tb3_4x4_simple_ppo_mlp_fast" in out, "train --list")
+
+
+@case
+def train_run_folder():
+    """The run folder through the program: a foreign folder refused unless --force, a second
+    writer refused naming the first's PID, Ctrl-C (SIGINT) ending with a checkpoint and exit
+    status 130, and --resume (with --threads) taking the run to its end."""
+    fast = ["--preset", "tb3_4x4_simple_ppo_mlp_fast", "--envs", 16]
+    mine = path("mine")
+    shutil.rmtree(mine, ignore_errors=True)
+    os.makedirs(mine)
+    with open(os.path.join(mine, "notes.txt"), "w") as f:
+        f.write("my notes\n")
+    error_of(["train", *fast, "--steps", 2048, "--out", mine, "--quiet"],
+             "is not empty and holds no batchnav run", "--force")
+    check(sorted(os.listdir(mine)) == ["notes.txt"], f"a refused run wrote: {os.listdir(mine)}")
+    run(["train", *fast, "--steps", 2048, "--out", mine, "--quiet", "--force"])
+    check(open(os.path.join(mine, "notes.txt")).read() == "my notes\n", "--force: notes.txt")
+    # A long run, stopped with SIGINT once it has written a progress line.
+    d = path("sigint")
+    shutil.rmtree(d, ignore_errors=True)
+    cmd = [ARGS.batchnav, "train", *map(str, fast), "--steps", "4000000", "--out", d,
+           "train.progress_s=0.2"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=ARGS.work)
+    first = p.stdout.readline()  # "train: ... -> DIR"
+    p.stdout.readline()          # a progress line: the run is under way
+    try:
+        error_of(["train", "--resume", d], "is in use by process " + str(p.pid), "a training run")
+        error_of(["train", *fast, "--out", d], "is in use by process " + str(p.pid))
+    finally:
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=300)
+    check(p.returncode == 130, f"SIGINT: exit status {p.returncode}\n{first}{out}{err}")
+    check("SIGINT: stopping at the next update boundary" in out, out)
+    check(f"continue with `batchnav train --resume {d}`" in out, out)
+    steps = json.load(open(os.path.join(d, "checkpoint", "checkpoint.json")))["env_steps"]
+    check(0 < steps < 4000000, f"checkpoint at {steps} env steps")
+    check(not os.path.exists(os.path.join(d, "eval.json")), "a stopped run was evaluated")
+    error_of(["train", "--resume", d, "--steps", 10], "--resume continues a run")
+    # Resumed on another thread count (applied: the start line says so), then SIGTERM.
+    p = subprocess.Popen([ARGS.batchnav, "train", "--resume", d, "--threads", "2"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ARGS.work)
+    check("2 thread(s)" in p.stdout.readline(), "--threads with --resume")
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=300)
+    check(p.returncode == 143, f"SIGTERM: exit status {p.returncode}\n{out}{err}")
+
+
+@case
+def outputs_that_are_not_files():
+    """rollout --out to /dev/null, a FIFO and /dev/stdout: written in place, never replaced."""
+    base = ["rollout", "--world", "tb3_4x4_simple", "--envs", 2, "--steps", 3, "--seed", 1]
+    run(base + ["--out", "/dev/null"])
+    check(os.path.exists("/dev/null") and not os.path.isfile("/dev/null"), "/dev/null replaced")
+    out, _ = run(base + ["--out", "/dev/stdout"])
+    check(out.count("\n") >= 7 and out.splitlines()[0].startswith("step,env,x,y"), out[:200])
+    fifo = path("pipe")
+    if os.path.exists(fifo):
+        os.remove(fifo)
+    os.mkfifo(fifo)
+    p = subprocess.Popen([ARGS.batchnav] + [str(a) for a in base] + ["--out", fifo],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         cwd=ARGS.work)
+    with open(fifo) as f:
+        got = f.read()
+    p.wait(timeout=60)
+    check(p.returncode == 0, f"rollout to a FIFO: {p.returncode} {p.stderr.read()}")
+    check(got == out, "the FIFO got other rows than /dev/stdout")
+    check(os.path.exists(fifo) and not os.path.isfile(fifo), "the FIFO was replaced by a file")
 
 
 def available_memory():
