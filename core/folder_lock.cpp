@@ -5,8 +5,10 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 #include <stdexcept>
+#include <thread>
 
 namespace batchnav {
 
@@ -17,8 +19,16 @@ FolderLock::FolderLock(const std::string& dir, const std::string& what) {
   if (fd_ < 0)
     throw std::runtime_error(dir + ": cannot create the lock file " + path + ": " +
                              std::strerror(errno));
-  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-    const int err = errno;
+  // A holder that was just killed may still be exiting (its descriptors close last): a short
+  // wait lets `kill -9 PID; batchnav train --resume D` in a script find the folder free.
+  int rc = -1, err = 0;
+  for (int tries = 0; tries < 50; ++tries) {
+    rc = ::flock(fd_, LOCK_EX | LOCK_NB);
+    err = errno;
+    if (rc == 0 || err != EWOULDBLOCK) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (rc != 0) {
     char buf[256] = {};
     const ssize_t got = ::pread(fd_, buf, sizeof buf - 1, 0);
     ::close(fd_);

@@ -14,10 +14,11 @@ namespace batchnav {
 
 class FolderLock {
  public:
-  // Locks `dir` (which must exist). Throws std::runtime_error naming the folder and, where
-  // another process holds the lock, its PID ("... is in use by process 1234").
-  // `what` says what the lock is for ("a training run"): it is written into the lock file with
-  // the PID, so that a second process's message says what holds the folder and what it wanted
+  // Locks `dir` (which must exist), waiting up to 1 s for a holder that is exiting. Throws
+  // std::runtime_error naming the folder and, where another process holds the lock, its PID ("...
+  // is in use by process 1234"). `what` says what the lock is for ("a training run"): it is written
+  // into the lock file with the PID, so that a second process's message says what holds the folder
+  // and what it wanted
   // ("D is in use by process 1234 (a training run), so it cannot be used for an evaluation").
   FolderLock(const std::string& dir, const std::string& what);
   ~FolderLock();
