@@ -104,8 +104,8 @@ int run_eval(const EvalArgs& a) {
   // Writing into the run folder (D/eval.json, as the trainer does): only while no training
   // run holds it, and the folder is held meanwhile.
   std::unique_ptr<FolderLock> lock;
-  if ((!a.json.empty() && inside_run(a.json, dir)) ||
-      (!a.render.empty() && inside_run(a.render, dir)))
+  if (has_checkpoint(dir) && ((!a.json.empty() && inside_run(a.json, dir)) ||
+                              (!a.render.empty() && inside_run(a.render, dir))))
     lock = std::make_unique<FolderLock>(dir, "an evaluation writing into the run");
   LoadedCheckpoint ck = load_checkpoint(dir);
   Settings s = ck.config.env;

@@ -48,7 +48,13 @@ void add_train_options(CLI::App* cmd, TrainArgs& a) {
 int run_with_signals(const RunConfig& c, const TrainOptions& opts) {
   StopSignals signals;
   const TrainSummary s = train(c, opts);
-  return s.signal ? 128 + s.signal : 0;
+  if (s.signal) return 128 + s.signal;
+  if (const int late = StopSignals::received()) {  // during the final evaluation
+    std::fprintf(stderr, "train: %s during the final evaluation (the run itself is complete)\n",
+                 StopSignals::name(late));
+    return 128 + late;
+  }
+  return 0;
 }
 
 int run_train(const TrainArgs& a) {

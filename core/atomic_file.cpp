@@ -241,7 +241,7 @@ void check_writable(const std::string& path) {
     fail(path, "cannot be written: " + errno_text());
 }
 
-int remove_stale_temporaries(const std::string& dir) {
+int remove_stale_temporaries(const std::string& dir, bool locked) {
   std::error_code ec;
   int removed = 0;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
@@ -259,8 +259,10 @@ int remove_stale_temporaries(const std::string& dir) {
     };
     if (mid == 4 || !digits(pid_text) || !digits(n_text) || !e.is_regular_file(ec)) continue;
     const long pid = std::stol(pid_text);
-    if (pid <= 0 || pid == long(::getpid())) continue;           // this process's writers
-    if (::kill(pid_t(pid), 0) == 0 || errno == EPERM) continue;  // another live process's
+    if (!locked) {
+      if (pid <= 0 || pid == long(::getpid())) continue;           // this process's writers
+      if (::kill(pid_t(pid), 0) == 0 || errno == EPERM) continue;  // another live process's
+    }
     if (fs::remove(e.path(), ec)) ++removed;
   }
   return removed;

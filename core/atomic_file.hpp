@@ -73,8 +73,10 @@ void check_writable(const std::string& path);
 
 // Removes the "<name>.tmp.<pid>.<n>" files in `dir` whose writer is no longer running (no
 // process of this machine has that pid; a folder shared between machines must be locked by the
-// caller, core/folder_lock.hpp, so that no other machine's writer is at work in it). Returns how
-// many were removed.
-int remove_stale_temporaries(const std::string& dir);
+// caller, core/folder_lock.hpp, so that no other machine's writer is at work in it). With
+// `locked`, the caller holds the folder's lock and has written nothing there yet: every such
+// file is stale, whatever its pid (in a container each run may be pid 1). Returns how many
+// were removed.
+int remove_stale_temporaries(const std::string& dir, bool locked = false);
 
 }  // namespace batchnav

@@ -83,9 +83,9 @@ TensorFile checkpoint_state(const RunConfig& c, const Agent& agent, BatchEnv& en
   for (const NamedTensor& x : f.tensors)
     for (size_t i = 0; i < x.data.size(); ++i)
       if (!std::isfinite(x.data[i]))
-        throw std::runtime_error("cannot write a checkpoint: tensor '" + x.name + "' holds " +
-                                 std::to_string(x.data[i]) + " at element " + std::to_string(i) +
-                                 " (the training diverged); the last checkpoint stays as it was");
+        throw NonFiniteError("cannot write a checkpoint: tensor '" + x.name + "' holds " +
+                             std::to_string(x.data[i]) + " at element " + std::to_string(i) +
+                             " (the training diverged); the last checkpoint stays as it was");
   put_env_state(f, env);
   put_vector(f, "trainer.segment_length", t.segment_length);
   put_vector(f, "trainer.segment_return", t.segment_return);

@@ -22,6 +22,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,12 @@
 namespace batchnav {
 
 inline constexpr int kCheckpointVersion = 1;
+
+// A loss (train.on_nonfinite=stop, the default) or a parameter to be saved became NaN or
+// infinite: the run stops and its last checkpoint stays as it was.
+struct NonFiniteError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 // The trainer's counters, saved as metadata "trainer.<name>". elapsed_s and row_time are wall
 // clock: a resumed run's differ from an uninterrupted one's (docs/LEARNERS.md).

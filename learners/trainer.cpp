@@ -89,14 +89,24 @@ std::string read_text(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
-// A folder a run started in that holds no checkpoint yet: the lock file (written before
-// anything else, and not by users) and nothing but the files a run writes, or their
+constexpr const char* kLockPurpose = "a training run";
+
+// A folder a run started in that holds no checkpoint yet: a training run's lock file (written
+// before anything else, and not by users) and nothing but the files a run writes, or their
 // temporaries (a run killed before its first checkpoint).
 bool stopped_before_first_checkpoint(const std::string& dir) {
   const fs::path d(dir);
   std::error_code ec;
-  if (!fs::exists(d / FolderLock::kFileName, ec) || has_checkpoint(dir)) return false;
-  for (const auto& e : fs::directory_iterator(d, ec)) {
+  if (has_checkpoint(dir)) return false;
+  std::ifstream lock(d / FolderLock::kFileName);
+  std::string line;
+  const std::string purpose = std::string(" ") + kLockPurpose;
+  if (!std::getline(lock, line) || line.size() < purpose.size() ||
+      line.compare(line.size() - purpose.size(), purpose.size(), purpose) != 0)
+    return false;
+  fs::directory_iterator it(d, ec);
+  if (ec) return false;
+  for (const auto& e : it) {
     const std::string name = e.path().filename().string();
     bool ours = false;
     for (const char* f : {FolderLock::kFileName, "config.yaml", "episodes.csv", "updates.csv",
@@ -119,11 +129,15 @@ Trainer::Trainer(const RunConfig& config, const TrainOptions& opts)
     std::error_code ec;
     if (!fs::is_directory(dir_, ec))
       throw std::runtime_error(dir_ + ": no such folder (--resume takes the folder of a run)");
-    lock_ = std::make_unique<FolderLock>(dir_, "a training run");
-    // What a writer killed mid-write left behind (the lock says no writer is at work here).
     const fs::path d(dir_);
+    // Nothing is written (not even the lock file) into a folder that is not a run.
+    if (!has_checkpoint(dir_) && !fs::exists(d / FolderLock::kFileName, ec))
+      throw CheckpointError((d / "checkpoint" / "checkpoint.json").string() +
+                            ": no checkpoint here (expected the folder of a training run)");
+    lock_ = std::make_unique<FolderLock>(dir_, kLockPurpose);
+    // What writers killed mid-write left behind (the lock says no writer is at work here).
     for (const fs::path& sub : {d, d / "checkpoint", d / "best", d / "best" / "checkpoint"})
-      remove_stale_temporaries(sub.string());
+      remove_stale_temporaries(sub.string(), true);
     if (!has_checkpoint(dir_) && stopped_before_first_checkpoint(dir_)) {
       const std::string config = (d / "config.yaml").string();
       throw CheckpointError(
@@ -171,12 +185,16 @@ void Trainer::prepare_fresh_folder() {
       throw std::runtime_error(dir_ + " already holds a run: continue it with --resume " + dir_ +
                                ", or choose another --out");
   };
+  bool restart = false;  // a run of ours that stopped before its first checkpoint
   if (exists) {
     holds_run();
     bool empty = true;
-    for (const auto& e : fs::directory_iterator(d, ec))
+    fs::directory_iterator it(d, ec);
+    if (ec) throw std::runtime_error(dir_ + ": cannot read the folder: " + ec.message());
+    for (const auto& e : it)
       if (e.path().filename() != FolderLock::kFileName) empty = false;
-    if (!empty && !opts_.force && !stopped_before_first_checkpoint(dir_))
+    restart = !empty && stopped_before_first_checkpoint(dir_);
+    if (!empty && !opts_.force && !restart)
       throw std::runtime_error(
           dir_ +
           " is not empty and holds no batchnav run: its files could be replaced "
@@ -194,7 +212,16 @@ void Trainer::prepare_fresh_folder() {
       const bool same = fs::exists(ours, ec) && fs::equivalent(opts_.config_file, ours, ec);
       const auto rel = given.lexically_relative(canon);
       const bool inside = !rel.empty() && *rel.begin() != ".." && rel != ".";
-      if (same && std::string(name) == "config.yaml") continue;  // checked in start_fresh
+      if (same && std::string(name) == "config.yaml") {
+        // It must already hold the resolved config, which the run would write there.
+        RunConfig bound = c_;
+        if (read_text(opts_.config_file) != bind_run_config(bound).to_yaml())
+          throw std::runtime_error(
+              "the --config file " + opts_.config_file + " is " + ours.string() +
+              ", where the run writes its resolved config, and its text differs (comments, key "
+              "order, overrides): copy it elsewhere or choose another --out");
+        continue;
+      }
       if (same || inside)
         throw std::runtime_error("the --config file " + opts_.config_file + " is " + ours.string() +
                                  (inside ? "/..." : "") +
@@ -203,8 +230,14 @@ void Trainer::prepare_fresh_folder() {
     }
   }
   create_directories_durable(dir_);
-  lock_ = std::make_unique<FolderLock>(dir_, "a training run");
+  lock_ = std::make_unique<FolderLock>(dir_, kLockPurpose);
   holds_run();  // again under the lock: another process may have started one meanwhile
+  // A run that stopped before its first checkpoint starts again from nothing: its policy
+  // selection (best/) and its writers' temporaries go.
+  if (restart) {
+    fs::remove_all(d / "best", ec);
+    for (const fs::path& sub : {d, d / "checkpoint"}) remove_stale_temporaries(sub.string(), true);
+  }
 }
 
 void Trainer::start_fresh() {
@@ -213,16 +246,10 @@ void Trainer::start_fresh() {
   const std::string yaml = bind_run_config(bound).to_yaml();
   const fs::path config = fs::path(dir_) / "config.yaml";
   std::error_code ec;
-  if (!opts_.config_file.empty() && fs::exists(config, ec) &&
-      fs::equivalent(opts_.config_file, config, ec)) {
-    if (read_text(config.string()) != yaml)
-      throw std::runtime_error(
-          "the --config file " + opts_.config_file + " is " + config.string() +
-          ", where the run writes its resolved config, and its text differs (comments, key "
-          "order, overrides): copy it elsewhere or choose another --out");
-  } else {
+  // The --config file itself holds this text already (prepare_fresh_folder): not rewritten.
+  if (opts_.config_file.empty() || !fs::exists(config, ec) ||
+      !fs::equivalent(opts_.config_file, config, ec))
     write_file_atomic(config.string(), yaml);
-  }
   open_logs(false);
 }
 

@@ -80,12 +80,6 @@ struct TrainSummary {
   int signal = 0;        // the signal that stopped it (0: none)
 };
 
-// A loss or a parameter became NaN or infinite (train.on_nonfinite=stop, the default): the
-// run stops and its last checkpoint stays as it was.
-struct NonFiniteError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
 class Trainer {
  public:
   // Starts a run in opts.out_dir (created if needed), or with opts.resume continues the run

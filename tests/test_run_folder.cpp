@@ -13,6 +13,7 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -62,13 +63,6 @@ TrainOptions options(const std::string& dir, bool resume) {
 std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-
-int lines_of(const std::string& path) {
-  std::ifstream in(path);
-  int n = 0;
-  for (std::string l; std::getline(in, l);) ++n;
-  return n;
 }
 
 template <class F>
@@ -147,6 +141,26 @@ pid_t start_child(const std::string& dir, bool resume, bool block, long file_lim
     std::_Exit(127);
   }
   return pid;
+}
+
+// Kills the child when the test leaves its scope early (a failed ASSERT).
+struct ChildGuard {
+  pid_t pid;
+  ~ChildGuard() {
+    if (pid > 0 && ::waitpid(pid, nullptr, WNOHANG) == 0) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, nullptr, 0);
+    }
+  }
+};
+
+// Whether `sig` is pending for process `pid` (not yet taken by its handler).
+bool signal_pending(pid_t pid, int sig) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("SigPnd:", 0) == 0 || line.rfind("ShdPnd:", 0) == 0)
+      if ((std::stoull(line.substr(7), nullptr, 16) >> (sig - 1)) & 1) return true;
+  return false;
 }
 
 int wait_child(pid_t pid) {
@@ -232,13 +246,23 @@ TEST(RunFolder, ASecondWriterIsRefusedWithTheHoldersPid) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
   const pid_t child = start_child(dir, false, true);
+  ChildGuard guard{child};
   ASSERT_TRUE(wait_for_first_row(dir)) << "the child did not start";
   const std::string pid = std::to_string(child);
+  struct stat before_config, before_log, after_config, after_log;
+  ASSERT_EQ(::stat((dir + "/config.yaml").c_str(), &before_config), 0);
+  ASSERT_EQ(::stat((dir + "/episodes.csv").c_str(), &before_log), 0);
+  const std::string config_text = read_text(dir + "/config.yaml");
   const std::string fresh = error_of([&] { Trainer t(rf_config(), options(dir, false)); });
-  EXPECT_TRUE(contains(fresh, "in use by process " + pid)) << fresh;
+  EXPECT_TRUE(contains(fresh, "in use by process " + pid + " (a training run)")) << fresh;
   const std::string resume = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
   EXPECT_TRUE(contains(resume, "in use by process " + pid)) << resume;
-  EXPECT_EQ(lines_of(dir + "/updates.csv"), 1) << "the second writer wrote into the folder";
+  // The second writer touched nothing: the same files (inodes), the same config text.
+  ASSERT_EQ(::stat((dir + "/config.yaml").c_str(), &after_config), 0);
+  ASSERT_EQ(::stat((dir + "/episodes.csv").c_str(), &after_log), 0);
+  EXPECT_EQ(before_config.st_ino, after_config.st_ino);
+  EXPECT_EQ(before_log.st_ino, after_log.st_ino);
+  EXPECT_EQ(read_text(dir + "/config.yaml"), config_text);
   ::kill(child, SIGKILL);
   wait_child(child);
   // The holder gone, the folder is free again (it stopped before its first checkpoint).
@@ -253,6 +277,7 @@ TEST(RunFolder, SigintStopsWithACheckpointAndResumeReachesTheUninterruptedRun) {
     tst::TempDir d("batchnav_rf");
     const std::string dir = d / "run";
     const pid_t child = start_child(dir, false, true);
+    ChildGuard guard{child};
     ASSERT_TRUE(wait_for_first_row(dir));
     ::kill(child, sig);                    // while the child waits in its first report
     std::ofstream(dir + ".go") << "go\n";  // then it goes on, sees the signal, stops
@@ -274,9 +299,12 @@ TEST(RunFolder, ASecondSignalEndsTheRunAtOnce) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
   const pid_t child = start_child(dir, false, true);
+  ChildGuard guard{child};
   ASSERT_TRUE(wait_for_first_row(dir));
   ::kill(child, SIGTERM);
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  // The second once the first has been taken (two pending ones would count as one).
+  for (int i = 0; i < 1000 && signal_pending(child, SIGTERM); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   ::kill(child, SIGTERM);  // the child still waits in its report: this one ends it
   const int status = wait_child(child);
   EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "status " << status;
@@ -391,12 +419,12 @@ TEST(RunFolder, ResumeRemovesStaleTemporariesAndAppliesThreads) {
   TrainOptions o = options(dir, true);
   o.threads = 2;
   {
+    tst::BudgetGuard back_to_one(1);
     Trainer t(RunConfig{}, o);
     EXPECT_EQ(t.config().env.threads, 2);
     EXPECT_EQ(thread_budget(), 2);
     t.run();
   }
-  set_thread_budget(1);
   for (const std::string& f : stale) EXPECT_FALSE(fs::exists(f)) << f;
   EXPECT_TRUE(fs::exists(dir + "/results.tmp.2024.csv"));
   expect_same(outcome_of(dir), uninterrupted());  // the thread count changes nothing
@@ -422,16 +450,43 @@ TEST(RunFolder, ANonFiniteLossStopsTheRunAndKeepsItsCheckpoint) {
     EXPECT_TRUE(contains(msg, "last good checkpoint")) << msg;
     EXPECT_NO_THROW(read_checkpoint(dir));  // loadable: every tensor finite
   }
-  // train.on_nonfinite=continue goes on to the end (a state with a non-finite parameter is
-  // still never written: the run then fails at its checkpoint instead).
+  // train.on_nonfinite=continue goes on past that update (a state with a non-finite
+  // parameter is still never written: such a run then fails at its checkpoint instead).
+  const int64_t stopped_at = std::stoll(msg.substr(msg.find("update ") + 7));
   tst::TempDir e("batchnav_rf");
   RunConfig go_on = c;
   go_on.train.on_nonfinite = "continue";
-  const std::string err = error_of([&] { train(go_on, options(e / "run", false)); });
+  TrainOptions o = options(e / "run", false);
+  int64_t last = 0;
+  o.on_report = [&](const TrainReport& r) {
+    last = r.updates;
+    return true;
+  };
+  std::string err;
+  try {
+    train(go_on, o);
+  } catch (const NonFiniteError& x) {
+    err = x.what();
+  }
+  EXPECT_GT(last, stopped_at) << "continue stopped at the same update";
   EXPECT_TRUE(err.empty() || contains(err, "cannot write a checkpoint")) << err;
   if (err.empty()) {
     EXPECT_NO_THROW(read_checkpoint(e / "run"));
   }
+}
+
+TEST(RunFolder, AFolderThatIsNotARunGetsNoLockFileFromResumeOrEval) {
+  tst::TempDir d("batchnav_rf");
+  const std::string dir = d / "exp";
+  fs::create_directories(dir);
+  std::ofstream(dir + "/config.yaml") << "world: tb3_4x4_simple\n";
+  const std::string msg = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
+  EXPECT_TRUE(contains(msg, "no checkpoint here")) << msg;
+  EXPECT_FALSE(fs::exists(dir + "/" + FolderLock::kFileName));
+  // So it still counts as a foreign folder: a fresh run there needs --force.
+  const std::string fresh = error_of([&] { Trainer t(rf_config(), options(dir, false)); });
+  EXPECT_TRUE(contains(fresh, "holds no batchnav run")) << fresh;
+  EXPECT_EQ(read_text(dir + "/config.yaml"), "world: tb3_4x4_simple\n");
 }
 
 TEST(RunFolder, AManifestWhoseCountersAreNotItsStatesIsRefused) {
