@@ -34,6 +34,7 @@
 #include "learners/safetensors.hpp"
 #include "learners/trainer.hpp"
 #include "test_helpers.hpp"
+#include "train_helpers.hpp"
 
 extern char** environ;
 
@@ -42,11 +43,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
-TrainOptions quiet_options(const std::string& dir, bool resume) {
-  TrainOptions o;
-  o.out_dir = dir, o.resume = resume, o.quiet = true;
-  return o;
-}
+using tst::contains;
+using tst::ddpg_config;
+using tst::ppo_config;
+using tst::quiet_options;
+using tst::read_file;
+using tst::run;
+using tst::write_file;
 
 struct TempDir {
   fs::path path;
@@ -62,46 +65,6 @@ struct TempDir {
   std::string operator/(const std::string& sub) const { return (path / sub).string(); }
 };
 
-std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-void write_file(const std::string& path, const std::string& bytes) {
-  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
-}
-bool contains(const std::string& s, const std::string& sub) {
-  return s.find(sub) != std::string::npos;
-}
-
-RunConfig ppo_config(int64_t steps, std::vector<std::string> extra = {}) {
-  std::vector<std::string> o = {"train.steps=" + std::to_string(steps),
-                                "ppo.hidden=16,16",
-                                "run.n_envs=8",
-                                "ppo.steps_per_env=16",
-                                "train.eval_episodes=0",
-                                "train.progress_s=0"};
-  o.insert(o.end(), extra.begin(), extra.end());
-  return resolve_run_config("tb3_4x4_simple_ppo_mlp_fast", "", o);
-}
-
-RunConfig ddpg_config(int64_t steps, std::vector<std::string> extra = {}) {
-  std::vector<std::string> o = {"train.steps=" + std::to_string(steps),
-                                "ddpg.actor_hidden=16",
-                                "ddpg.critic_hidden=16,16",
-                                "run.n_envs=8",
-                                "ddpg.buffer=1500",
-                                "ddpg.batch=32",
-                                "ddpg.update_every=16",
-                                "ddpg.updates_per_round=2",
-                                "ddpg.learning_starts=200",
-                                "ddpg.random_steps=200",
-                                "train.log_every=1",
-                                "train.eval_episodes=0",
-                                "train.progress_s=0"};
-  o.insert(o.end(), extra.begin(), extra.end());
-  return resolve_run_config("tb3_4x4_simple_ddpg_fast", "", o);
-}
-
 RunConfig park_config(int64_t steps) {
   return resolve_run_config(
       "cleaning_park_mddpg", "",
@@ -109,10 +72,6 @@ RunConfig park_config(int64_t steps) {
        "run.n_envs=8", "ddpg.buffer=400", "ddpg.batch=16", "ddpg.update_every=16",
        "ddpg.updates_per_round=1", "ddpg.learning_starts=64", "ddpg.random_steps=64",
        "env.max_steps=60", "train.select_every=0", "train.eval_episodes=0", "train.progress_s=0"});
-}
-
-TrainSummary run(const RunConfig& c, const std::string& dir, bool resume = false) {
-  return train(c, quiet_options(dir, resume));
 }
 
 nlohmann::json manifest(const std::string& dir) {

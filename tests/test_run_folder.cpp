@@ -37,6 +37,7 @@
 #include "learners/safetensors.hpp"
 #include "learners/trainer.hpp"
 #include "test_helpers.hpp"
+#include "train_helpers.hpp"
 
 extern char** environ;
 
@@ -44,6 +45,10 @@ using namespace batchnav;
 namespace fs = std::filesystem;
 
 namespace {
+
+using tst::contains;
+using tst::quiet_options;
+using tst::read_file;
 
 // 20 PPO updates of 128 env steps, every one logged, checkpoints only at the end (or on a stop).
 RunConfig rf_config(std::vector<std::string> extra = {}) {
@@ -54,17 +59,6 @@ RunConfig rf_config(std::vector<std::string> extra = {}) {
   return resolve_run_config("tb3_4x4_simple_ppo_mlp_fast", "", o);
 }
 
-TrainOptions options(const std::string& dir, bool resume) {
-  TrainOptions o;
-  o.out_dir = dir, o.resume = resume, o.quiet = true;
-  return o;
-}
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-
 template <class F>
 std::string error_of(F&& f) {
   try {
@@ -73,10 +67,6 @@ std::string error_of(F&& f) {
     return e.what();
   }
   return "";
-}
-
-bool contains(const std::string& s, const std::string& sub) {
-  return s.find(sub) != std::string::npos;
 }
 
 // A child: BATCHNAV_RUN_FOLDER_CHILD=<dir>,<resume 0|1>,<block 0|1>. It trains rf_config() in
@@ -93,7 +83,7 @@ class RunFolderChild : public ::testing::Environment {
     std::getline(ss, dir, ','), std::getline(ss, resume, ','), std::getline(ss, block, ',');
     try {
       StopSignals signals;
-      TrainOptions o = options(dir, resume == "1");
+      TrainOptions o = quiet_options(dir, resume == "1");
       o.stop_on_signals = true;
       bool waited = false;
       if (block == "1")
@@ -190,8 +180,8 @@ struct Outcome {
 
 Outcome outcome_of(const std::string& dir) {
   Outcome o;
-  o.episodes = read_text(dir + "/episodes.csv");
-  std::stringstream in(read_text(dir + "/updates.csv"));
+  o.episodes = read_file(dir + "/episodes.csv");
+  std::stringstream in(read_file(dir + "/updates.csv"));
   for (std::string line; std::getline(in, line);) {
     std::stringstream ls(line);
     int k = 0;
@@ -199,10 +189,10 @@ Outcome outcome_of(const std::string& dir) {
       if (k != 2 && k != 3) o.updates += x + ",";
     o.updates += "\n";
   }
-  nlohmann::json j = nlohmann::json::parse(read_text(dir + "/eval.json"));
+  nlohmann::json j = nlohmann::json::parse(read_file(dir + "/eval.json"));
   j.erase("checkpoint");
   o.eval = j.dump();
-  const auto m = nlohmann::json::parse(read_text(dir + "/checkpoint/checkpoint.json"));
+  const auto m = nlohmann::json::parse(read_file(dir + "/checkpoint/checkpoint.json"));
   TensorFile f = load_safetensors(dir + "/checkpoint/" + m["state"].get<std::string>());
   o.tensors = f.tensors;
   o.metadata = f.metadata;
@@ -234,7 +224,7 @@ void expect_same(const Outcome& a, const Outcome& b) {
 const Outcome& uninterrupted() {
   static tst::TempDir d("batchnav_rf_ref");
   static const Outcome o = [] {
-    train(rf_config(), options(d / "run", false));
+    train(rf_config(), quiet_options(d / "run", false));
     return outcome_of(d / "run");
   }();
   return o;
@@ -252,21 +242,21 @@ TEST(RunFolder, ASecondWriterIsRefusedWithTheHoldersPid) {
   struct stat before_config, before_log, after_config, after_log;
   ASSERT_EQ(::stat((dir + "/config.yaml").c_str(), &before_config), 0);
   ASSERT_EQ(::stat((dir + "/episodes.csv").c_str(), &before_log), 0);
-  const std::string config_text = read_text(dir + "/config.yaml");
-  const std::string fresh = error_of([&] { Trainer t(rf_config(), options(dir, false)); });
+  const std::string config_text = read_file(dir + "/config.yaml");
+  const std::string fresh = error_of([&] { Trainer t(rf_config(), quiet_options(dir, false)); });
   EXPECT_TRUE(contains(fresh, "in use by process " + pid + " (a training run)")) << fresh;
-  const std::string resume = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
+  const std::string resume = error_of([&] { Trainer t(RunConfig{}, quiet_options(dir, true)); });
   EXPECT_TRUE(contains(resume, "in use by process " + pid)) << resume;
   // The second writer touched nothing: the same files (inodes), the same config text.
   ASSERT_EQ(::stat((dir + "/config.yaml").c_str(), &after_config), 0);
   ASSERT_EQ(::stat((dir + "/episodes.csv").c_str(), &after_log), 0);
   EXPECT_EQ(before_config.st_ino, after_config.st_ino);
   EXPECT_EQ(before_log.st_ino, after_log.st_ino);
-  EXPECT_EQ(read_text(dir + "/config.yaml"), config_text);
+  EXPECT_EQ(read_file(dir + "/config.yaml"), config_text);
   ::kill(child, SIGKILL);
   wait_child(child);
   // The holder gone, the folder is free again (it stopped before its first checkpoint).
-  const std::string after = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
+  const std::string after = error_of([&] { Trainer t(RunConfig{}, quiet_options(dir, true)); });
   EXPECT_TRUE(contains(after, "stopped before its first checkpoint")) << after;
   EXPECT_TRUE(contains(after, "batchnav train --config " + dir + "/config.yaml --out " + dir))
       << after;
@@ -285,11 +275,11 @@ TEST(RunFolder, SigintStopsWithACheckpointAndResumeReachesTheUninterruptedRun) {
     ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 128 + sig)
         << StopSignals::name(sig) << ": status " << status;
     ASSERT_TRUE(has_checkpoint(dir));
-    const auto m = nlohmann::json::parse(read_text(dir + "/checkpoint/checkpoint.json"));
+    const auto m = nlohmann::json::parse(read_file(dir + "/checkpoint/checkpoint.json"));
     EXPECT_LT(m["env_steps"].get<int64_t>(), rf_config().train.steps);
     EXPECT_FALSE(fs::exists(dir + "/eval.json")) << "a stopped run is not evaluated";
     fs::remove(dir + ".go"), fs::remove(dir + ".ready");
-    const TrainSummary s = train(RunConfig{}, options(dir, true));
+    const TrainSummary s = train(RunConfig{}, quiet_options(dir, true));
     EXPECT_TRUE(s.evaluated);
     expect_same(outcome_of(dir), uninterrupted());
   }
@@ -311,14 +301,14 @@ TEST(RunFolder, ASecondSignalEndsTheRunAtOnce) {
   EXPECT_FALSE(has_checkpoint(dir));
   // It stopped before its first checkpoint: the folder says so, and starting it again as the
   // message says works (the config in the folder is the --config file, left as it is).
-  const std::string msg = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
+  const std::string msg = error_of([&] { Trainer t(RunConfig{}, quiet_options(dir, true)); });
   EXPECT_TRUE(contains(msg, "stopped before its first checkpoint")) << msg;
   fs::remove(dir + ".ready");
-  const std::string config = dir + "/config.yaml", before = read_text(config);
-  TrainOptions again = options(dir, false);
+  const std::string config = dir + "/config.yaml", before = read_file(config);
+  TrainOptions again = quiet_options(dir, false);
   again.config_file = config;
   train(resolve_run_config("", config, {}), again);
-  EXPECT_EQ(read_text(config), before);
+  EXPECT_EQ(read_file(config), before);
   expect_same(outcome_of(dir), uninterrupted());
 }
 
@@ -326,12 +316,12 @@ TEST(RunFolder, AFullDiskFailsTheRunAndLeavesItsCheckpointWhole) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
   // A checkpoint after 5 updates (a report stops the run there).
-  TrainOptions first = options(dir, false);
+  TrainOptions first = quiet_options(dir, false);
   int rows = 0;
   first.on_report = [&](const TrainReport&) { return ++rows < 5; };
   train(rf_config(), first);
   ASSERT_TRUE(has_checkpoint(dir));
-  const std::string manifest = read_text(dir + "/checkpoint/checkpoint.json");
+  const std::string manifest = read_file(dir + "/checkpoint/checkpoint.json");
   const auto m = nlohmann::json::parse(manifest);
   const std::string state = dir + "/checkpoint/" + m["state"].get<std::string>();
   const long state_size = long(fs::file_size(state));
@@ -339,10 +329,10 @@ TEST(RunFolder, AFullDiskFailsTheRunAndLeavesItsCheckpointWhole) {
   // (or a log before it), with the error on stderr and exit status 3.
   const int status = wait_child(start_child(dir, true, false, state_size / 2));
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 3) << "status " << status;
-  EXPECT_EQ(read_text(dir + "/checkpoint/checkpoint.json"), manifest);
+  EXPECT_EQ(read_file(dir + "/checkpoint/checkpoint.json"), manifest);
   EXPECT_NO_THROW(read_checkpoint(dir));
   // With room again, the run resumes from that checkpoint to the uninterrupted run's end.
-  train(RunConfig{}, options(dir, true));
+  train(RunConfig{}, quiet_options(dir, true));
   expect_same(outcome_of(dir), uninterrupted());
 }
 
@@ -352,22 +342,22 @@ TEST(RunFolder, AFolderThatIsNotARunIsLeftAloneUnlessForced) {
   fs::create_directories(dir);
   std::ofstream(dir + "/notes.txt") << "my notes\n";
   std::ofstream(dir + "/eval.json") << "{\"mine\": true}\n";
-  const std::string msg = error_of([&] { Trainer t(rf_config(), options(dir, false)); });
+  const std::string msg = error_of([&] { Trainer t(rf_config(), quiet_options(dir, false)); });
   EXPECT_TRUE(contains(msg, "is not empty and holds no batchnav run")) << msg;
   EXPECT_TRUE(contains(msg, "--force")) << msg;
-  EXPECT_EQ(read_text(dir + "/eval.json"), "{\"mine\": true}\n");
+  EXPECT_EQ(read_file(dir + "/eval.json"), "{\"mine\": true}\n");
   EXPECT_FALSE(fs::exists(dir + "/" + FolderLock::kFileName)) << "nothing written there";
   EXPECT_FALSE(fs::exists(dir + "/config.yaml"));
   // A file, not a folder.
   const std::string file_msg =
-      error_of([&] { Trainer t(rf_config(), options(dir + "/notes.txt", false)); });
+      error_of([&] { Trainer t(rf_config(), quiet_options(dir + "/notes.txt", false)); });
   EXPECT_TRUE(contains(file_msg, "is not a folder")) << file_msg;
   // Forced: the run starts there; the user's other files stay.
-  TrainOptions forced = options(dir, false);
+  TrainOptions forced = quiet_options(dir, false);
   forced.force = true;
   train(rf_config(), forced);
   EXPECT_TRUE(has_checkpoint(dir));
-  EXPECT_EQ(read_text(dir + "/notes.txt"), "my notes\n");
+  EXPECT_EQ(read_file(dir + "/notes.txt"), "my notes\n");
   // Now it holds a run: a fresh start there is refused even forced.
   const std::string again = error_of([&] { Trainer t(rf_config(), forced); });
   EXPECT_TRUE(contains(again, "already holds a run: continue it with --resume")) << again;
@@ -382,17 +372,17 @@ TEST(RunFolder, TheConfigFileIsNeverWritten) {
   RunConfig c = rf_config();
   const std::string text = bind_run_config(c).to_yaml() + "# my note\n";
   std::ofstream(config) << text;
-  TrainOptions o = options(dir, false);
+  TrainOptions o = quiet_options(dir, false);
   o.force = true, o.config_file = config;
   const std::string msg = error_of([&] { train(resolve_run_config("", config, {}), o); });
   EXPECT_TRUE(contains(msg, "the --config file " + config)) << msg;
-  EXPECT_EQ(read_text(config), text);
+  EXPECT_EQ(read_file(config), text);
   // Nor as another file of the run (here a file under its checkpoint folder).
   tst::TempDir e("batchnav_rf");
   fs::create_directories(e / "run/checkpoint");
   const std::string inner = e / "run/checkpoint/config.yaml";
   std::ofstream(inner) << bind_run_config(c).to_yaml();
-  TrainOptions p = options(e / "run", false);
+  TrainOptions p = quiet_options(e / "run", false);
   p.force = true, p.config_file = inner;
   const std::string msg2 = error_of([&] { train(resolve_run_config("", inner, {}), p); });
   EXPECT_TRUE(contains(msg2, "which the run writes")) << msg2;
@@ -401,7 +391,7 @@ TEST(RunFolder, TheConfigFileIsNeverWritten) {
 TEST(RunFolder, ResumeRemovesStaleTemporariesAndAppliesThreads) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
-  TrainOptions first = options(dir, false);
+  TrainOptions first = quiet_options(dir, false);
   int rows = 0;
   first.on_report = [&](const TrainReport&) { return ++rows < 3; };
   train(rf_config(), first);
@@ -416,7 +406,7 @@ TEST(RunFolder, ResumeRemovesStaleTemporariesAndAppliesThreads) {
       dir + "/checkpoint/state-000000000384.safetensors.tmp." + dead + ".2"};
   for (const std::string& f : stale) std::ofstream(f) << "partial";
   std::ofstream(dir + "/results.tmp.2024.csv") << "mine";
-  TrainOptions o = options(dir, true);
+  TrainOptions o = quiet_options(dir, true);
   o.threads = 2;
   {
     tst::BudgetGuard back_to_one(1);
@@ -438,7 +428,7 @@ TEST(RunFolder, ANonFiniteLossStopsTheRunAndKeepsItsCheckpoint) {
       rf_config({"ppo.lr_actor=10", "ppo.lr_critic=10", "train.checkpoint_every=1"});
   std::string msg;
   try {
-    train(c, options(dir, false));
+    train(c, quiet_options(dir, false));
   } catch (const NonFiniteError& e) {
     msg = e.what();
   }
@@ -456,7 +446,7 @@ TEST(RunFolder, ANonFiniteLossStopsTheRunAndKeepsItsCheckpoint) {
   tst::TempDir e("batchnav_rf");
   RunConfig go_on = c;
   go_on.train.on_nonfinite = "continue";
-  TrainOptions o = options(e / "run", false);
+  TrainOptions o = quiet_options(e / "run", false);
   int64_t last = 0;
   o.on_report = [&](const TrainReport& r) {
     last = r.updates;
@@ -480,29 +470,29 @@ TEST(RunFolder, AFolderThatIsNotARunGetsNoLockFileFromResumeOrEval) {
   const std::string dir = d / "exp";
   fs::create_directories(dir);
   std::ofstream(dir + "/config.yaml") << "world: tb3_4x4_simple\n";
-  const std::string msg = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
+  const std::string msg = error_of([&] { Trainer t(RunConfig{}, quiet_options(dir, true)); });
   EXPECT_TRUE(contains(msg, "no checkpoint here")) << msg;
   EXPECT_FALSE(fs::exists(dir + "/" + FolderLock::kFileName));
   // So it still counts as a foreign folder: a fresh run there needs --force.
-  const std::string fresh = error_of([&] { Trainer t(rf_config(), options(dir, false)); });
+  const std::string fresh = error_of([&] { Trainer t(rf_config(), quiet_options(dir, false)); });
   EXPECT_TRUE(contains(fresh, "holds no batchnav run")) << fresh;
-  EXPECT_EQ(read_text(dir + "/config.yaml"), "world: tb3_4x4_simple\n");
+  EXPECT_EQ(read_file(dir + "/config.yaml"), "world: tb3_4x4_simple\n");
 }
 
 TEST(RunFolder, AManifestWhoseCountersAreNotItsStatesIsRefused) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
-  TrainOptions first = options(dir, false);
+  TrainOptions first = quiet_options(dir, false);
   int rows = 0;
   first.on_report = [&](const TrainReport&) { return ++rows < 3; };
   train(rf_config(), first);
   for (const char* field : {"env_steps", "updates"}) {
     const std::string path = dir + "/checkpoint/checkpoint.json";
-    const std::string good = read_text(path);
+    const std::string good = read_file(path);
     auto m = nlohmann::json::parse(good);
     m[field] = m[field].get<int64_t>() + 128;
     std::ofstream(path, std::ios::trunc) << m.dump(2);
-    const std::string msg = error_of([&] { Trainer t(RunConfig{}, options(dir, true)); });
+    const std::string msg = error_of([&] { Trainer t(RunConfig{}, quiet_options(dir, true)); });
     EXPECT_TRUE(contains(msg, "the manifest is not this state's")) << field << ": " << msg;
     const std::string eval = error_of([&] { load_checkpoint(dir); });
     EXPECT_TRUE(contains(eval, "the manifest is not this state's")) << field << ": " << eval;

@@ -26,17 +26,20 @@
 #include "learners/state_io.hpp"
 #include "learners/trainer.hpp"
 #include "test_helpers.hpp"
+#include "train_helpers.hpp"
 
 using namespace batchnav;
 namespace fs = std::filesystem;
 
 namespace {
 
-TrainOptions quiet_options(const std::string& dir, bool resume) {
-  TrainOptions o;
-  o.out_dir = dir, o.resume = resume, o.quiet = true;
-  return o;
-}
+using tst::contains;
+using tst::ddpg_config;
+using tst::ppo_config;
+using tst::quiet_options;
+using tst::read_file;
+using tst::run;
+using tst::write_file;
 
 const char* kEpisodesHeader =
     "episode,env_steps,instance,length,return,avg_reward_per_step,outcome,stage,episode_end";
@@ -61,14 +64,6 @@ struct TempDir {
   std::string operator/(const std::string& sub) const { return (path / sub).string(); }
 };
 
-std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-void write_file(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), std::streamsize(bytes.size()));
-}
 std::vector<std::string> lines_of(const std::string& text) {
   std::vector<std::string> out;
   std::stringstream ss(text);
@@ -83,42 +78,6 @@ std::vector<std::string> split(const std::string& line) {
   while (std::getline(ss, cell, ',')) out.push_back(cell);
   if (!line.empty() && line.back() == ',') out.push_back("");
   return out;
-}
-bool contains(const std::string& s, const std::string& sub) {
-  return s.find(sub) != std::string::npos;
-}
-
-RunConfig ppo_config(int64_t steps, std::vector<std::string> extra = {}) {
-  std::vector<std::string> o = {"train.steps=" + std::to_string(steps),
-                                "ppo.hidden=16,16",
-                                "run.n_envs=8",
-                                "ppo.steps_per_env=16",
-                                "train.eval_episodes=0",
-                                "train.progress_s=0"};
-  o.insert(o.end(), extra.begin(), extra.end());
-  return resolve_run_config("tb3_4x4_simple_ppo_mlp_fast", "", o);
-}
-
-RunConfig ddpg_config(int64_t steps, std::vector<std::string> extra = {}) {
-  std::vector<std::string> o = {"train.steps=" + std::to_string(steps),
-                                "ddpg.actor_hidden=16",
-                                "ddpg.critic_hidden=16,16",
-                                "run.n_envs=8",
-                                "ddpg.buffer=1500",
-                                "ddpg.batch=32",
-                                "ddpg.update_every=16",
-                                "ddpg.updates_per_round=2",
-                                "ddpg.learning_starts=200",
-                                "ddpg.random_steps=200",
-                                "train.log_every=1",
-                                "train.eval_episodes=0",
-                                "train.progress_s=0"};
-  o.insert(o.end(), extra.begin(), extra.end());
-  return resolve_run_config("tb3_4x4_simple_ddpg_fast", "", o);
-}
-
-TrainSummary run(const RunConfig& c, const std::string& dir, bool resume = false) {
-  return train(c, quiet_options(dir, resume));
 }
 
 // The state file a checkpoint folder names.
