@@ -42,7 +42,7 @@ struct NonFiniteError : std::runtime_error {
 };
 
 // The trainer's counters, saved as metadata "trainer.<name>". elapsed_s and row_time are wall
-// clock: a resumed run's differ from an uninterrupted one's (docs/LEARNERS.md).
+// clock: a resumed run's differ from an uninterrupted one's (docs/RUNS.md).
 struct TrainerCounters {
   int64_t env_steps = 0;  // env steps so far (all instances together)
   int64_t step = 0;       // batched steps so far: env_steps / n_envs
