@@ -221,6 +221,15 @@ void expect_same(const Outcome& a, const Outcome& b) {
   }
 }
 
+// Trains rf_config() into `dir` until `rows` updates.csv rows are written; the stopped run
+// leaves its checkpoint there.
+void train_for_rows(const std::string& dir, int rows) {
+  TrainOptions o = quiet_options(dir, false);
+  int seen = 0;
+  o.on_report = [&](const TrainReport&) { return ++seen < rows; };
+  train(rf_config(), o);
+}
+
 const Outcome& uninterrupted() {
   static tst::TempDir d("batchnav_rf_ref");
   static const Outcome o = [] {
@@ -316,10 +325,7 @@ TEST(RunFolder, AFullDiskFailsTheRunAndLeavesItsCheckpointWhole) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
   // A checkpoint after 5 updates (a report stops the run there).
-  TrainOptions first = quiet_options(dir, false);
-  int rows = 0;
-  first.on_report = [&](const TrainReport&) { return ++rows < 5; };
-  train(rf_config(), first);
+  train_for_rows(dir, 5);
   ASSERT_TRUE(has_checkpoint(dir));
   const std::string manifest = read_file(dir + "/checkpoint/checkpoint.json");
   const auto m = nlohmann::json::parse(manifest);
@@ -391,10 +397,7 @@ TEST(RunFolder, TheConfigFileIsNeverWritten) {
 TEST(RunFolder, ResumeRemovesStaleTemporariesAndAppliesThreads) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
-  TrainOptions first = quiet_options(dir, false);
-  int rows = 0;
-  first.on_report = [&](const TrainReport&) { return ++rows < 3; };
-  train(rf_config(), first);
+  train_for_rows(dir, 3);
   // What writers killed mid-write leave (a pid that no longer runs), and a user's file.
   const pid_t gone = ::fork();
   if (gone == 0) std::_Exit(0);
@@ -482,10 +485,7 @@ TEST(RunFolder, AFolderThatIsNotARunGetsNoLockFileFromResumeOrEval) {
 TEST(RunFolder, AManifestWhoseCountersAreNotItsStatesIsRefused) {
   tst::TempDir d("batchnav_rf");
   const std::string dir = d / "run";
-  TrainOptions first = quiet_options(dir, false);
-  int rows = 0;
-  first.on_report = [&](const TrainReport&) { return ++rows < 3; };
-  train(rf_config(), first);
+  train_for_rows(dir, 3);
   for (const char* field : {"env_steps", "updates"}) {
     const std::string path = dir + "/checkpoint/checkpoint.json";
     const std::string good = read_file(path);
