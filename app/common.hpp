@@ -28,6 +28,7 @@ Command add_render(CLI::App& app);
 Command add_bench(CLI::App& app);
 Command add_train(CLI::App& app);
 Command add_eval(CLI::App& app);
+Command add_sweep(CLI::App& app);
 
 // A value that must not start with '-' (CLI11's Range needs a type; this works for any).
 extern const CLI::Validator kNonNegative;

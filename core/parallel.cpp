@@ -23,6 +23,7 @@ namespace batchnav {
 namespace {
 std::atomic<int> g_budget{1};  // set between loops, from one thread at a time
 std::unique_ptr<tbb::global_control> g_tbb_limit;
+thread_local int t_budget = 0;  // > 0: this thread's own (ScopedThreadBudget)
 thread_local int t_worker = 0;
 thread_local bool t_in_pool = false;  // inside a call that the pool runs
 
@@ -173,6 +174,7 @@ class Pool {
 
 int set_thread_budget(int n) {
   if (n <= 0) n = int(std::max(1u, std::thread::hardware_concurrency()));
+  if (t_budget > 0) return t_budget = n;
   g_budget.store(n, std::memory_order_relaxed);
   Pool::get().shrink(n - 1);
   g_tbb_limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
@@ -181,7 +183,15 @@ int set_thread_budget(int n) {
 }
 
 int thread_budget() {
-  return g_budget.load(std::memory_order_relaxed);
+  return t_budget > 0 ? t_budget : g_budget.load(std::memory_order_relaxed);
+}
+
+ScopedThreadBudget::ScopedThreadBudget(int n) {
+  t_budget = n > 0 ? n : int(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+ScopedThreadBudget::~ScopedThreadBudget() {
+  t_budget = 0;
 }
 
 int worker_index() {

@@ -50,6 +50,19 @@ void spin_while(Busy busy) {
 int set_thread_budget(int n);
 int thread_budget();
 
+// A budget of the calling thread's own while it lives: thread_budget() on this thread returns
+// it, and set_thread_budget() from this thread changes only it (not the process's, the pool's
+// size or oneTBB's limit). The sweep runs each concurrent trial on a thread of its own with one
+// of these, inside a oneTBB task_arena of the same size, so that a trial's loops use at most its
+// share of the cores. Nesting is not supported.
+class ScopedThreadBudget {
+ public:
+  explicit ScopedThreadBudget(int n);
+  ~ScopedThreadBudget();
+  ScopedThreadBudget(const ScopedThreadBudget&) = delete;
+  ScopedThreadBudget& operator=(const ScopedThreadBudget&) = delete;
+};
+
 // Index of the share the calling thread started from within a parallel_for_chunks call, for
 // tests and diagnostics: on the pool, 0 for the caller and 1, 2, ... for its workers; on the
 // oneTBB fallback, whichever share oneTBB gave the thread. 0 outside a call.

@@ -30,3 +30,12 @@ target_link_libraries(batchnav_learners PRIVATE nlohmann_json::nlohmann_json)
 # paths allocate nothing; set everywhere the learners' headers are, so every copy of Eigen's
 # inline allocator is the same.
 target_compile_definitions(batchnav_learners PUBLIC EIGEN_RUNTIME_NO_MALLOC)
+
+# The sweeps (learners/sweep/): the spec, the SQLite store, the scheduler and the report.
+# Boost.Random's Sobol sequence (header-only) draws sobol searches.
+find_package(SQLite3 REQUIRED)
+find_package(Boost 1.71 REQUIRED)
+find_package(TBB REQUIRED)
+add_library(batchnav_sweep sweep/spec.cpp sweep/store.cpp sweep/sweep.cpp sweep/report.cpp)
+target_link_libraries(batchnav_sweep PUBLIC batchnav_learners
+  PRIVATE SQLite::SQLite3 Boost::headers TBB::tbb yaml-cpp nlohmann_json::nlohmann_json)

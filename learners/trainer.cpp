@@ -558,16 +558,11 @@ TrainSummary Trainer::finish() {
         (long long)k.env_steps, (fs::path(dir_) / "checkpoint").c_str(), dir_.c_str());
   const TrainSettings& ts = c_.train;
   if (ts.eval_episodes <= 0 || sum.stopped) return sum;
-  // With selection on, the final evaluation is of the kept policy (DIR/best).
-  const fs::path dir(dir_);
-  const bool use_best = ts.select_every > 0 && has_checkpoint((dir / "best").string());
-  std::unique_ptr<Agent> best;
-  if (use_best) best = load_checkpoint((dir / "best").string()).agent;
-  sum.eval = evaluate(use_best ? *best : *agent_, c_.env, ts.eval_episodes, seed_);
+  std::string source;
+  sum.eval = evaluate_policy(&source);
   sum.evaluated = true;
-  write_file_atomic((dir / "eval.json").string(),
-                    eval_json(sum.eval, c_.env.world,
-                              (dir / (use_best ? "best/checkpoint" : "checkpoint")).string()));
+  const fs::path dir(dir_);
+  write_file_atomic((dir / "eval.json").string(), eval_json(sum.eval, c_.env.world, source));
   if (!opts_.quiet)
     std::printf(
         "eval: %d episodes: success %.3f  collision %.3f  timeout %.3f  impassable %.3f  "
@@ -576,6 +571,16 @@ TrainSummary Trainer::finish() {
         sum.eval.impassable_rate, sum.eval.mean_targets_collected, sum.eval.targets_per_episode,
         sum.eval.mean_path_length_m, sum.eval.mean_steps, (dir / "eval.json").c_str());
   return sum;
+}
+
+EvalResult Trainer::evaluate_policy(std::string* source) {
+  // With selection on, the evaluation is of the kept policy (DIR/best).
+  const fs::path dir(dir_);
+  const bool use_best = c_.train.select_every > 0 && has_checkpoint((dir / "best").string());
+  std::unique_ptr<Agent> best;
+  if (use_best) best = load_checkpoint((dir / "best").string()).agent;
+  if (source) *source = (dir / (use_best ? "best/checkpoint" : "checkpoint")).string();
+  return evaluate(use_best ? *best : *agent_, c_.env, std::max(1, c_.train.eval_episodes), seed_);
 }
 
 TrainSummary Trainer::run() {

@@ -98,6 +98,11 @@ class Trainer {
   void step();
   // The final checkpoint (unless the last step wrote one), then the evaluation.
   TrainSummary finish();
+  // The evaluation finish() makes, of the policy as it is now (DIR/best's with selection on):
+  // train.eval_episodes episodes (at least 1) with the run's seed. It changes nothing the run
+  // goes on with. `source`, if given, receives the checkpoint folder it names. (The sweep's
+  // rungs evaluate the trials they stop this way.)
+  EvalResult evaluate_policy(std::string* source = nullptr);
   // while (!done()) step(); return finish();
   TrainSummary run();
 

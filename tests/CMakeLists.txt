@@ -5,7 +5,7 @@ include(GoogleTest)
 file(GLOB BATCHNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
 # Cairo here reads the pictures back (tests/test_picture.cpp).
-target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_bench_lib batchnav_picture
+target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_sweep batchnav_bench_lib batchnav_picture
   PkgConfig::TEST_CAIRO GTest::gtest_main)
 # Under the sanitizers: LeakSanitizer ignores what fontconfig keeps for the process's life
 # (tests/lsan.supp).
