@@ -14,6 +14,7 @@
 
 #include "app/common.hpp"
 #include "core/stop_signal.hpp"
+#include "learners/sweep/mpi.hpp"
 #include "learners/sweep/report.hpp"
 
 extern char** environ;
@@ -113,7 +114,21 @@ int run_sweep_command(const SweepArgs& a) {
   o.quiet = a.quiet;
   o.progress_s = a.progress_s;
   StopSignals signals;
-  const SweepOutcome r = run_sweep(spec, o);
+  std::unique_ptr<MpiSession> mpi;
+  if (mpi_requested()) {
+    mpi = std::make_unique<MpiSession>();
+    o.mpi_rank = mpi->rank();
+    o.mpi_size = mpi->size();
+  }
+  SweepOutcome r;
+  try {
+    r = run_sweep(spec, o);
+  } catch (const std::exception& e) {
+    if (!mpi) throw;
+    std::fprintf(stderr, "batchnav: error: rank %d: %s\n", mpi->rank(), e.what());
+    mpi_abort(1);  // the other ranks would wait for this one
+  }
+  if (o.mpi_rank > 0) return r.signal ? 128 + r.signal : 0;
   if (r.signal) {
     if (!a.quiet)
       std::printf("sweep: stopped by %s; run the same command again to resume\n",

@@ -39,3 +39,13 @@ find_package(TBB REQUIRED)
 add_library(batchnav_sweep sweep/spec.cpp sweep/store.cpp sweep/sweep.cpp sweep/report.cpp)
 target_link_libraries(batchnav_sweep PUBLIC batchnav_learners
   PRIVATE SQLite::SQLite3 Boost::headers TBB::tbb yaml-cpp nlohmann_json::nlohmann_json)
+# MPI (OpenMPI, libopenmpi-dev) for sweeps across machines: on when found (BATCHNAV_MPI).
+# The C API from C++ (MPI_CXX_SKIP_MPICXX: not the deprecated C++ bindings).
+set(MPI_CXX_SKIP_MPICXX ON)
+find_package(MPI COMPONENTS CXX)
+option(BATCHNAV_MPI "sweeps across machines with MPI" ${MPI_CXX_FOUND})
+target_sources(batchnav_sweep PRIVATE sweep/mpi.cpp)
+if(BATCHNAV_MPI)
+  target_compile_definitions(batchnav_sweep PRIVATE BATCHNAV_MPI)
+  target_link_libraries(batchnav_sweep PRIVATE MPI::MPI_CXX)
+endif()

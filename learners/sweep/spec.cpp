@@ -189,8 +189,7 @@ Fields update_fields(const UpdateRow& r) {
           {"updates.value_loss", r.value_loss},
           {"updates.entropy", r.entropy},
           {"updates.noise_scale", r.noise_scale},
-          {"updates.episodes", double(r.episodes)},
-          {"updates.env_steps_per_s", r.env_steps_per_s}};
+          {"updates.episodes", double(r.episodes)}};  // (no wall-clock rates: not reproducible)
 }
 
 bool is_eval_metric(const std::string& name) {

@@ -16,6 +16,7 @@
 #include "core/folder_lock.hpp"
 #include "core/parallel.hpp"
 #include "core/stop_signal.hpp"
+#include "learners/sweep/mpi.hpp"
 #include "learners/sweep/report.hpp"
 #include "learners/trainer.hpp"
 
@@ -63,33 +64,13 @@ std::string human(double v) {
   return b;
 }
 
-std::string hostname() {
+}  // namespace
+
+std::string host_name() {
   char b[256] = {0};
   if (gethostname(b, sizeof b - 1) != 0) return "?";
   return b;
 }
-
-// The store behind a mutex: the local workers share one connection.
-class LockedStore final : public TrialSink {
- public:
-  explicit LockedStore(SweepStore& s) : s_(s) {}
-  void cut(int64_t trial, int64_t env_steps) override {
-    std::lock_guard<std::mutex> l(m_);
-    s_.cut(trial, env_steps);
-  }
-  void record(int64_t trial, int64_t env_steps, const Fields& fields) override {
-    std::lock_guard<std::mutex> l(m_);
-    s_.record(trial, env_steps, fields);
-  }
-  std::mutex& mutex() { return m_; }
-  SweepStore& store() { return s_; }
-
- private:
-  SweepStore& s_;
-  std::mutex m_;
-};
-
-}  // namespace
 
 UnitResult run_unit(const SweepSpec& spec, const std::string& dir, const TrialRow& t, int threads,
                     TrialSink& sink, const std::atomic<bool>& stop) {
@@ -210,6 +191,87 @@ std::string progress_line(const SweepStore& store, const SweepRow& sw) {
   return s;
 }
 
+Coordinator::Coordinator(SweepStore& store, const SweepSpec& spec, bool quiet)
+    : store_(store), spec_(spec), row_(*store.sweep()), quiet_(quiet) {}
+
+Coordinator::Claim Coordinator::try_claim(const std::string& worker, const std::string& host) {
+  std::lock_guard<std::mutex> l(m_);
+  Claim c;
+  for (;;) {
+    if (stop_.load()) return c;  // kDone
+    if (auto t = store_.claim(worker, host)) {
+      ++running_;
+      c.kind = Claim::kTrial;
+      c.trial = std::move(*t);
+      return c;
+    }
+    if (running_ > 0) {
+      c.kind = Claim::kWait;
+      return c;
+    }
+    if (!(spec_.halving && store_.decide_rung(spec_.eta, spec_.maximize, spec_.tiebreak_maximize)))
+      return c;  // kDone
+    if (!quiet_) {
+      std::printf("sweep: rung decided: %s\n", progress_line(store_, row_).c_str());
+      std::fflush(stdout);
+    }
+  }
+}
+
+Coordinator::Claim Coordinator::claim(const std::string& worker, const std::string& host) {
+  for (;;) {
+    Claim c = try_claim(worker, host);
+    if (c.kind != Claim::kWait) return c;
+    std::unique_lock<std::mutex> l(m_);
+    cv_.wait_for(l, std::chrono::milliseconds(500));
+  }
+}
+
+void Coordinator::complete(const TrialRow& t, const UnitResult& r, const std::string& who) {
+  {
+    std::lock_guard<std::mutex> l(m_);
+    complete_unit(store_, spec_, t, r);
+    --running_;
+    if (!quiet_ && r.kind != UnitResult::kInterrupted) {
+      char b[320];
+      if (r.kind == UnitResult::kFailed)
+        std::snprintf(b, sizeof b, "failed: %.280s", r.message.c_str());
+      else
+        std::snprintf(b, sizeof b, "rung %d at %s env steps in %s", t.rung,
+                      human(double(r.env_steps)).c_str(), clock_text(r.wall_s).c_str());
+      std::printf("sweep: %s: trial %lld (%s, seed %lld) %s\n", who.c_str(), (long long)t.id,
+                  t.label.c_str(), (long long)t.seed, b);
+      std::fflush(stdout);
+    }
+  }
+  cv_.notify_all();
+}
+
+void Coordinator::stop() {
+  stop_.store(true);
+  cv_.notify_all();
+}
+
+std::string Coordinator::progress() {
+  std::lock_guard<std::mutex> l(m_);
+  return progress_line(store_, row_);
+}
+
+std::map<std::string, int> Coordinator::counts() {
+  std::lock_guard<std::mutex> l(m_);
+  return store_.counts();
+}
+
+void Coordinator::cut(int64_t trial, int64_t env_steps) {
+  std::lock_guard<std::mutex> l(m_);
+  store_.cut(trial, env_steps);
+}
+
+void Coordinator::record(int64_t trial, int64_t env_steps, const Fields& fields) {
+  std::lock_guard<std::mutex> l(m_);
+  store_.record(trial, env_steps, fields);
+}
+
 SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
   // Every point and seed is checked before anything is created.
   const std::vector<SweepPoint> points = expand_points(spec);
@@ -217,6 +279,10 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
   for (const SweepPoint& p : points)
     for (int64_t seed : spec.seeds) trial_config(spec, p, seed, T);
   if (opts.out_dir.empty()) throw std::runtime_error("sweep: --out DIR is required");
+  if (opts.mpi_rank > 0) {  // rank 0 owns DIR; this rank runs the trials it hands out
+    mpi_worker(spec, opts, opts.mpi_rank);
+    return {};
+  }
   create_directories_durable(opts.out_dir);
   check_writable((fs::path(opts.out_dir) / "sweep.sqlite").string());
   FolderLock lock(opts.out_dir, "a sweep");
@@ -246,13 +312,17 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
   const SweepRow sw = *store.sweep();
   const int requeued = store.requeue_running();
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  const int workers = opts.workers > 0 ? opts.workers : std::max(1, int(hw) / T);
+  const int workers = opts.workers > 0    ? opts.workers
+                      : opts.mpi_size > 1 ? 1  // each rank runs one trial; rank 0 too
+                                          : std::max(1, int(hw) / T);
   if (!opts.quiet) {
     const auto c = store.counts();
     std::printf("sweep: %s: %zu points x %zu seeds, %s search, rungs", opts.out_dir.c_str(),
                 points.size(), spec.seeds.size(), spec.search.c_str());
     for (int64_t b : sw.rung_budgets) std::printf(" %s", human(double(b)).c_str());
-    std::printf(" env steps; %d workers x %d threads\n", workers, T);
+    std::printf(" env steps; %d workers x %d threads", workers, T);
+    if (opts.mpi_size > 1) std::printf(" here, and %d more ranks", opts.mpi_size - 1);
+    std::printf("\n");
     if (have)
       std::printf(
           "sweep: resuming: %d done, %d pruned, %d failed; %d were running and resume "
@@ -261,95 +331,55 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
     std::fflush(stdout);
   }
   set_thread_budget(workers * T);
-
-  LockedStore locked(store);
-  std::atomic<bool> stop{false};
-  std::mutex m;
-  std::condition_variable cv;
-  int running = 0, exited = 0;
-  const std::string host = hostname();
-
-  // The next trial for a worker; none when the sweep is over (or stopping).
-  auto next = [&]() -> std::optional<TrialRow> {
-    std::unique_lock<std::mutex> l(m);
-    for (;;) {
-      if (stop.load()) return std::nullopt;
-      {
-        std::lock_guard<std::mutex> sl(locked.mutex());
-        if (auto t = store.claim("local", host)) {
-          ++running;
-          return t;
-        }
-        if (running == 0 && spec.halving &&
-            store.decide_rung(spec.eta, spec.maximize, spec.tiebreak_maximize))
-          continue;
-      }
-      if (running == 0) return std::nullopt;
-      cv.wait(l);
-    }
-  };
+  Coordinator coord(store, spec, opts.quiet);
+  const std::string host = host_name();
+  std::atomic<int> exited{0};
   auto worker = [&](int w) {
     ScopedThreadBudget budget(T);
     tbb::task_arena arena(T);
-    while (auto t = next()) {
+    const std::string name = "worker " + std::to_string(w);
+    for (;;) {
+      Coordinator::Claim c = coord.claim(name, host);
+      if (c.kind != Coordinator::Claim::kTrial) break;
       UnitResult r;
-      arena.execute([&] { r = run_unit(spec, opts.out_dir, *t, T, locked, stop); });
-      {
-        std::lock_guard<std::mutex> sl(locked.mutex());
-        complete_unit(store, spec, *t, r);
-        if (!opts.quiet && r.kind != UnitResult::kInterrupted) {
-          char b[256];
-          if (r.kind == UnitResult::kFailed)
-            std::snprintf(b, sizeof b, "failed: %.200s", r.message.c_str());
-          else
-            std::snprintf(b, sizeof b, "rung %d at %s env steps in %s", t->rung,
-                          human(double(r.env_steps)).c_str(), clock_text(r.wall_s).c_str());
-          std::printf("sweep: worker %d: trial %lld (%s, seed %lld) %s\n", w, (long long)t->id,
-                      t->label.c_str(), (long long)t->seed, b);
-          std::fflush(stdout);
-        }
-      }
-      std::lock_guard<std::mutex> l(m);
-      --running;
-      cv.notify_all();
+      arena.execute(
+          [&] { r = run_unit(spec, opts.out_dir, c.trial, T, coord, coord.stop_flag()); });
+      coord.complete(c.trial, r, name);
     }
-    std::lock_guard<std::mutex> l(m);
-    ++exited;
-    cv.notify_all();
+    exited.fetch_add(1);
   };
   std::vector<std::thread> pool;
   for (int w = 0; w < workers; ++w) pool.emplace_back(worker, w);
-  auto last = std::chrono::steady_clock::now();
   SweepOutcome out;
-  {
-    std::unique_lock<std::mutex> l(m);
-    while (exited < workers) {
-      cv.wait_for(l, std::chrono::milliseconds(200));
-      if (!out.signal && StopSignals::received()) {
-        out.signal = StopSignals::received();
-        stop.store(true);
-        cv.notify_all();
-        if (!opts.quiet)
-          std::printf("sweep: %s: stopping the running trials with checkpoints (again: at once)\n",
-                      StopSignals::name(out.signal));
-      }
-      const auto now = std::chrono::steady_clock::now();
-      if (!opts.quiet && opts.progress_s > 0 &&
-          std::chrono::duration<double>(now - last).count() >= opts.progress_s) {
-        last = now;
-        l.unlock();
-        {
-          std::lock_guard<std::mutex> sl(locked.mutex());
-          std::printf("sweep: %s\n", progress_line(store, sw).c_str());
-        }
-        std::fflush(stdout);
-        l.lock();
-      }
+  auto last = std::chrono::steady_clock::now();
+  std::unique_ptr<MpiServer> server;
+  if (opts.mpi_size > 1) server = std::make_unique<MpiServer>(coord, spec, opts.mpi_size);
+  bool serving = bool(server);
+  while (exited.load() < workers || serving) {
+    if (server) {
+      serving = server->poll();
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (!out.signal && StopSignals::received()) {
+      out.signal = StopSignals::received();
+      coord.stop();
+      if (!opts.quiet)
+        std::printf("sweep: %s: stopping the running trials with checkpoints (again: at once)\n",
+                    StopSignals::name(out.signal));
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (!opts.quiet && opts.progress_s > 0 &&
+        std::chrono::duration<double>(now - last).count() >= opts.progress_s) {
+      last = now;
+      std::printf("sweep: %s\n", coord.progress().c_str());
+      std::fflush(stdout);
     }
   }
   for (auto& th : pool) th.join();
-  out.counts = store.counts();
-  if (!opts.quiet) std::printf("sweep: %s\n", progress_line(store, sw).c_str());
+  out.counts = coord.counts();
+  if (!opts.quiet) std::printf("sweep: %s\n", coord.progress().c_str());
   return out;
 }
 

@@ -15,8 +15,10 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <map>
+#include <mutex>
 #include <string>
 
 #include "learners/sweep/spec.hpp"
@@ -30,7 +32,8 @@ struct SweepOptions {
   int threads_per_run = 1;  // each trial's thread budget
   bool extend = false;      // a changed spec adds its new points (same base, budget, ...)
   bool quiet = false;
-  double progress_s = 10;  // seconds between progress lines
+  double progress_s = 10;          // seconds between progress lines
+  int mpi_rank = 0, mpi_size = 1;  // under mpirun (learners/sweep/mpi.hpp)
 };
 
 struct SweepOutcome {
@@ -65,6 +68,42 @@ UnitResult run_unit(const SweepSpec& spec, const std::string& dir, const TrialRo
 // before the rung's end), the trial done or waiting, or failed, or queued again.
 void complete_unit(SweepStore& store, const SweepSpec& spec, const TrialRow& t,
                    const UnitResult& r);
+
+// Hands out trials and takes their results, for the local worker threads and (under MPI) the
+// other ranks; one mutex guards the store and the counts.
+class Coordinator final : public TrialSink {
+ public:
+  Coordinator(SweepStore& store, const SweepSpec& spec, bool quiet);
+  struct Claim {
+    enum Kind { kTrial, kWait, kDone } kind = kDone;
+    TrialRow trial;
+  };
+  // A queued trial, now running on `worker`; kWait while others run (the halving decision of
+  // a rung waits for all of its trials); kDone when nothing is left or the sweep is stopping.
+  Claim try_claim(const std::string& worker, const std::string& host);
+  // As try_claim, waiting while the answer is kWait.
+  Claim claim(const std::string& worker, const std::string& host);
+  void complete(const TrialRow& t, const UnitResult& r, const std::string& who);
+  void stop();
+  bool stopping() const { return stop_.load(); }
+  const std::atomic<bool>& stop_flag() const { return stop_; }
+  std::string progress();  // progress_line under the lock
+  std::map<std::string, int> counts();
+  void cut(int64_t trial, int64_t env_steps) override;
+  void record(int64_t trial, int64_t env_steps, const Fields& fields) override;
+
+ private:
+  SweepStore& store_;
+  const SweepSpec& spec_;
+  SweepRow row_;
+  bool quiet_;
+  std::mutex m_;
+  std::condition_variable cv_;
+  int running_ = 0;
+  std::atomic<bool> stop_{false};
+};
+
+std::string host_name();
 
 // Checks the spec's points, locks and opens DIR, then runs every trial left with
 // `opts.workers` local workers. Throws SpecError / StoreError / std::runtime_error before any
