@@ -53,6 +53,7 @@ class MpiServer {
   int ranks_, finished_ = 0;
   std::vector<bool> waiting_;        // a rank whose request was answered "wait"
   std::map<int, TrialRow> running_;  // by rank
+  std::map<int, std::string> hosts_;
 };
 
 // MPI_Abort of the whole job (a rank's error: the others would wait for it forever).
