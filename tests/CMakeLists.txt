@@ -1,4 +1,5 @@
 find_package(GTest REQUIRED)
+find_package(SQLite3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(TEST_CAIRO REQUIRED IMPORTED_TARGET cairo cairo-png)
 include(GoogleTest)
@@ -6,7 +7,7 @@ file(GLOB BATCHNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/te
 add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
 # Cairo here reads the pictures back (tests/test_picture.cpp).
 target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_sweep batchnav_bench_lib batchnav_picture
-  PkgConfig::TEST_CAIRO GTest::gtest_main)
+  PkgConfig::TEST_CAIRO SQLite::SQLite3 GTest::gtest_main)
 # Under the sanitizers: LeakSanitizer ignores what fontconfig keeps for the process's life
 # (tests/lsan.supp).
 set(BATCHNAV_TEST_ENV "")

@@ -459,7 +459,7 @@ std::vector<SweepPoint> expand_points(const SweepSpec& s) {
     }
   } else {  // sobol: Boost.Random's Sobol sequence (Joe and Kuo's direction numbers)
     boost::random::sobol q(d);
-    q.seed(uint64_t(1) + s.search_seed);  // skip the first point (all zeros: every range's min)
+    q.seed(s.search_seed);  // Boost skips the first point (all zeros: every range's min)
     const double scale = 1.0 / (double(q.max()) - double(q.min()) + 1.0);
     for (int i = 0; i < s.n; ++i) {
       SweepPoint pt;
