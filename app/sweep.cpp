@@ -29,7 +29,7 @@ struct SweepArgs {
   std::string spec, out, dir, report_out;
   int workers = 0, threads = 1;
   double progress_s = 10;
-  bool extend = false, quiet = false, no_figures = false;
+  bool extend = false, retry_failed = false, quiet = false, no_figures = false;
 };
 
 std::string store_path(const std::string& dir) {
@@ -111,6 +111,7 @@ int run_sweep_command(const SweepArgs& a) {
   o.workers = a.workers;
   o.threads_per_run = a.threads;
   o.extend = a.extend;
+  o.retry_failed = a.retry_failed;
   o.quiet = a.quiet;
   o.progress_s = a.progress_s;
   StopSignals signals;
@@ -158,6 +159,8 @@ Command add_sweep(CLI::App& app) {
       ->check(CLI::Range(0.0, 1e6));
   cmd->add_flag("--extend", a->extend,
                 "a changed spec adds its new points to the sweep (same keys, seeds, budget)");
+  cmd->add_flag("--retry-failed", a->retry_failed,
+                "run the failed trials again (from their checkpoints, if any)");
   cmd->add_flag("--quiet", a->quiet, "no progress lines");
   CLI::App* status = cmd->add_subcommand("status", "counts, running trials, the best point, ETA");
   status->add_option("dir", a->dir, "the sweep folder")->required();

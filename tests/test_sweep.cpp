@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "learners/sweep/report.hpp"
 #include "learners/sweep/spec.hpp"
@@ -292,6 +293,47 @@ halving: {eta: 2, min_budget: 2000}
   EXPECT_EQ(ranked[0].status, "finalist");
   EXPECT_EQ(ranked[1].point, 5);  // rung 1
   EXPECT_EQ(ranked[1].status, "pruned");
+}
+
+TEST(SweepStore, AsyncHalvingPromotesOnceEnoughPointsFinished) {
+  tst::TempDir d;
+  const SweepSpec spec = parse_sweep_spec(R"(base: tb3_4x4_simple_ppo_mlp_fast
+budget: 9000
+params:
+  reward.arrive: [10, 20, 30, 40, 50, 60]
+metric: eval.success_rate
+halving: {eta: 3, min_budget: 1000, mode: async}
+)",
+                                          "s.yaml");
+  ASSERT_TRUE(spec.async);
+  SweepStore st(d / "sweep.sqlite", true);
+  st.init(spec, expand_points(spec));
+  st.set_claim_order_highest_rung_first(true);
+  auto finish = [&](double metric) {
+    auto t = st.claim("w", "h");
+    EXPECT_TRUE(t);
+    st.finish_rung(t->id, t->rung, 1000, metric, 0, {}, false, 1.0);
+    return t->point;
+  };
+  finish(0.5);
+  finish(0.9);
+  EXPECT_FALSE(st.promote_async(3, true, false));  // floor(2 / 3) = 0 go on
+  finish(0.1);
+  EXPECT_TRUE(st.promote_async(3, true, false));  // floor(3 / 3) = 1: point 2 (0.9)
+  auto next = st.claim("w", "h");                 // the promotion first
+  ASSERT_TRUE(next);
+  EXPECT_EQ(next->point, 2);
+  EXPECT_EQ(next->rung, 1);
+  st.finish_rung(next->id, 1, 3000, 0.95, 0, {}, false, 1.0);
+  finish(0.2), finish(0.3), finish(0.8);  // points 4-6: 6 finished, top 2: points 2 and 6
+  EXPECT_TRUE(st.promote_async(3, true, false));
+  std::map<int64_t, std::string> status;
+  for (const TrialRow& t : st.trials()) status[t.point] = t.status + std::to_string(t.rung);
+  EXPECT_EQ(status[6], "queued1");
+  EXPECT_EQ(status[1], "waiting0");
+  EXPECT_EQ(status[2], "waiting1");
+  EXPECT_FALSE(st.promote_async(3, true, false));
+  EXPECT_EQ(st.prune_waiting(), 5);
 }
 
 TEST(SweepStore, CurvesAreCutBackOnResumeAndRunningTrialsRequeued) {

@@ -131,7 +131,9 @@ std::string canonical(const SweepSpec& s) {
   }
   o << "metric=" << s.metric << (s.maximize ? " max" : " min") << " tiebreak=" << s.tiebreak
     << (s.tiebreak_maximize ? " max" : " min") << "\n";
-  if (s.halving) o << "halving eta=" << s.eta << " min_budget=" << s.min_budget << "\n";
+  if (s.halving)
+    o << "halving eta=" << s.eta << " min_budget=" << s.min_budget << (s.async ? " async" : "")
+      << "\n";
   return o.str();
 }
 
@@ -404,14 +406,20 @@ SweepSpec parse_sweep_spec(const std::string& text, const std::string& path) {
     if (!h.IsMap()) r.fail(h, "halving: expected {eta: 3, min_budget: N}");
     for (const auto& f : h) {
       const std::string fk = f.first.as<std::string>();
-      if (fk != "eta" && fk != "min_budget")
-        r.fail(f.first, "halving." + fk + ": unknown key (eta, min_budget)");
+      if (fk != "eta" && fk != "min_budget" && fk != "mode")
+        r.fail(f.first, "halving." + fk + ": unknown key (eta, min_budget, mode)");
     }
     s.halving = true;
     if (h["eta"]) {
       s.eta = r.number(h["eta"], "halving.eta");
       if (!(s.eta > 1.0 && s.eta <= 100.0))
         r.fail(h["eta"], "halving.eta: " + fmt_value(s.eta, false) + " is out of range (1, 100]");
+    }
+    if (h["mode"]) {
+      const std::string m = r.scalar(h["mode"], "halving.mode");
+      if (m != "sync" && m != "async")
+        r.fail(h["mode"], "halving.mode: '" + m + "' is not sync or async");
+      s.async = m == "async";
     }
     if (!h["min_budget"]) r.fail(h, "halving: needs min_budget: (env steps of the first rung)");
     s.min_budget = r.integer(h["min_budget"], "halving.min_budget", 1, s.budget);

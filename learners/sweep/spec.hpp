@@ -56,6 +56,7 @@ struct SweepSpec {
   std::string metric, tiebreak;  // eval.<field> or updates.<column>; tiebreak may be empty
   bool maximize = true, tiebreak_maximize = false;
   bool halving = false;
+  bool async = false;  // halving.mode: async (ASHA) instead of sync
   double eta = 3;
   int64_t min_budget = 0;
 

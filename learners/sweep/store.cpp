@@ -310,11 +310,19 @@ int SweepStore::requeue_running() {
   return n;
 }
 
+int SweepStore::requeue_failed() {
+  Tx tx(db_, file_);
+  exec("UPDATE trials SET status = 'queued', ended = NULL WHERE status = 'failed'");
+  const int n = sqlite3_changes(db_);
+  tx.commit();
+  return n;
+}
+
 std::optional<TrialRow> SweepStore::claim(const std::string& worker, const std::string& host) {
   Tx tx(db_, file_);
   Stmt s(db_,
-         (std::string("SELECT ") + kTrialColumns +
-          " WHERE t.status = 'queued' ORDER BY t.rung, t.id LIMIT 1")
+         (std::string("SELECT ") + kTrialColumns + " WHERE t.status = 'queued' ORDER BY t.rung " +
+          (highest_first_ ? "DESC" : "ASC") + ", t.id LIMIT 1")
              .c_str(),
          file_);
   if (!s.row()) return std::nullopt;
@@ -373,29 +381,14 @@ void SweepStore::finish_rung(int64_t trial, int rung, int64_t env_steps, double 
   tx.commit();
 }
 
-bool SweepStore::decide_rung(double eta, bool maximize, bool tiebreak_maximize) {
-  Tx tx(db_, file_);
-  {
-    Stmt busy(db_, "SELECT count(*) FROM trials WHERE status IN ('queued', 'running')", file_);
-    if (busy.row() && busy.i64(0) > 0) return false;
-  }
-  Stmt low(db_, "SELECT min(rung) FROM trials WHERE status = 'waiting'", file_);
-  if (!low.row() || !std::isfinite(low.dbl(0))) return false;
-  const int rung = int(low.i64(0));
-  // Each point's mean metric and tiebreak over its seeds' trials that finished this rung.
-  struct P {
-    int64_t point;
-    double metric, tiebreak;
-  };
-  std::vector<P> pts;
-  Stmt m(db_,
-         "SELECT t.point, avg(r.metric), avg(r.tiebreak), count(r.metric) FROM trials t "
-         "JOIN rungs r ON r.trial = t.id AND r.rung = ?1 WHERE t.status = 'waiting' "
-         "AND t.rung = ?1 GROUP BY t.point ORDER BY t.point",
-         file_);
-  m.bind(1, rung);
-  while (m.row()) pts.push_back({m.i64(0), m.i64(3) > 0 ? m.dbl(1) : kNaN, m.dbl(2)});
-  auto better = [&](const P& a, const P& b) {
+namespace {
+struct RankedPoint {
+  int64_t point;
+  double metric, tiebreak;
+  int64_t waiting;
+};
+void sort_points(std::vector<RankedPoint>& pts, bool maximize, bool tiebreak_maximize) {
+  auto better = [&](const RankedPoint& a, const RankedPoint& b) {
     const bool fa = std::isfinite(a.metric), fb = std::isfinite(b.metric);
     if (fa != fb) return fa;
     if (fa && a.metric != b.metric) return maximize ? a.metric > b.metric : a.metric < b.metric;
@@ -406,6 +399,81 @@ bool SweepStore::decide_rung(double eta, bool maximize, bool tiebreak_maximize) 
     return a.point < b.point;
   };
   std::sort(pts.begin(), pts.end(), better);
+}
+}  // namespace
+
+bool SweepStore::promote_async(double eta, bool maximize, bool tiebreak_maximize) {
+  Tx tx(db_, file_);
+  Stmt top(db_, "SELECT max(rung) FROM rungs", file_);
+  if (!top.row() || !std::isfinite(top.dbl(0))) return false;
+  bool any = false;
+  // The points that finished rung r with every seed that did not fail.
+  Stmt m(db_,
+         "SELECT t.point, avg(r.metric), avg(r.tiebreak), "
+         "sum(t.status = 'waiting' AND t.rung = ?1), count(r.metric) FROM trials t "
+         "JOIN rungs r ON r.trial = t.id AND r.rung = ?1 GROUP BY t.point HAVING count(*) = "
+         "(SELECT count(*) FROM trials u WHERE u.point = t.point AND u.status != 'failed') "
+         "ORDER BY t.point",
+         file_);
+  Stmt up(db_,
+          "UPDATE trials SET status = 'queued', rung = rung + 1 WHERE point = ?1 AND "
+          "status = 'waiting' AND rung = ?2",
+          file_);
+  Stmt dec(db_,
+           "UPDATE rungs SET decision = 'promoted' WHERE rung = ?2 AND trial IN "
+           "(SELECT id FROM trials WHERE point = ?1)",
+           file_);
+  for (int rung = int(top.i64(0)); rung >= 0; --rung) {
+    std::vector<RankedPoint> pts;
+    m.reset();
+    m.bind(1, rung);
+    while (m.row()) pts.push_back({m.i64(0), m.i64(4) > 0 ? m.dbl(1) : kNaN, m.dbl(2), m.i64(3)});
+    sort_points(pts, maximize, tiebreak_maximize);
+    const size_t keep = size_t(std::floor(double(pts.size()) / eta + 1e-9));
+    for (size_t i = 0; i < keep && i < pts.size(); ++i) {
+      if (pts[i].waiting == 0 || !std::isfinite(pts[i].metric)) continue;
+      up.reset();
+      up.bind(1, pts[i].point).bind(2, rung).run();
+      dec.reset();
+      dec.bind(1, pts[i].point).bind(2, rung).run();
+      any = true;
+    }
+  }
+  tx.commit();
+  return any;
+}
+
+int SweepStore::prune_waiting() {
+  Tx tx(db_, file_);
+  exec(
+      "UPDATE rungs SET decision = 'pruned' WHERE decision = 'pending' AND trial IN "
+      "(SELECT id FROM trials WHERE status = 'waiting')");
+  Stmt u(db_, "UPDATE trials SET status = 'pruned', ended = ?1 WHERE status = 'waiting'", file_);
+  u.bind(1, now_s()).run();
+  const int n = sqlite3_changes(db_);
+  tx.commit();
+  return n;
+}
+
+bool SweepStore::decide_rung(double eta, bool maximize, bool tiebreak_maximize) {
+  Tx tx(db_, file_);
+  {
+    Stmt busy(db_, "SELECT count(*) FROM trials WHERE status IN ('queued', 'running')", file_);
+    if (busy.row() && busy.i64(0) > 0) return false;
+  }
+  Stmt low(db_, "SELECT min(rung) FROM trials WHERE status = 'waiting'", file_);
+  if (!low.row() || !std::isfinite(low.dbl(0))) return false;
+  const int rung = int(low.i64(0));
+  // Each point's mean metric and tiebreak over its seeds' trials that finished this rung.
+  std::vector<RankedPoint> pts;
+  Stmt m(db_,
+         "SELECT t.point, avg(r.metric), avg(r.tiebreak), count(r.metric) FROM trials t "
+         "JOIN rungs r ON r.trial = t.id AND r.rung = ?1 WHERE t.status = 'waiting' "
+         "AND t.rung = ?1 GROUP BY t.point ORDER BY t.point",
+         file_);
+  m.bind(1, rung);
+  while (m.row()) pts.push_back({m.i64(0), m.i64(3) > 0 ? m.dbl(1) : kNaN, m.dbl(2), 0});
+  sort_points(pts, maximize, tiebreak_maximize);
   const size_t keep = std::max<size_t>(1, size_t(std::floor(double(pts.size()) / eta + 1e-9)));
   Stmt up(db_,
           "UPDATE trials SET status = CASE WHEN ?2 THEN 'queued' ELSE 'pruned' END, "

@@ -84,7 +84,9 @@ class SweepStore {
   // Adds the points not yet in the store (and their trials); replaces the spec text and hash.
   int extend(const SweepSpec& spec, const std::vector<SweepPoint>& points);
 
-  int requeue_running();  // trials left `running` by a process that died: back to queued
+  int requeue_running();
+  int requeue_failed();  // --retry-failed: failed trials queued again at their rung  // trials left
+                         // `running` by a process that died: back to queued
   // The queued trial of the lowest (rung, id), now running on `worker` at `host`.
   std::optional<TrialRow> claim(const std::string& worker, const std::string& host);
   void requeue(int64_t trial, double wall_s);  // interrupted: queued again, resumes later
@@ -98,6 +100,15 @@ class SweepStore {
   // top max(1, floor(n / eta)) go on to the next rung, the others are pruned. Returns false when
   // there is nothing to decide.
   bool decide_rung(double eta, bool maximize, bool tiebreak_maximize);
+
+  // Asynchronous successive halving (ASHA): every point that has finished rung r with all of its
+  // seeds and is in the top floor(n_r / eta) of the n_r points that have finished rung r so far
+  // goes on to rung r + 1 at once. Returns whether one did. prune_waiting() ends the sweep:
+  // the trials still waiting (never among the top) are pruned.
+  bool promote_async(double eta, bool maximize, bool tiebreak_maximize);
+  int prune_waiting();
+  // claim() hands out the highest rung first (ASHA's promotions before new trials).
+  void set_claim_order_highest_rung_first(bool on) { highest_first_ = on; }
 
   // Learning curves. record() replaces a row at the same env steps; cut() drops the rows after
   // env_steps (a trial resumed from its checkpoint reports them again).
@@ -122,6 +133,7 @@ class SweepStore {
   void check_identity(bool fresh);
   std::string file_;
   sqlite3* db_ = nullptr;
+  bool highest_first_ = false;
 };
 
 }  // namespace batchnav

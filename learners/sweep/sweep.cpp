@@ -192,13 +192,17 @@ std::string progress_line(const SweepStore& store, const SweepRow& sw) {
 }
 
 Coordinator::Coordinator(SweepStore& store, const SweepSpec& spec, bool quiet)
-    : store_(store), spec_(spec), row_(*store.sweep()), quiet_(quiet) {}
+    : store_(store), spec_(spec), row_(*store.sweep()), quiet_(quiet) {
+  store_.set_claim_order_highest_rung_first(spec.halving && spec.async);
+}
 
 Coordinator::Claim Coordinator::try_claim(const std::string& worker, const std::string& host) {
   std::lock_guard<std::mutex> l(m_);
   Claim c;
   for (;;) {
     if (stop_.load()) return c;  // kDone
+    if (spec_.halving && spec_.async)
+      store_.promote_async(spec_.eta, spec_.maximize, spec_.tiebreak_maximize);
     if (auto t = store_.claim(worker, host)) {
       ++running_;
       c.kind = Claim::kTrial;
@@ -208,6 +212,11 @@ Coordinator::Claim Coordinator::try_claim(const std::string& worker, const std::
     if (running_ > 0) {
       c.kind = Claim::kWait;
       return c;
+    }
+    if (spec_.halving && spec_.async) {
+      if (store_.prune_waiting() == 0) return c;  // kDone; else say so, then done
+      if (!quiet_) std::printf("sweep: the trials never among the top are pruned\n");
+      continue;
     }
     if (!(spec_.halving && store_.decide_rung(spec_.eta, spec_.maximize, spec_.tiebreak_maximize)))
       return c;  // kDone
@@ -311,6 +320,7 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
   }
   const SweepRow sw = *store.sweep();
   const int requeued = store.requeue_running();
+  const int retried = opts.retry_failed ? store.requeue_failed() : 0;
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
   const int workers = opts.workers > 0    ? opts.workers
                       : opts.mpi_size > 1 ? 1  // each rank runs one trial; rank 0 too
@@ -328,6 +338,7 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
           "sweep: resuming: %d done, %d pruned, %d failed; %d were running and resume "
           "from their checkpoints\n",
           c.at("done"), c.at("pruned"), c.at("failed"), requeued);
+    if (retried) std::printf("sweep: --retry-failed: %d failed trials run again\n", retried);
     std::fflush(stdout);
   }
   set_thread_budget(workers * T);

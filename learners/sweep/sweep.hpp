@@ -28,9 +28,10 @@ namespace batchnav {
 
 struct SweepOptions {
   std::string out_dir;
-  int workers = 0;          // concurrent trials (0: hardware threads / threads_per_run)
-  int threads_per_run = 1;  // each trial's thread budget
-  bool extend = false;      // a changed spec adds its new points (same base, budget, ...)
+  int workers = 0;            // concurrent trials (0: hardware threads / threads_per_run)
+  int threads_per_run = 1;    // each trial's thread budget
+  bool extend = false;        // a changed spec adds its new points (same base, budget, ...)
+  bool retry_failed = false;  // failed trials run again (from their checkpoints)
   bool quiet = false;
   double progress_s = 10;          // seconds between progress lines
   int mpi_rank = 0, mpi_size = 1;  // under mpirun (learners/sweep/mpi.hpp)
