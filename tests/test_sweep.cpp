@@ -176,10 +176,13 @@ TEST(SweepSpec, BadSpecsNameTheLineKeyAndValue) {
 }
 
 TEST(SweepSpec, AValueTheKeyRejectsFailsBeforeTraining) {
-  const SweepSpec s = parse_sweep_spec(
-      "base: tb3_4x4_simple_ppo_mlp_fast\nbudget: 1000\nparams:\n  reward.arrive: [80, abc]\n"
+  // trial_config checks a whole point (here one that parse_sweep_spec let through: the value is
+  // checked again with the others).
+  SweepSpec s = parse_sweep_spec(
+      "base: tb3_4x4_simple_ppo_mlp_fast\nbudget: 1000\nparams:\n  reward.arrive: [80, 90]\n"
       "metric: eval.success_rate\n",
       "spec.yaml");
+  s.params[0].values[1] = "abc";
   const auto pts = expand_points(s);
   EXPECT_NO_THROW(trial_config(s, pts[0], 1, 1));
   try {
@@ -189,6 +192,11 @@ TEST(SweepSpec, AValueTheKeyRejectsFailsBeforeTraining) {
     EXPECT_TRUE(has(e.what(), "point reward.arrive=abc")) << e.what();
     EXPECT_TRUE(has(e.what(), "reward.arrive")) << e.what();
   }
+  // Loading already names the line of a value the key rejects.
+  const std::string e = error_of(
+      "base: tb3_4x4_simple_ppo_mlp_fast\nbudget: 1000\nparams:\n  reward.arrive: [80]\n"
+      "  ppo.epochs: [3, 0]\nmetric: eval.success_rate\n");
+  EXPECT_TRUE(has(e, "spec.yaml:5: invalid value '0' for ppo.epochs")) << e;
 }
 
 TEST(SweepStats, InterquartileMeanAndBootstrapByHand) {

@@ -296,12 +296,24 @@ SweepSpec parse_sweep_spec(const std::string& text, const std::string& path) {
     return k;
   };
 
+  // A value the key rejects, with the line it is on (the whole config of each point is checked
+  // again by trial_config).
+  auto check_value = [&](const YAML::Node& at, const std::string& key, const std::string& v) {
+    if (key == "world") return;
+    try {
+      schema.set(key, v, path + ":" + std::to_string(at.Mark().line + 1));
+    } catch (const ConfigError& e) {
+      throw SpecError(e.what());
+    }
+  };
   if (const YAML::Node set = root["set"]) {
     if (!set.IsMap()) r.fail(set, "set: expected a map of key: value");
     for (const auto& kv : set) {
       const std::string k = kv.first.as<std::string>();
       check_key(kv.first, k);
-      s.set.push_back(k + "=" + r.scalar(kv.second, "set." + k));
+      const std::string v = r.scalar(kv.second, "set." + k);
+      check_value(kv.second, k, v);
+      s.set.push_back(k + "=" + v);
     }
   }
   s.budget = r.integer(root["budget"], "budget", 1, int64_t(1) << 50);
@@ -354,6 +366,7 @@ SweepSpec parse_sweep_spec(const std::string& text, const std::string& path) {
       for (const auto& x : v) {
         const std::string t = r.scalar(x, where);
         if (!uniq.insert(t).second) r.fail(x, where + ": '" + t + "' is listed twice");
+        check_value(x, p.key, t);
         p.values.push_back(t);
       }
       if (p.values.empty()) r.fail(v, where + ": the list is empty");
@@ -493,8 +506,10 @@ RunConfig trial_config(const SweepSpec& s, const SweepPoint& point, int64_t seed
                         " needs an evaluation, but train.eval_episodes is 0");
     return c;
   } catch (const ConfigError& e) {
+    std::string m = e.what();
+    if (m.rfind("command line: ", 0) == 0) m = m.substr(14);
     throw SpecError(s.path + ": point " + point.label() + ", seed " + std::to_string(seed) + ": " +
-                    e.what());
+                    m);
   }
 }
 
