@@ -113,8 +113,16 @@ UnitResult run_unit(const SweepSpec& spec, const std::string& dir, const TrialRo
     };
     Trainer tr(c, o);
     sink.cut(t.id, tr.counters().env_steps);
-    if (!(partial && tr.counters().env_steps >= target))
-      while (!tr.done()) tr.step();
+    if (partial && tr.counters().env_steps >= target) {
+      // Killed after the rung's checkpoint, before its result was stored: evaluate it as the
+      // uninterrupted sweep did (finish() would take it for the end of the run).
+      res.kind = UnitResult::kRung;
+      res.env_steps = tr.counters().env_steps;
+      if (spec.needs_eval()) res.eval = eval_fields(tr.evaluate_policy());
+      res.wall_s = wall();
+      return res;
+    }
+    while (!tr.done()) tr.step();
     const TrainSummary sum = tr.finish();
     res.env_steps = sum.env_steps;
     if (sum.signal || (sum.stopped && sum.env_steps < target)) {
