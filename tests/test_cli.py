@@ -74,8 +74,13 @@ def path(name):
 def config_of(*args):
     """`batchnav config` as {'section.key': 'value'} (its YAML is two levels deep)."""
     out, _ = run(["config"] + list(args))
+    return flat_yaml(out)
+
+
+def flat_yaml(text):
+    """A config's YAML (`batchnav config`, a run's config.yaml) as {'section.key': 'value'}."""
     flat, section = {}, ""
-    for line in out.splitlines():
+    for line in text.splitlines():
         if not line or line.startswith("#"):
             continue
         m = re.match(r"^(\s*)([\w.]+):\s*(.*)$", line)
@@ -692,6 +697,507 @@ def chunk_times_step_times():
     check(len(rows) == 2 and re.match(r"^ +1 +1 ", rows[0]) and re.match(r"^ +2 +2 ", rows[1]), out)
     check(re.match(r"^1 thread over 2 threads: min [0-9.]+ x, p10 [0-9.]+ x, median [0-9.]+ x$",
                    lines[-1]), lines[-1])
+
+
+# ---------------------------------------------------------------------------------- sweep
+# Under the sanitizers (BATCHNAV_SANITIZED=1, scripts/test) the sweeps train a quarter as long:
+# PPO rollouts of 32 steps per env (2048 env steps) instead of 128 (8192).
+SANITIZED = os.environ.get("BATCHNAV_SANITIZED") == "1"
+ROLLOUT = 2048 if SANITIZED else 8192
+SWEEP_SET = "{train.eval_episodes: %d%s}" % (20 if SANITIZED else 50,
+                                             ", ppo.steps_per_env: 32" if SANITIZED else "")
+
+
+def tiny_sweep(name):
+    """The tiny sweep with successive halving: 4 points x 2 seeds, rungs of `budget / 2` and
+    `budget` env steps (trials stop at the next rollout's end: ROLLOUT and 2 ROLLOUT)."""
+    budget = 3000 if SANITIZED else 12000
+    return write_spec(name, f"""\
+base: tb3_4x4_simple_ppo_mlp_fast
+set: {SWEEP_SET}
+budget: {budget}
+seeds: [1, 2]
+search: grid
+params:
+  reward.arrive: [80, 160]
+  reward.collision: {{min: -200, max: -50, num: 2}}
+metric: eval.success_rate
+tiebreak: eval.mean_steps
+halving: {{eta: 2, min_budget: {budget // 2}}}
+"""), budget
+
+
+def flat_sweep(name, arrive="[80]"):
+    """A sweep of one rollout per trial, one seed, no halving: about 2 s a trial."""
+    return write_spec(name, f"""\
+base: tb3_4x4_simple_ppo_mlp_fast
+set: {SWEEP_SET}
+budget: {ROLLOUT}
+seeds: [1]
+params:
+  reward.arrive: {arrive}
+metric: eval.success_rate
+""")
+
+
+def write_spec(name, text):
+    f = path(name)
+    with open(f, "w") as o:
+        o.write(text)
+    return f
+
+
+def human_steps(v):
+    """learners/sweep/sweep.cpp's human(): 6000 -> 6.0k, 1.2e6 -> 1.20M."""
+    return f"{v / 1e6:.2f}M" if v >= 1e6 else f"{v / 1e3:.1f}k" if v >= 1e3 else f"{v:.0f}"
+
+
+def read_csv_dicts(name):
+    with open(name, newline="") as f:
+        r = csv.reader(f)
+        header = next(r)
+        return header, [dict(zip(header, row)) for row in r]
+
+
+def sweep_report(d, *extra):
+    """`sweep report D --no-figures`: {file: (header, rows)} of its CSV files."""
+    out, _ = run(["sweep", "report", d, "--no-figures", *extra])
+    rep = extra[extra.index("--out") + 1] if "--out" in extra else os.path.join(d, "report")
+    check(f"sweep report: wrote {rep}/{{report.md,report.json,points.csv,trials.csv,rungs.csv,"
+          f"metrics.csv}}" in out, f"sweep report: {out[-500:]!r}")
+    return {n: read_csv_dicts(os.path.join(rep, n + ".csv"))
+            for n in ("points", "trials", "rungs", "metrics")}
+
+
+def up_to_rollout(steps):
+    return -(-steps // ROLLOUT) * ROLLOUT
+
+
+def has_matplotlib():
+    for py in ("python3", "/usr/bin/python3"):
+        try:
+            if subprocess.run([py, "-c", "import matplotlib, numpy"], capture_output=True,
+                              timeout=60).returncode == 0:
+                return True
+        except OSError:
+            pass
+    return False
+
+
+WORKER_LINE = re.compile(r"^sweep: worker ([01]): trial (\d+) \((.*), seed (\d+)\) "
+                         r"(?:rung (\d+) at (\S+) env steps in \S+|failed: (.*))$")
+PROGRESS_LINE = re.compile(r"^sweep: (\d+)/(\d+) done, (\d+) running, (\d+) queued"
+                           r"(?:, (\d+) waiting)?(?:, (\d+) pruned)?(?:, (\d+) failed)?"
+                           r"(?: \| best: .+ \(\d seeds?, rung \d\))? \| [0-9.]+[kM]? env steps"
+                           r"(?:, ETA \S+)?$")
+
+
+def worker_lines(out):
+    return [m.groups() for m in map(WORKER_LINE.match, out.splitlines()) if m]
+
+
+@case
+def sweep_run_status_report():
+    """The tiny sweep with successive halving from start to end: its output, the store, the
+    trial run folders, `sweep status`, `sweep report` and its files, and a second run of the
+    same command that finds everything done."""
+    spec, budget = tiny_sweep("tiny.yaml")
+    d = path("sw")
+    r0, r1 = up_to_rollout(budget // 2), up_to_rollout(budget)
+    cmd = ["sweep", spec, "--out", d, "--workers", 2, "--progress", 0.5]
+    out, _ = run(cmd)
+    lines = out.splitlines()
+    check(lines[0] == f"sweep: {d}: 4 points x 2 seeds, grid search, rungs "
+          f"{human_steps(budget // 2)} {human_steps(budget)} env steps; 2 workers x 1 threads",
+          f"first line: {lines[0]!r}")
+    check(lines[-1] == f"sweep: done: `batchnav sweep report {d}` for the tables and figures",
+          f"last line: {lines[-1]!r}")
+    progress = [PROGRESS_LINE.match(l) for l in lines if PROGRESS_LINE.match(l)]
+    check(len(progress) >= 2, f"no progress lines every 0.5 s:\n{out}")
+    check(lines[-2].startswith("sweep: 4/8 done, 0 running, 0 queued, 4 pruned | best: ") and
+          PROGRESS_LINE.match(lines[-2]), f"final progress line: {lines[-2]!r}")
+    done_units = {}
+    for w, trial, label, seed, rung, steps, failed in worker_lines(out):
+        check(failed is None, f"trial {trial} failed: {failed}")
+        check(re.match(r"^reward\.arrive=(80|160) reward\.collision=(-200|-50)$", label), label)
+        key = (int(trial), int(rung))
+        check(key not in done_units, f"trial {trial} finished rung {rung} twice:\n{out}")
+        done_units[key] = steps
+    check(sorted(t for t, r in done_units if r == 0) == list(range(1, 9)),
+          f"the trials that finished rung 0: {sorted(done_units)}")
+    check(len([1 for t, r in done_units if r == 1]) == 4, f"rung 1: {sorted(done_units)}")
+    check(all(s == human_steps(r0 if r == 0 else r1) for (t, r), s in done_units.items()),
+          f"env steps at the rungs' ends: {done_units}")
+    # The store: an SQLite file marked as a batchnav sweep store, with the documented tables.
+    store = os.path.join(d, "sweep.sqlite")
+    check(os.path.isfile(store), "no sweep.sqlite")
+    import sqlite3
+    con = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
+    try:
+        app = con.execute("PRAGMA application_id").fetchone()[0]
+        version = con.execute("PRAGMA user_version").fetchone()[0]
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        statuses = dict(con.execute("SELECT id, status FROM trials"))
+    finally:
+        con.close()
+    check(app == 0x424E5357 and version == 1, f"application_id {app:#x}, user_version {version}")
+    check({"sweep", "points", "trials", "rungs", "metrics", "evals"} <= tables, f"tables {tables}")
+    check(len(statuses) == 8, f"trials in the store: {statuses}")
+    # The report.
+    figures = has_matplotlib()
+    out, _ = run(["sweep", "report", d] + ([] if figures else ["--no-figures"]))
+    rep = os.path.join(d, "report")
+    check(f"sweep report: wrote {rep}/{{report.md,report.json,points.csv,trials.csv,rungs.csv,"
+          f"metrics.csv}}" in out, f"sweep report: {out[-500:]!r}")
+    for f in ("report.md", "report.json", "points.csv", "trials.csv", "rungs.csv", "metrics.csv"):
+        check(os.path.isfile(os.path.join(rep, f)), f"the report lacks {f}")
+    if figures:
+        for f in ("metric_vs_reward_arrive.png", "metric_vs_reward_collision.png",
+                  "heatmap_reward_arrive__reward_collision.png", "curves_top5.png", "rungs.png"):
+            check(f"sweep report: wrote {rep}/{f}" in out, f"sweep report: no {f}: {out[-800:]!r}")
+            with open(os.path.join(rep, f), "rb") as png:
+                check(png.read(8) == b"\x89PNG\r\n\x1a\n", f"{f} is not a PNG")
+    j = json.load(open(os.path.join(rep, "report.json")))
+    check(j["metric"] == "eval.success_rate" and j["goal"] == "max" and
+          j["tiebreak"] == "eval.mean_steps" and j["params"] == ["reward.arrive", "reward.collision"]
+          and j["halving"] is True and j["rung_budgets"] == [budget // 2, budget], f"report.json {j}")
+    md = open(os.path.join(rep, "report.md")).read()
+    check("Trials: 4 done; 4 pruned;" in md, f"report.md: {md[:600]}")
+    # trials.csv: 8 trials, done at rung 1 or pruned at rung 0; each a run folder.
+    th, trials = read_csv_dicts(os.path.join(rep, "trials.csv"))
+    check(th[:5] == ["trial", "point", "seed", "reward.arrive", "reward.collision"] and
+          th[5:11] == ["status", "rung", "env_steps", "metric", "tiebreak", "folder"],
+          f"trials.csv header {th}")
+    check([int(t["trial"]) for t in trials] == list(range(1, 9)), "trials.csv: the trials")
+    for t in trials:
+        check((t["status"], t["rung"], int(t["env_steps"])) in
+              (("done", "1", r1), ("pruned", "0", r0)), f"trials.csv: {t}")
+        check(statuses[int(t["trial"])] == t["status"], f"trial {t['trial']}: store and CSV")
+        check(t["folder"] == f"trials/{t['trial']}", f"folder {t['folder']}")
+        run_dir = os.path.join(d, t["folder"])
+        for f in ("config.yaml", "checkpoint/checkpoint.json", "updates.csv"):
+            check(os.path.isfile(os.path.join(run_dir, f)), f"{run_dir} lacks {f}")
+        ck = json.load(open(os.path.join(run_dir, "checkpoint", "checkpoint.json")))
+        check(ck["env_steps"] == int(t["env_steps"]), f"{run_dir}: checkpoint at {ck['env_steps']}")
+        if t["status"] == "done":
+            e = json.load(open(os.path.join(run_dir, "eval.json")))
+            check_eval(e, 20 if SANITIZED else 50, "tb3_4x4_simple")
+            check(abs(e["success_rate"] - float(t["metric"])) < 1e-5, f"trial {t['trial']}: "
+                  f"eval.json success_rate {e['success_rate']}, metric {t['metric']}")
+        cfg = flat_yaml(open(os.path.join(run_dir, "config.yaml")).read())
+        check(cfg["train.steps"] == str(budget) and cfg["run.seed"] == t["seed"] and
+              float(cfg["reward.arrive"]) == float(t["reward.arrive"]) and
+              float(cfg["reward.collision"]) == float(t["reward.collision"]) and
+              cfg["train.eval_episodes"] == str(20 if SANITIZED else 50),
+              f"{run_dir}/config.yaml: {[(k, cfg.get(k)) for k in ('train.steps', 'run.seed')]}")
+    out, _ = run(["eval", "--checkpoint", os.path.join(d, "trials", "1"), "--episodes", 5])
+    check_eval(json.loads(out), 5, "tb3_4x4_simple")
+    # points.csv: ranked, best first.
+    ph, points = read_csv_dicts(os.path.join(rep, "points.csv"))
+    check(ph == ["rank", "point", "reward.arrive", "reward.collision", "rung", "seeds", "mean",
+                 "std", "iqm", "ci_low", "ci_high", "tiebreak_mean", "status"],
+          f"points.csv header {ph}")
+    check([p["rank"] for p in points] == ["1", "2", "3", "4"], "points.csv: ranks")
+    check([p["status"] for p in points] == ["finalist"] * 2 + ["pruned"] * 2 and
+          [p["rung"] for p in points] == ["1", "1", "0", "0"], f"points.csv: {points}")
+    for a, b in zip(points, points[1:]):
+        if a["rung"] == b["rung"]:
+            check(float(a["mean"]) >= float(b["mean"]), f"points.csv: rank {a['rank']} mean "
+                  f"{a['mean']} below rank {b['rank']}'s {b['mean']}")
+            if a["mean"] == b["mean"]:
+                check(float(a["tiebreak_mean"]) <= float(b["tiebreak_mean"]),
+                      f"points.csv: a tie broken the wrong way: {a} {b}")
+    rh, rungs = read_csv_dicts(os.path.join(rep, "rungs.csv"))
+    for p in points:
+        vals = [float(r["metric"]) for r in rungs if r["point"] == p["point"]
+                and r["rung"] == p["rung"]]
+        check(p["seeds"] == "2" and len(vals) == 2, f"point {p['point']}: {p['seeds']} seeds")
+        mean = sum(vals) / 2
+        check(abs(float(p["mean"]) - mean) <= 1e-5 * max(1, abs(mean)), f"point {p['point']}: "
+              f"mean {p['mean']}, its trials' {vals}")
+        check(float(p["ci_low"]) <= float(p["iqm"]) <= float(p["ci_high"]), f"CI of {p}")
+        for t in trials:
+            if t["point"] == p["point"]:
+                check(t["status"] == ("done" if p["status"] == "finalist" else "pruned"),
+                      f"trial {t['trial']} {t['status']}, its point {p['status']}")
+    # The halving kept floor(4 / 2) = 2 points: the 2 best at rung 0 (mean over the seeds, then
+    # the tiebreak's mean, lower first, then the point's id).
+    at0 = {}
+    for r in rungs:
+        if r["rung"] == "0":
+            at0.setdefault(int(r["point"]), []).append((float(r["metric"]), float(r["tiebreak"])))
+    check(sorted(len(v) for v in at0.values()) == [2] * 4, f"rungs.csv at rung 0: {at0}")
+    order = sorted(at0, key=lambda p: (-sum(m for m, _ in at0[p]) / 2,
+                                       sum(t for _, t in at0[p]) / 2, p))
+    kept = {int(p["point"]) for p in points if p["status"] == "finalist"}
+    check(kept == set(order[:2]), f"halving kept the points {kept}; the best 2 at rung 0 are "
+          f"{order[:2]} ({at0})")
+    for r in rungs:
+        want = "final" if r["rung"] == "1" else "promoted" if int(r["point"]) in kept else "pruned"
+        check(r["decision"] == want, f"rungs.csv: {r}")
+    # metrics.csv: each trial's learning curve, one updates row per rollout.
+    _, metrics = read_csv_dicts(os.path.join(rep, "metrics.csv"))
+    for t in trials:
+        steps = sorted(int(m["env_steps"]) for m in metrics
+                       if m["trial"] == t["trial"] and m["name"] == "updates.success_rate")
+        check(steps == list(range(ROLLOUT, int(t["env_steps"]) + 1, ROLLOUT)),
+              f"metrics.csv: trial {t['trial']}: updates rows at {steps}")
+    # sweep status: the counts.
+    out, _ = run(["sweep", "status", d])
+    lines = out.splitlines()
+    check(lines[0] == f"sweep {d} (spec {spec}, metric eval.success_rate)", f"status: {lines[0]!r}")
+    check(lines[1].startswith("4/8 done, 0 running, 0 queued, 4 pruned | best: "), out)
+    # The same command again: nothing to run, the same trials.
+    out, _ = run(cmd)
+    check("sweep: resuming: 4 done, 4 pruned, 0 failed; 0 were running and resume from their "
+          "checkpoints" in out, f"second run: {out}")
+    check(worker_lines(out) == [], f"the second run ran trials:\n{out}")
+    again = sweep_report(d, "--out", path("report2"))
+    check(open(os.path.join(path("report2"), "trials.csv")).read() ==
+          open(os.path.join(rep, "trials.csv")).read(), "the second run changed trials.csv")
+    check(again["points"] == (ph, points), "the second run changed points.csv")
+
+
+@case
+def sweep_bad_specs():
+    """Specs that must fail before anything is written, each with a message naming the file,
+    the line and the key or value; store files that are not a sweep's; a changed spec."""
+    problems = []
+
+    def bad(name, body, line, *needles, head=None):
+        """A spec whose line `line` (None: no line to name) is wrong."""
+        f = write_spec(name + ".yaml", (head if head is not None else
+                                         "base: tb3_4x4_simple_ppo_mlp_fast\nbudget: 8192\n"
+                                         "metric: eval.success_rate\n") + body)
+        d = path(name)
+        try:
+            error_of(["sweep", f, "--out", d, "--quiet"],
+                     f"{f}:{line}: " if line else f"{f}: ", *needles)
+            check(not os.path.exists(os.path.join(d, "sweep.sqlite")), f"{name}: sweep.sqlite "
+                  "written for a bad spec")
+        except Failure as e:
+            problems.append(str(e))
+
+    bad("top", "params: {reward.arrive: [80]}\ncolour: red\n", 5, "unknown key 'colour'")
+    bad("twice", "params: {reward.arrive: [80]}\nbudget: 100\n", 5, "'budget' is given twice")
+    bad("unknown_param", "params:\n  reward.arrive: [80]\n  reward.nope: [1, 2]\n", 6,
+        "unknown config key 'reward.nope'")
+    bad("unknown_set", "set: {sensor.nope: 1}\nparams: {reward.arrive: [80]}\n", 4,
+        "unknown config key 'sensor.nope'")
+    bad("reserved_set", "set: {train.steps: 5}\nparams: {reward.arrive: [80]}\n", 4,
+        "train.steps: set by the sweep")
+    bad("reserved_param", "params:\n  run.seed: [1, 2]\n", 5, "run.seed: set by the sweep")
+    bad("reserved_threads", "set: {run.threads: 4}\nparams: {reward.arrive: [80]}\n", 4,
+        "run.threads: set by the sweep", "--threads-per-run")
+    bad("swept_and_set", "set: {reward.arrive: 5}\nparams: {reward.arrive: [80]}\n", 5,
+        "reward.arrive: both swept and fixed")
+    bad("range_equal", "params: {reward.arrive: {min: 5, max: 5, num: 2}}\n", 4,
+        "params.reward.arrive: min (5) must be below max (5)")
+    bad("range_reversed", "params:\n  reward.arrive: {min: 50, max: 5, num: 2}\n", 5,
+        "params.reward.arrive: min (50) must be below max (5)")
+    bad("log_zero", "params: {ppo.lr_actor: {min: 0, max: 0.01, log: true, num: 3}}\n", 4,
+        "params.ppo.lr_actor: a log range needs min > 0 (min is 0)")
+    bad("log_negative", "params: {reward.arrive: {min: -5, max: 5, log: true, num: 3}}\n", 4,
+        "params.reward.arrive: a log range needs min > 0 (min is -5)")
+    bad("no_num", "params: {reward.arrive: {min: 5, max: 50}}\n", 4,
+        "params.reward.arrive: a range in a grid search needs num:")
+    bad("range_text", "params: {reward.arrive: {min: abc, max: 50, num: 2}}\n", 4,
+        "params.reward.arrive.min: 'abc' is not a finite number")
+    bad("range_outside", "params: {sensor.n_rays: {min: 0, max: 10, num: 2}}\n", 4,
+        "params.sensor.n_rays: [0, 10] leaves the key's allowed range", "[1, 2048]")
+    bad("range_of_text_key", "params: {robot.drive: {min: 0, max: 1, num: 2}}\n", 4,
+        "params.robot.drive: a range needs a numeric key")
+    # A missing key has no line of its own: the file and the key.
+    bad("random_no_n", "search: random\nparams: {reward.arrive: {min: 5, max: 50}}\n", None,
+        "search: random needs n:")
+    bad("grid_n", "n: 5\nparams: {reward.arrive: [80]}\n", 4, "n: the number of points is for")
+    bad("no_budget", "params: {reward.arrive: [80]}\n", None, "missing key 'budget'",
+        head="base: tb3_4x4_simple_ppo_mlp_fast\nmetric: eval.success_rate\n")
+    # Values the key's own check refuses (`batchnav config --describe` gives the ranges): found
+    # when the spec is loaded, before anything is written, at the value's line.
+    bad("value_text", "params:\n  reward.collision: [-100]\n  reward.arrive: [80, \"abc\"]\n", 6,
+        "reward.arrive", "'abc'")
+    bad("value_outside", "params:\n  reward.arrive: [80, 2000000]\n", 5, "reward.arrive",
+        "'2000000'", "[-1000000, 1000000]")
+    bad("value_int", "params:\n  sensor.n_rays: [10, 0]\n", 5, "sensor.n_rays", "'0'",
+        "[1, 2048]")
+    bad("set_value", "set:\n  reward.arrive: abc\nparams: {reward.collision: [-100]}\n", 5,
+        "reward.arrive", "'abc'")
+    bad("metric", "params: {reward.arrive: [80]}\n", 3, "metric: unknown metric 'eval.nope'",
+        "eval.success_rate", head="base: tb3_4x4_simple_ppo_mlp_fast\nbudget: 8192\n"
+        "metric: eval.nope\n")
+    bad("tiebreak", "params: {reward.arrive: [80]}\ntiebreak: updates.nope\n", 5,
+        "tiebreak: unknown metric 'updates.nope'")
+    bad("yaml", "params: {reward.arrive: [80}\n", 4, "not valid YAML")
+    bad("base", "params: {reward.arrive: [80]}\n", 1,
+        "base: 'nope_preset' is neither a training preset nor a config file",
+        "tb3_4x4_simple_ppo_mlp_fast", head="base: nope_preset\nbudget: 8192\n"
+        "metric: eval.success_rate\n")
+    bad("halving", "params: {reward.arrive: [80]}\nhalving: {eta: 3, min_budget: 5000}\n", 5,
+        "halving.min_budget: 5000 leaves a single rung")
+    try:
+        error_of(["sweep", "--out", path("x")], "give SPEC.yaml --out DIR")
+        error_of(["sweep", flat_sweep("no_out.yaml")], "--out DIR is required")
+    except Failure as e:
+        problems.append(str(e))
+    # The rest runs whatever failed above; the case fails at its end with every problem found.
+    for part in (_sweep_changed_spec, _sweep_not_a_store):
+        try:
+            part()
+        except Failure as e:
+            problems.append(str(e))
+    check(not problems, "\n".join(problems))
+
+
+def _sweep_changed_spec():
+    """A sweep folder holding another spec's sweep: refused, --extend named; with --extend, the
+    new point added and run; the store kept for _sweep_not_a_store."""
+    d = path("changed")
+    one = flat_sweep("one.yaml")
+    run(["sweep", one, "--out", d, "--quiet"])
+    two = flat_sweep("two.yaml", "[80, 90]")
+    before = open(os.path.join(d, "sweep.sqlite"), "rb").read()
+    error_of(["sweep", two, "--out", d], f"{d} holds a sweep of another spec", "--extend")
+    check(open(os.path.join(d, "sweep.sqlite"), "rb").read() == before,
+          "a refused spec changed the store")
+    out, _ = run(["sweep", two, "--out", d, "--extend", "--progress", 0])
+    check("sweep: --extend: 1 new points" in out, out)
+    check(worker_lines(out)[0][1:3] == ("2", "reward.arrive=90"), out)
+    out, _ = run(["sweep", "status", d])
+    check(out.splitlines()[1].startswith("2/2 done, 0 running, 0 queued"), out)
+    # --extend changes only the points.
+    error_of(["sweep", tiny_sweep("halving.yaml")[0], "--out", d, "--extend"],
+             "--extend adds points to a sweep without halving")
+
+
+def _sweep_not_a_store():
+    """sweep.sqlite that is not a sweep store: an SQLite file of another program, garbage bytes,
+    a store with garbage pages; each named, none written to. A folder without a sweep."""
+    import sqlite3
+    one = flat_sweep("one.yaml")
+    foreign = path("foreign")
+    os.makedirs(foreign)
+    con = sqlite3.connect(os.path.join(foreign, "sweep.sqlite"))
+    con.execute("CREATE TABLE notes(text)")
+    con.execute("INSERT INTO notes VALUES ('mine')")
+    con.commit()
+    con.close()
+    garbage = path("garbage")
+    os.makedirs(garbage)
+    with open(os.path.join(garbage, "sweep.sqlite"), "wb") as f:
+        f.write(bytes((i * 37 + 11) % 256 for i in range(20000)))
+    broken = path("broken")
+    os.makedirs(broken)
+    store = os.path.join(path("changed"), "sweep.sqlite")
+    check(os.path.isfile(store), f"no {store} (_sweep_changed_spec's) to break")
+    shutil.copy(store, os.path.join(broken, "sweep.sqlite"))
+    with open(os.path.join(broken, "sweep.sqlite"), "r+b") as f:
+        f.seek(4096)  # the pages after the first (the header, which stays valid)
+        f.write(bytes((i * 53 + 7) % 256 for i in range(3 * 4096)))
+    for folder, needle in ((foreign, "an SQLite file that is not a batchnav sweep store"),
+                           (garbage, "not a readable SQLite file"),
+                           (broken, "the sweep store is corrupted")):
+        store = os.path.join(folder, "sweep.sqlite")
+        content = open(store, "rb").read()
+        for args in (["sweep", one, "--out", folder], ["sweep", "status", folder],
+                     ["sweep", "report", folder, "--no-figures"]):
+            error_of(args, f"{store}: {needle}")
+        check(open(store, "rb").read() == content, f"{store} was written to")
+        check(not os.path.exists(os.path.join(folder, "trials")), f"{folder}: trials/ made")
+    # No sweep in the folder (or no folder).
+    os.makedirs(path("empty"))
+    for folder in (path("empty"), path("nothing")):
+        error_of(["sweep", "status", folder], f"{folder}/sweep.sqlite: no sweep store here")
+        error_of(["sweep", "report", folder], f"{folder}/sweep.sqlite: no sweep store here")
+    check(os.listdir(path("empty")) == [] and not os.path.exists(path("nothing")),
+          "sweep status or report wrote into a folder without a sweep")
+
+
+@case
+def sweep_lock():
+    """A second sweep into a folder in use is refused naming the first's PID; `sweep status`
+    reads the store meanwhile; SIGINT stops the first with its trials requeued (exit status
+    130) and the same command again finishes the sweep, each trial's rungs run once."""
+    spec, _ = tiny_sweep("tiny.yaml")
+    d = path("sw")
+    cmd = [ARGS.batchnav, "sweep", spec, "--out", d, "--workers", "2", "--progress", "0"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=ARGS.work)
+    try:
+        t0 = time.monotonic()
+        while not os.path.exists(os.path.join(d, "sweep.sqlite")):
+            if p.poll() is not None:  # (not check(): its message would wait for the end)
+                raise Failure(f"the sweep ended: exit status {p.returncode}: {p.stderr.read()}")
+            check(time.monotonic() - t0 < 120, "no sweep.sqlite after 2 minutes")
+            time.sleep(0.02)
+        t0 = time.monotonic()
+        error_of(cmd[1:], f"{d} is in use by process {p.pid} (a sweep)")
+        check(time.monotonic() - t0 < 30, f"the second sweep took {time.monotonic() - t0:.0f} s "
+              "to give up")
+        out, _ = run(["sweep", "status", d])
+        check(re.search(r"^  running: trial [12] \(", out, re.M), f"status while running: {out}")
+    finally:
+        p.send_signal(signal.SIGINT)
+        first, err = p.communicate(timeout=300)
+    check(p.returncode == 130, f"SIGINT: exit status {p.returncode}\n{first}{err}")
+    check("sweep: SIGINT: stopping the running trials with checkpoints" in first, first)
+    check(first.splitlines()[-1] == "sweep: stopped by SIGINT; run the same command again to "
+          "resume", first)
+    out, _ = run(["sweep", "status", d])
+    check(re.search(r"^\d/8 done, 0 running, [1-8] queued", out.splitlines()[1]),
+          f"status after SIGINT: {out}")
+    second, _ = run(cmd[1:])
+    check(re.search(r"^sweep: resuming: \d done, \d pruned, 0 failed; 0 were running", second,
+                    re.M), second)
+    # Each (trial, rung) finished once over the two runs, as the store says.
+    units = [(int(t), int(r)) for _, t, _, _, r, _, _ in worker_lines(first + second)]
+    check(len(units) == len(set(units)), f"a rung run twice: {sorted(units)}")
+    rep = sweep_report(d)
+    _, trials = rep["trials"]
+    check(sorted(int(t["trial"]) for t in trials) == list(range(1, 9)), "trials.csv: trials")
+    check(all(t["status"] in ("done", "pruned") for t in trials), f"trials.csv: {trials}")
+    want = sorted((int(t["trial"]), r) for t in trials for r in range(int(t["rung"]) + 1))
+    check(sorted(units) == want, f"rungs finished {sorted(units)}, the store's {want}")
+    got = sorted((int(r["trial"]), int(r["rung"])) for r in rep["rungs"][1])
+    check(got == want, f"rungs.csv has {got}")
+
+
+@case
+def sweep_failed_trial():
+    """A trial that fails (its folder is a file) is marked failed with its message; the others
+    run; exit status 3; `sweep status` and the report show it."""
+    spec = flat_sweep("four.yaml", "[80, 120, 160, 200]")
+    d = path("sw")
+    os.makedirs(os.path.join(d, "trials"))
+    with open(os.path.join(d, "trials", "3"), "w") as f:
+        f.write("not a folder\n")
+    why = f"{d}/trials/3: exists and is not a folder"
+    cmd = ["sweep", spec, "--out", d, "--workers", 2, "--progress", 0]
+    out, _ = run(cmd, rc=3)
+    failed = [l for l in worker_lines(out) if l[6] is not None]
+    check(len(failed) == 1 and failed[0][1:4] == ("3", "reward.arrive=160", "1") and
+          why in failed[0][6], f"the failed trial's line: {out}")
+    check(len(worker_lines(out)) == 4, out)
+    check(out.splitlines()[-2].startswith("sweep: 3/4 done, 0 running, 0 queued, 1 failed"), out)
+    out, _ = run(["sweep", "status", d])
+    check(out.splitlines()[1].startswith("3/4 done, 0 running, 0 queued, 1 failed"), out)
+    check(f"  failed: trial 3 (reward.arrive=160, seed 1): {why}" in out, out)
+    rep = sweep_report(d)
+    _, trials = rep["trials"]
+    for t in trials:
+        if t["trial"] == "3":
+            check(t["status"] == "failed" and why in t["message"], f"trials.csv: {t}")
+        else:
+            check(t["status"] == "done" and t["message"] == "" and
+                  int(t["env_steps"]) == ROLLOUT, f"trials.csv: {t}")
+    _, points = rep["points"]
+    check([p["status"] for p in points] == ["finalist"] * 3 + ["failed"] and
+          points[-1]["point"] == "3" and points[-1]["seeds"] == "0", f"points.csv: {points}")
+    md = open(os.path.join(d, "report", "report.md")).read()
+    check(f"- trial 3 (reward.arrive=160, seed 1): {why}" in md, md)
+    # Run again, the cause still there: nothing runs, the same exit status.
+    out, _ = run(cmd, rc=3)
+    check("resuming: 3 done, 0 pruned, 1 failed" in out and worker_lines(out) == [], out)
 
 
 def main():
