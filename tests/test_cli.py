@@ -1200,6 +1200,19 @@ def sweep_failed_trial():
     check("resuming: 3 done, 0 pruned, 1 failed" in out and worker_lines(out) == [], out)
 
 
+@case
+def sweep_kill9():
+    """scripts/sweep_kill_test: the tiny sweep killed with SIGKILL 3 times and resumed gives the
+    uninterrupted sweep's results."""
+    script = os.path.join(SOURCE, "scripts", "sweep_kill_test")
+    spec, _ = tiny_sweep("tiny.yaml")
+    out, err = run([script, "--batchnav", ARGS.batchnav, "--spec", spec, "--work", path("kill"),
+                    "--kills", 3, "--seed", 1, "--workers", 2], prog=sys.executable)
+    check(len(re.findall(r"^sweep_kill_test: kill \d/3 at .*: SIGKILL; store: ", out, re.M)) == 3,
+          out)
+    check(re.search(r"^sweep_kill_test: passed: 3 kills", out, re.M), out + err)
+
+
 def main():
     global ARGS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
