@@ -859,8 +859,9 @@ def sweep_run_status_report():
                 check(png.read(8) == b"\x89PNG\r\n\x1a\n", f"{f} is not a PNG")
     j = json.load(open(os.path.join(rep, "report.json")))
     check(j["metric"] == "eval.success_rate" and j["goal"] == "max" and
-          j["tiebreak"] == "eval.mean_steps" and j["params"] == ["reward.arrive", "reward.collision"]
-          and j["halving"] is True and j["rung_budgets"] == [budget // 2, budget], f"report.json {j}")
+          j["tiebreak"] == "eval.mean_steps" and
+          j["params"] == ["reward.arrive", "reward.collision"] and j["halving"] is True and
+          j["rung_budgets"] == [budget // 2, budget], f"report.json {j}")
     md = open(os.path.join(rep, "report.md")).read()
     check("Trials: 4 done; 4 pruned;" in md, f"report.md: {md[:600]}")
     # trials.csv: 8 trials, done at rung 1 or pruned at rung 0; each a run folder.
