@@ -3,16 +3,21 @@
 // figures. docs/SWEEPS.md has the spec format and the measured figures.
 #include "learners/sweep/sweep.hpp"
 
+#include <fcntl.h>
 #include <spawn.h>
+#include <sys/file.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 
 #include "app/common.hpp"
+#include "core/folder_lock.hpp"
 #include "core/stop_signal.hpp"
 #include "learners/sweep/mpi.hpp"
 #include "learners/sweep/report.hpp"
@@ -36,6 +41,20 @@ std::string store_path(const std::string& dir) {
   return (fs::path(dir) / "sweep.sqlite").string();
 }
 
+// The PID in DIR's lock file while a sweep holds the lock (flock: a shared lock would have to
+// wait), else 0.
+int sweep_pid(const std::string& dir) {
+  const std::string path = (fs::path(dir) / FolderLock::kFileName).string();
+  const int fd = open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return 0;
+  const bool held = flock(fd, LOCK_SH | LOCK_NB) != 0 && errno == EWOULDBLOCK;
+  close(fd);  // (releases the shared lock, if it was taken)
+  if (!held) return 0;
+  std::ifstream f(path);
+  long pid = 0;
+  return (f >> pid) && pid > 0 ? int(pid) : -1;
+}
+
 int run_status(const SweepArgs& a) {
   SweepStore store(store_path(a.dir), false, true);
   const auto sw = store.sweep();
@@ -45,6 +64,13 @@ int run_status(const SweepArgs& a) {
   std::printf("%s\n", progress_line(store, *sw).c_str());
   const auto trials = store.trials();
   const std::time_t now = std::time(nullptr);
+  const int pid = sweep_pid(a.dir);
+  if (pid != 0)
+    std::printf("  the sweep runs in process %d\n", pid);
+  else if (store.counts().at("running") > 0)
+    std::printf(
+        "  no sweep is running: the trials below were running when it stopped, and "
+        "resume from their checkpoints when it runs again\n");
   for (const TrialRow& t : trials) {
     if (t.status != "running") continue;
     const int64_t target = sw->rung_budgets[size_t(t.rung)];
@@ -136,10 +162,17 @@ int run_sweep_command(const SweepArgs& a) {
                   StopSignals::name(r.signal));
     return 128 + r.signal;
   }
-  if (!a.quiet)
+  const int failed = r.counts.at("failed");
+  if (!a.quiet && failed)
+    std::printf(
+        "sweep: done, with %d failed trial%s (`batchnav sweep status %s` lists them; "
+        "--retry-failed runs them again); `batchnav sweep report %s` for the tables and "
+        "figures\n",
+        failed, failed == 1 ? "" : "s", a.out.c_str(), a.out.c_str());
+  else if (!a.quiet)
     std::printf("sweep: done: `batchnav sweep report %s` for the tables and figures\n",
                 a.out.c_str());
-  return r.counts.at("failed") > 0 ? 3 : 0;
+  return failed > 0 ? 3 : 0;
 }
 
 }  // namespace

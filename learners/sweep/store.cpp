@@ -148,7 +148,8 @@ TrialRow read_trial(const Stmt& s) {
 
 }  // namespace
 
-SweepStore::SweepStore(const std::string& file, bool create, bool readonly) : file_(file) {
+SweepStore::SweepStore(const std::string& file, bool create, bool readonly)
+    : file_(file), readonly_(readonly) {
   namespace fs = std::filesystem;
   std::error_code ec;
   const bool exists = fs::exists(file, ec);
@@ -199,6 +200,8 @@ void SweepStore::check_identity(bool fresh) {
                      ": not a readable SQLite file (corrupted, or not a sweep store): " + e.what());
   }
   if (fresh || (app == 0 && version == 0 && tables == 0)) {
+    if (readonly_)  // an empty file: a sweep killed as it created its store
+      throw StoreError(file_ + ": the sweep store holds no sweep yet");
     exec("PRAGMA journal_mode=WAL");
     exec("PRAGMA synchronous=FULL");
     Tx tx(db_, file_);
@@ -218,7 +221,7 @@ void SweepStore::check_identity(bool fresh) {
   Stmt q(db_, "PRAGMA quick_check", file_);
   if (!q.row() || q.text(0) != "ok")
     throw StoreError(file_ + ": the sweep store is corrupted (quick_check: " + q.text(0) + ")");
-  exec("PRAGMA synchronous=FULL");
+  if (!readonly_) exec("PRAGMA synchronous=FULL");
 }
 
 std::optional<SweepRow> SweepStore::sweep() const {

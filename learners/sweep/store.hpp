@@ -133,6 +133,7 @@ class SweepStore {
   void check_identity(bool fresh);
   std::string file_;
   sqlite3* db_ = nullptr;
+  bool readonly_ = false;
   bool highest_first_ = false;
 };
 
