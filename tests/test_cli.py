@@ -1214,6 +1214,63 @@ def sweep_kill9():
     check(re.search(r"^sweep_kill_test: passed: 3 kills", out, re.M), out + err)
 
 
+def store_rows(d, sql):
+    import sqlite3
+    db = sqlite3.connect(f"file:{os.path.join(d, 'sweep.sqlite')}?mode=ro", uri=True)
+    try:
+        return db.execute(sql).fetchall()
+    finally:
+        db.close()
+
+
+@case
+def sweep_mpi():
+    """mpirun -n 2 and -n 3: rank 0 hands out the trials, the other ranks run them; every trial's
+    rungs, metric and learning curve are those of the 2-worker local sweep, bit for bit."""
+    mpirun = shutil.which("mpirun")
+    check(mpirun, "mpirun is missing (scripts/setup installs openmpi-bin)")
+    spec, _ = tiny_sweep("tiny.yaml")
+    run(["sweep", spec, "--out", path("local"), "--workers", 2, "--progress", 0])
+    # As root, in a container: OpenMPI's own switches (no CMA single-copy between the ranks).
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_btl_vader_single_copy_mechanism="none",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    trials_sql = ("SELECT id, point, seed, status, rung, env_steps, metric, tiebreak FROM trials "
+                  "ORDER BY id")
+    curves_sql = "SELECT trial, env_steps, name, value FROM metrics ORDER BY trial, env_steps, name"
+    evals_sql = "SELECT trial, rung, name, value FROM evals ORDER BY trial, rung, name"
+    want = [store_rows(path("local"), q) for q in (trials_sql, curves_sql, evals_sql)]
+    check(all(want), "the local sweep stored nothing")
+    for ranks in (2, 3):
+        d = path(f"mpi{ranks}")
+        out, err = run(["-n", ranks, ARGS.batchnav, "sweep", spec, "--out", d, "--progress", 0],
+                       prog=mpirun, env=env)
+        check(f"and {ranks - 1} more ranks" in out, out)
+        check(re.search(r"^sweep: rank 1 \(.+\): trial \d+ ", out, re.M), out)
+        got = [store_rows(d, q) for q in (trials_sql, curves_sql, evals_sql)]
+        for name, w, g in zip(("trials", "learning curves", "evaluations"), want, got):
+            check(w == g, f"{ranks} ranks: the {name} differ from the local sweep's:\n"
+                          f"{[x for x in g if x not in w][:5]}\nvs\n{[x for x in w if x not in g][:5]}")
+        workers = {r[0] for r in store_rows(d, "SELECT worker FROM trials")}
+        check(any(w.startswith("rank ") for w in workers), f"no trial ran on another rank: {workers}")
+    # An error on rank 0 alone (its folder is locked by another sweep) ends the job with the
+    # message: the other ranks do not wait for it forever.
+    busy = path("busy")
+    first = subprocess.Popen([ARGS.batchnav, "sweep", spec, "--out", busy, "--progress", "0"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ARGS.work)
+    try:
+        deadline = time.time() + 120
+        while not os.path.exists(os.path.join(busy, "sweep.sqlite")) and time.time() < deadline:
+            time.sleep(0.05)
+        p = subprocess.run([mpirun, "-n", "2", ARGS.batchnav, "sweep", spec, "--out", busy],
+                           capture_output=True, text=True, timeout=120, env=env, cwd=ARGS.work)
+        check(p.returncode != 0, f"mpirun on a locked folder: exit status 0\n{p.stdout}")
+        check("rank 0: " in p.stderr and "is in use by process" in p.stderr, p.stderr[-2000:])
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.wait(timeout=300)
+
+
 def main():
     global ARGS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
