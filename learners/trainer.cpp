@@ -14,6 +14,7 @@
 #include "core/parallel.hpp"
 #include "core/rng.hpp"
 #include "core/stop_signal.hpp"
+#include "learners/progress_text.hpp"
 
 namespace fs = std::filesystem;
 
@@ -37,28 +38,6 @@ std::string num(double v) {
   if (!std::isfinite(v)) return "";
   char b[32];
   std::snprintf(b, sizeof b, "%.6g", v);
-  return b;
-}
-
-std::string human(double v) {
-  char b[32];
-  if (v >= 1e6)
-    std::snprintf(b, sizeof b, "%.2fM", v / 1e6);
-  else if (v >= 1e3)
-    std::snprintf(b, sizeof b, "%.1fk", v / 1e3);
-  else
-    std::snprintf(b, sizeof b, "%.0f", v);
-  return b;
-}
-
-std::string clock_text(double s) {
-  char b[32];
-  if (!std::isfinite(s) || s < 0) return "?";
-  const int t = int(s + 0.5);
-  if (t >= 3600)
-    std::snprintf(b, sizeof b, "%dh%02dm", t / 3600, (t / 60) % 60);
-  else
-    std::snprintf(b, sizeof b, "%dm%02ds", t / 60, t % 60);
   return b;
 }
 

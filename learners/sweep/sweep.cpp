@@ -16,6 +16,7 @@
 #include "core/folder_lock.hpp"
 #include "core/parallel.hpp"
 #include "core/stop_signal.hpp"
+#include "learners/progress_text.hpp"
 #include "learners/sweep/mpi.hpp"
 #include "learners/sweep/report.hpp"
 #include "learners/trainer.hpp"
@@ -39,29 +40,6 @@ double value_of(const Fields& f, const std::string& name) {
   for (const auto& [k, v] : f)
     if (k == name) return v;
   return std::nan("");
-}
-
-std::string clock_text(double s) {
-  char b[32];
-  if (!std::isfinite(s) || s < 0) return "?";
-  if (s < 60)
-    std::snprintf(b, sizeof b, "%.0fs", s);
-  else if (s < 3600)
-    std::snprintf(b, sizeof b, "%dm%02ds", int(s) / 60, int(s) % 60);
-  else
-    std::snprintf(b, sizeof b, "%dh%02dm", int(s) / 3600, (int(s) % 3600) / 60);
-  return b;
-}
-
-std::string human(double v) {
-  char b[32];
-  if (v >= 1e6)
-    std::snprintf(b, sizeof b, "%.2fM", v / 1e6);
-  else if (v >= 1e3)
-    std::snprintf(b, sizeof b, "%.1fk", v / 1e3);
-  else
-    std::snprintf(b, sizeof b, "%.0f", v);
-  return b;
 }
 
 }  // namespace
