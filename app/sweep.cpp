@@ -155,7 +155,7 @@ int run_sweep_command(const SweepArgs& a) {
     std::fprintf(stderr, "batchnav: error: rank %d: %s\n", mpi->rank(), e.what());
     mpi_abort(1);  // the other ranks would wait for this one
   }
-  if (o.mpi_rank > 0) return r.signal ? 128 + r.signal : 0;
+  if (o.mpi_rank > 0) return StopSignals::received() ? 128 + StopSignals::received() : 0;
   if (r.signal) {
     if (!a.quiet)
       std::printf("sweep: stopped by %s; run the same command again to resume\n",

@@ -422,4 +422,19 @@ tiebreak: updates.policy_loss
   } catch (const std::runtime_error& e) {
     EXPECT_TRUE(has(e.what(), "--extend")) << e.what();
   }
+  // --extend adds new points; it refuses a spec that changes more than the points (here the
+  // seeds' values, at the same count).
+  o.extend = true;
+  const SweepSpec more = parse_sweep_spec(
+      std::string(spec.text).replace(spec.text.find("[80, 160]"), 9, "[80, 160, 240]"), path);
+  const SweepOutcome r = run_sweep(more, o);
+  EXPECT_EQ(r.counts.at("done"), 6);
+  const SweepSpec seeds =
+      parse_sweep_spec(std::string(more.text).replace(more.text.find("[1, 2]"), 6, "[3, 4]"), path);
+  try {
+    run_sweep(seeds, o);
+    FAIL() << "--extend accepted other seeds";
+  } catch (const std::runtime_error& e) {
+    EXPECT_TRUE(has(e.what(), "changes more than the points")) << e.what();
+  }
 }

@@ -113,13 +113,31 @@ std::vector<std::string> axis(const SweepParam& p) {
   return out;
 }
 
-std::string canonical(const SweepSpec& s) {
+// Everything but the points: what --extend keeps. The base is its resolved config (the text of
+// every key), so that an edited base file is a changed spec and the same spec run from another
+// folder is not.
+std::string canonical_frame(const SweepSpec& s) {
   std::ostringstream o;
-  o << "base=" << s.base << "\n";
+  RunConfig base =
+      resolve_run_config(s.base_is_file ? "" : s.base, s.base_is_file ? s.base : "", {});
+  o << "base=" << sha256_hex(bind_run_config(base).to_yaml()) << "\n";
   for (const auto& a : s.set) o << "set " << a << "\n";
   o << "budget=" << s.budget << "\nseeds=";
   for (auto x : s.seeds) o << x << ",";
-  o << "\nsearch=" << s.search << " n=" << s.n << " search_seed=" << s.search_seed << "\n";
+  o << "\nparams=";
+  for (const auto& p : s.params) o << p.key << ",";
+  o << "\nmetric=" << s.metric << (s.maximize ? " max" : " min") << " tiebreak=" << s.tiebreak
+    << (s.tiebreak_maximize ? " max" : " min") << "\n";
+  if (s.halving)
+    o << "halving eta=" << s.eta << " min_budget=" << s.min_budget << (s.async ? " async" : "")
+      << "\n";
+  return o.str();
+}
+
+std::string canonical(const SweepSpec& s) {
+  std::ostringstream o;
+  o << canonical_frame(s);
+  o << "search=" << s.search << " n=" << s.n << " search_seed=" << s.search_seed << "\n";
   for (const auto& p : s.params) {
     o << "param " << p.key;
     if (p.range)
@@ -129,11 +147,6 @@ std::string canonical(const SweepSpec& s) {
       for (const auto& v : p.values) o << " [" << v << "]";
     o << "\n";
   }
-  o << "metric=" << s.metric << (s.maximize ? " max" : " min") << " tiebreak=" << s.tiebreak
-    << (s.tiebreak_maximize ? " max" : " min") << "\n";
-  if (s.halving)
-    o << "halving eta=" << s.eta << " min_budget=" << s.min_budget << (s.async ? " async" : "")
-      << "\n";
   return o.str();
 }
 
@@ -180,6 +193,7 @@ Fields eval_fields(const EvalResult& r) {
           {"eval.mean_time_to_target_s", r.mean_time_to_target_s},
           {"eval.mean_steps_all", r.mean_steps_all},
           {"eval.episodes", double(r.episodes)},
+          {"eval.targets_per_episode", double(r.targets_per_episode)},
           {"eval.arrival_radius_m", r.arrival_radius_m}};
 }
 
@@ -440,6 +454,11 @@ SweepSpec parse_sweep_spec(const std::string& text, const std::string& path) {
       r.fail(h["min_budget"], "halving.min_budget: " + std::to_string(s.min_budget) +
                                   " leaves a single rung: it must be at most budget / eta (" +
                                   std::to_string(int64_t(double(s.budget) / s.eta)) + ")");
+  }
+  try {
+    s.frame_hash = sha256_hex(canonical_frame(s));
+  } catch (const ConfigError& e) {
+    r.fail(root["base"], std::string("base: ") + e.what());
   }
   s.hash = sha256_hex(canonical(s));
   return s;

@@ -43,8 +43,11 @@ struct SweepPoint {
 };
 
 struct SweepSpec {
-  std::string path, text, hash;  // the file, its text, its SHA-256
-  std::string base;              // a training preset, or a config file (resolved path)
+  // The file, its text, the SHA-256 of what it asks for (comments and layout aside; the base as
+  // its resolved config), and of all that but the points (search, n, search_seed, the params'
+  // values): what --extend must keep.
+  std::string path, text, hash, frame_hash;
+  std::string base;  // a training preset, or a config file (resolved path)
   bool base_is_file = false;
   std::vector<std::string> set;  // key=value for every trial
   int64_t budget = 0;            // env steps of a full trial (train.steps)

@@ -24,6 +24,7 @@ const char* kSchema = R"sql(
 CREATE TABLE sweep(
   id INTEGER PRIMARY KEY CHECK (id = 1),
   spec_path TEXT NOT NULL, spec_text TEXT NOT NULL, spec_hash TEXT NOT NULL,
+  frame_hash TEXT NOT NULL,
   metric TEXT NOT NULL, maximize INTEGER NOT NULL, tiebreak TEXT NOT NULL,
   tiebreak_maximize INTEGER NOT NULL, halving INTEGER NOT NULL, rung_budgets TEXT NOT NULL,
   params TEXT NOT NULL, log_params TEXT NOT NULL, seeds INTEGER NOT NULL, created REAL NOT NULL);
@@ -227,7 +228,8 @@ void SweepStore::check_identity(bool fresh) {
 std::optional<SweepRow> SweepStore::sweep() const {
   Stmt s(db_,
          "SELECT spec_path, spec_text, spec_hash, metric, maximize, tiebreak, tiebreak_maximize, "
-         "halving, rung_budgets, params, seeds, created, log_params FROM sweep WHERE id = 1",
+         "halving, rung_budgets, params, seeds, created, log_params, frame_hash FROM sweep WHERE "
+         "id = 1",
          file_);
   if (!s.row()) return std::nullopt;
   SweepRow r;
@@ -241,6 +243,7 @@ std::optional<SweepRow> SweepStore::sweep() const {
   r.seeds = s.i64(10);
   r.created = s.dbl(11);
   r.log_params = nlohmann::json::parse(s.text(12)).get<std::vector<std::string>>();
+  r.frame_hash = s.text(13);
   return r;
 }
 
@@ -280,16 +283,17 @@ void SweepStore::init(const SweepSpec& spec, const std::vector<SweepPoint>& poin
     keys.push_back(p.key);
     if (p.log) logs.push_back(p.key);
   }
-  Stmt s(db_,
-         "INSERT INTO sweep(id, spec_path, spec_text, spec_hash, metric, maximize, tiebreak, "
-         "tiebreak_maximize, halving, rung_budgets, params, seeds, created, log_params) VALUES "
-         "(1, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
-         file_);
+  Stmt s(
+      db_,
+      "INSERT INTO sweep(id, spec_path, spec_text, spec_hash, metric, maximize, tiebreak, "
+      "tiebreak_maximize, halving, rung_budgets, params, seeds, created, log_params, frame_hash) "
+      "VALUES (1, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
+      file_);
   s.bind(1, spec.path).bind(2, spec.text).bind(3, spec.hash).bind(4, spec.metric);
   s.bind(5, int(spec.maximize)).bind(6, spec.tiebreak).bind(7, int(spec.tiebreak_maximize));
   s.bind(8, int(spec.halving)).bind(9, nlohmann::json(spec.rung_budgets()).dump());
   s.bind(10, keys.dump()).bind(11, int64_t(spec.seeds.size())).bind(12, now_s());
-  s.bind(13, logs.dump());
+  s.bind(13, logs.dump()).bind(14, spec.frame_hash);
   s.run();
   insert_points(db_, file_, spec, points);
   tx.commit();
@@ -376,10 +380,27 @@ void SweepStore::finish_rung(int64_t trial, int rung, int64_t env_steps, double 
   }
   Stmt u(db_,
          "UPDATE trials SET status = ?2, env_steps = ?3, metric = ?4, tiebreak = ?5, "
-         "wall_s = wall_s + ?6, ended = CASE WHEN ?2 = 'done' THEN ?7 ELSE ended END, "
-         "message = NULL WHERE id = ?1",
+         "wall_s = wall_s + ?6, ended = CASE WHEN ?2 IN ('done', 'pruned') THEN ?7 ELSE ended "
+         "END, rung = rung + (?2 = 'queued'), message = NULL WHERE id = ?1",
          file_);
-  u.bind(1, trial).bind(2, std::string(last ? "done" : "waiting")).bind(3, env_steps);
+  // A trial that finishes a rung its point was already decided at (one run again with
+  // --retry-failed) follows its point: on, or pruned.
+  std::string status = last ? "done" : "waiting";
+  if (!last) {
+    Stmt d(db_,
+           "SELECT r.decision FROM rungs r JOIN trials t ON t.id = r.trial WHERE t.point = "
+           "(SELECT point FROM trials WHERE id = ?1) AND r.rung = ?2 AND r.decision IN "
+           "('promoted', 'pruned') LIMIT 1",
+           file_);
+    d.bind(1, trial).bind(2, rung);
+    if (d.row()) {
+      const std::string decision = d.text(0);
+      status = decision == "promoted" ? "queued" : "pruned";
+      Stmt set(db_, "UPDATE rungs SET decision = ?3 WHERE trial = ?1 AND rung = ?2", file_);
+      set.bind(1, trial).bind(2, rung).bind(3, decision).run();
+    }
+  }
+  u.bind(1, trial).bind(2, status).bind(3, env_steps);
   u.bind(4, metric).bind(5, tiebreak).bind(6, wall_s).bind(7, now_s()).run();
   tx.commit();
 }
@@ -485,8 +506,8 @@ bool SweepStore::decide_rung(double eta, bool maximize, bool tiebreak_maximize) 
           "WHERE point = ?1 AND status = 'waiting' AND rung = ?3",
           file_);
   Stmt dec(db_,
-           "UPDATE rungs SET decision = ?2 WHERE rung = ?3 AND trial IN "
-           "(SELECT id FROM trials WHERE point = ?1)",
+           "UPDATE rungs SET decision = ?2 WHERE rung = ?3 AND decision = 'pending' AND trial IN "
+           "(SELECT id FROM trials WHERE point = ?1 AND status = 'waiting')",
            file_);
   const double t = now_s();
   for (size_t i = 0; i < pts.size(); ++i) {

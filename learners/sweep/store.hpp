@@ -56,7 +56,7 @@ struct RungRow {
 };
 
 struct SweepRow {
-  std::string spec_path, spec_text, spec_hash, metric, tiebreak;
+  std::string spec_path, spec_text, spec_hash, frame_hash, metric, tiebreak;
   bool maximize = true, tiebreak_maximize = false, halving = false;
   std::vector<int64_t> rung_budgets;
   std::vector<std::string> params;      // the swept keys

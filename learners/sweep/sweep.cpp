@@ -286,11 +286,7 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
   if (!have) {
     store.init(spec, points);
   } else if (have->spec_hash != spec.hash) {
-    std::vector<std::string> keys;
-    for (const auto& p : spec.params) keys.push_back(p.key);
-    const bool same_frame = have->metric == spec.metric && have->tiebreak == spec.tiebreak &&
-                            have->rung_budgets == spec.rung_budgets() && have->params == keys &&
-                            have->seeds == int64_t(spec.seeds.size()) && !spec.halving;
+    const bool same_frame = have->frame_hash == spec.frame_hash && !spec.halving;
     if (!opts.extend)
       throw std::runtime_error(
           opts.out_dir + " holds a sweep of another spec (" + have->spec_path +
@@ -298,8 +294,8 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
           "--extend to add the new spec's points to it");
     if (!same_frame)
       throw std::runtime_error(
-          "--extend adds points to a sweep without halving whose swept keys, seeds, budget and "
-          "metric stay the same; " +
+          "--extend adds points to a sweep without halving whose base config, set:, swept keys, "
+          "seeds, budget and metric stay the same; " +
           spec.path + " changes more than the points");
     const int added = store.extend(spec, points);
     if (!opts.quiet) std::printf("sweep: --extend: %d new points\n", added);
