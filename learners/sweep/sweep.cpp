@@ -141,10 +141,11 @@ std::string progress_line(const SweepStore& store, const SweepRow& sw) {
   for (const auto& [k, n] : counts) total += n;
   // Env steps still to run: each live trial to its rung's end, and for halving the survivors'
   // expected steps in later rungs (1 / eta of the points go on from each rung).
-  double done_steps = 0, wall = 0, left = 0;
+  double done_steps = 0, timed_steps = 0, wall = 0, left = 0;
   const auto& b = sw.rung_budgets;
   for (const TrialRow& t : trials) {
     done_steps += double(t.env_steps);
+    if (t.status != "running") timed_steps += double(t.env_steps);  // wall_s counts these
     wall += t.wall_s;
     if (t.status == "queued" || t.status == "running" || t.status == "waiting") {
       if (t.status != "waiting")
@@ -170,7 +171,7 @@ std::string progress_line(const SweepStore& store, const SweepRow& sw) {
                   sw.metric.c_str(), p.stats.mean, p.seeds, p.seeds == 1 ? "" : "s", p.rung);
     s += line;
   }
-  const double rate = wall > 0 ? done_steps / wall : 0;  // env steps per second of one worker
+  const double rate = wall > 0 ? timed_steps / wall : 0;  // env steps per second of one worker
   const int running = std::max(1, counts.at("running"));
   s += " | " + human(done_steps) + " env steps";
   if (rate > 0 && left > 0) s += ", ETA " + clock_text(left / (rate * running));
