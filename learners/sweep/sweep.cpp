@@ -116,6 +116,13 @@ UnitResult run_unit(const SweepSpec& spec, const std::string& dir, const TrialRo
     res.kind = UnitResult::kFailed;
     res.message = e.what();
   }
+  std::error_code ec;
+  const fs::path folder = fs::path(dir) / t.folder;
+  if (res.kind != UnitResult::kFailed && !fs::exists(folder / "config.yaml", ec))
+    std::fprintf(stderr,
+                 "sweep: trial %lld: %s was deleted while it ran: the store keeps the trial's "
+                 "results and curves; the folder holds only what was written after\n",
+                 (long long)t.id, folder.c_str());
   res.wall_s = wall();
   return res;
 }
