@@ -67,7 +67,7 @@ struct SweepRow {
 
 class SweepStore {
  public:
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
   static constexpr int kApplicationId = 0x424E5357;  // "BNSW"
 
   // Opens `file`; with create, makes it if it does not exist. Throws StoreError naming the file
