@@ -840,7 +840,10 @@ def sweep_run_status_report():
         statuses = dict(con.execute("SELECT id, status FROM trials"))
     finally:
         con.close()
-    check(app == 0x424E5357 and version == 1, f"application_id {app:#x}, user_version {version}")
+    with open(os.path.join(SOURCE, "learners", "sweep", "store.hpp")) as f:
+        want = int(re.search(r"kSchemaVersion = (\d+);", f.read()).group(1))
+    check(app == 0x424E5357 and version == want,
+          f"application_id {app:#x}, user_version {version} (store.hpp: {want})")
     check({"sweep", "points", "trials", "rungs", "metrics", "evals"} <= tables, f"tables {tables}")
     check(len(statuses) == 8, f"trials in the store: {statuses}")
     # The report.
