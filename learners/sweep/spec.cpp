@@ -279,7 +279,7 @@ SweepSpec parse_sweep_spec(const std::string& text, const std::string& path) {
                            "metric, tiebreak, halving)");
     if (!seen.insert(k).second) r.fail(kv.first, "'" + k + "' is given twice");
   }
-  for (const char* k : {"base", "budget", "params", "metric"})
+  for (const char* k : {"base", "budget", "metric"})
     if (!root[k]) throw SpecError(path + ": missing key '" + std::string(k) + "'");
 
   // base: a training preset, or a config file (relative to the spec's folder).
@@ -361,9 +361,12 @@ SweepSpec parse_sweep_spec(const std::string& text, const std::string& path) {
   if (const YAML::Node n = root["search_seed"])
     s.search_seed = uint64_t(r.integer(n, "search_seed", 0, int64_t(1) << 62));
 
-  const YAML::Node params = root["params"];
-  if (!params.IsMap() || params.size() == 0)
+  // No params: one point, the base itself, once per seed (a grid search only).
+  const YAML::Node params = root["params"] ? root["params"] : YAML::Node(YAML::NodeType::Map);
+  if (!params.IsMap() || (root["params"] && params.size() == 0))
     r.fail(params, "params: expected a map of swept keys (key: [values] or key: {min, max})");
+  if (params.size() == 0 && s.search != "grid")
+    throw SpecError(path + ": search: " + s.search + " needs params: (the keys to draw)");
   std::set<std::string> keys;
   for (const auto& kv : params) {
     SweepParam p;
