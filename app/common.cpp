@@ -1,7 +1,18 @@
 #include "app/common.hpp"
 
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <stdexcept>
+
 #include "core/rng.hpp"
 #include "envs/actions_csv.hpp"
+
+extern char** environ;
 
 namespace batchnav {
 
@@ -82,6 +93,34 @@ void run_rollout(BatchEnv& env, const std::string& actions, int steps,
     after_step(t);
   }
   file.finish();
+}
+
+int run_figures_script(const std::string& who, const std::string& name, const char* env_override,
+                       const std::vector<std::string>& args) {
+  const char* e = std::getenv(env_override);
+  const std::string script = e ? e : std::string(BATCHNAV_SOURCE_DIR) + "/scripts/" + name;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(script, ec)) {
+    std::fprintf(stderr, "%s: no figures: %s is missing\n", who.c_str(), script.c_str());
+    return 1;
+  }
+  std::fflush(stdout);
+  std::vector<std::string> words = {"python3", script};
+  words.insert(words.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(w.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  if (posix_spawnp(&pid, "python3", nullptr, nullptr, argv.data(), environ) != 0)
+    throw std::runtime_error(who + ": cannot start python3 for the figures");
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    std::fprintf(stderr, "%s: the figures failed (%s)\n", who.c_str(), script.c_str());
+    return 1;
+  }
+  return 0;
 }
 
 }  // namespace batchnav

@@ -4,9 +4,7 @@
 #include "learners/sweep/sweep.hpp"
 
 #include <fcntl.h>
-#include <spawn.h>
 #include <sys/file.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -21,8 +19,6 @@
 #include "core/stop_signal.hpp"
 #include "learners/sweep/mpi.hpp"
 #include "learners/sweep/report.hpp"
-
-extern char** environ;
 
 namespace batchnav {
 
@@ -88,12 +84,6 @@ int run_status(const SweepArgs& a) {
   return 0;
 }
 
-// scripts/sweep_plots.py of this source tree (BATCHNAV_SWEEP_PLOTS overrides it).
-std::string plots_script() {
-  if (const char* e = std::getenv("BATCHNAV_SWEEP_PLOTS")) return e;
-  return std::string(BATCHNAV_SOURCE_DIR) + "/scripts/sweep_plots.py";
-}
-
 int run_report(const SweepArgs& a) {
   SweepStore store(store_path(a.dir), false, true);
   const std::string out =
@@ -105,25 +95,7 @@ int run_report(const SweepArgs& a) {
       "metrics.csv}\n",
       out.c_str());
   if (a.no_figures) return 0;
-  const std::string script = plots_script();
-  std::error_code ec;
-  if (!fs::is_regular_file(script, ec)) {
-    std::fprintf(stderr, "sweep report: no figures: %s is missing\n", script.c_str());
-    return 1;
-  }
-  std::fflush(stdout);
-  const char* argv[] = {"python3", script.c_str(), out.c_str(), nullptr};
-  pid_t pid = 0;
-  if (posix_spawnp(&pid, "python3", nullptr, nullptr, const_cast<char**>(argv), environ) != 0)
-    throw std::runtime_error("sweep report: cannot start python3 for the figures");
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    std::fprintf(stderr, "sweep report: the figures failed (%s)\n", script.c_str());
-    return 1;
-  }
-  return 0;
+  return run_figures_script("sweep report", "sweep_plots.py", "BATCHNAV_SWEEP_PLOTS", {out});
 }
 
 int run_sweep_command(const SweepArgs& a) {

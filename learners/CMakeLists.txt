@@ -36,7 +36,8 @@ target_compile_definitions(batchnav_learners PUBLIC EIGEN_RUNTIME_NO_MALLOC)
 find_package(SQLite3 REQUIRED)
 find_package(Boost 1.71 REQUIRED)
 find_package(TBB REQUIRED)
-add_library(batchnav_sweep sweep/spec.cpp sweep/store.cpp sweep/sweep.cpp sweep/report.cpp)
+add_library(batchnav_sweep sweep/spec.cpp sweep/store.cpp sweep/sweep.cpp sweep/report.cpp
+  sweep/repro.cpp)
 target_link_libraries(batchnav_sweep PUBLIC batchnav_learners
   PRIVATE SQLite::SQLite3 Boost::headers TBB::tbb yaml-cpp nlohmann_json::nlohmann_json)
 # MPI (OpenMPI, libopenmpi-dev) for sweeps across machines: on when found (BATCHNAV_MPI).
