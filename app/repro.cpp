@@ -46,7 +46,7 @@ int list_studies() {
   return 0;
 }
 
-// DIR/repro.json: the study and the seeds a folder was started with.
+// DIR/repro.json: the study, the seeds and the --budget a folder was started with.
 void check_or_mark(const std::string& dir, const ReproArgs& a) {
   const fs::path mark = fs::path(dir) / "repro.json";
   std::error_code ec;
@@ -60,11 +60,15 @@ void check_or_mark(const std::string& dir, const ReproArgs& a) {
     }
     const std::string study = j.value("study", "");
     const int seeds = j.value("seeds", 0);
-    if (study != a.study || seeds != a.seeds)
-      throw std::runtime_error(dir + " holds study " + study + " with " + std::to_string(seeds) +
-                               " seeds; this asks for " + a.study + " with " +
-                               std::to_string(a.seeds) +
-                               " seeds: use another --out, or the same --seeds");
+    const int64_t budget = j.value("budget", int64_t(0));
+    auto what = [](const std::string& st, int n, int64_t b) {
+      return st + " with " + std::to_string(n) + " seeds" +
+             (b ? " and --budget " + std::to_string(b) : std::string());
+    };
+    if (study != a.study || seeds != a.seeds || budget != a.budget)
+      throw std::runtime_error(dir + " holds study " + what(study, seeds, budget) +
+                               "; this asks for " + what(a.study, a.seeds, a.budget) +
+                               ": use another --out, or the same --seeds and --budget");
     return;
   }
   create_directories_durable(dir);

@@ -7,7 +7,7 @@ For each world of the table (reference or fast), the average reward per step of 
 (episodes.csv's avg_reward_per_step) against the segment number, per algorithm: the median over
 seeds of each run's rolling median (window 100 segments) as a line, the seeds' range as a band,
 and the published band shaded in the algorithm's colour. Writes <table>_<world>.png beside the
-JSON. Python 3 with matplotlib (python3-matplotlib)."""
+JSON for each world with a finished run. Python 3 with matplotlib (python3-matplotlib)."""
 import csv
 import json
 import os
@@ -77,8 +77,10 @@ def main():
         ax.set_xlabel("segment (episode)")
         ax.set_ylabel("average reward per step")
         ax.grid(alpha=0.3)
-        if drawn:
-            ax.legend(fontsize=8, loc="lower right")
+        if not drawn:  # no finished run in this world yet
+            plt.close(fig)
+            continue
+        ax.legend(fontsize=8, loc="lower right")
         out = os.path.join(report, f"{table['table']}_{world}.png")
         fig.tight_layout()
         tmp = out + ".tmp.png"

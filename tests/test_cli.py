@@ -19,6 +19,7 @@ import os
 import re
 import shutil
 import signal
+import statistics
 import struct
 import subprocess
 import sys
@@ -1272,6 +1273,55 @@ def sweep_mpi():
     finally:
         first.send_signal(signal.SIGINT)
         first.wait(timeout=300)
+
+
+@case
+def repro_study():
+    """`repro --list`, its errors, a tiny run of one fast experiment (2 seeds, one rollout each):
+    the table's row, a resume that runs nothing, another --seeds refused, `repro report`."""
+    out, _ = run(["repro", "--list"])
+    lines = out.splitlines()
+    check(lines[0].startswith("seed001: "), out)
+    check(sum(1 for x in lines if re.match(r"^  (8x8|4x4)_(simple|complex)_", x)) == 16, out)
+    check(any(x.split()[0] == "8x8_simple_ddpg" and "band 12-13" in x for x in lines[1:]), out)
+    error_of(["repro", "seed999", "--out", path("x")], "unknown study 'seed999' (known: seed001)")
+    error_of(["repro", "seed001"], "--out DIR is required")
+    error_of(["repro", "seed001", "--out", path("x"), "--only", "9x9"],
+             "--only selects no experiment")
+    error_of(["repro", "report", path("nothing")], "not a repro folder")
+    check(not os.path.exists(path("x")), "a refused command created its folder")
+    d = path("s1")
+    cmd = ["repro", "seed001", "--out", d, "--fast", "--only", "4x4_simple_ppo_mlp", "--budget",
+           "8192", "--seeds", "2", "--progress", "0", "--no-figures"]
+    first, _ = run(cmd)
+    check("repro: experiment 1/1: 4x4_simple_ppo_mlp: vanilla PPO (400-300 MLP) in "
+          "tb3_4x4_simple, 8192 env steps x 2 seeds" in first, first)
+    md = open(os.path.join(d, "report", "fast.md")).read()
+    row = [x for x in md.splitlines() if x.startswith("| tb3_4x4_simple | vanilla PPO")]
+    check(len(row) == 1, md)
+    cells = [c.strip() for c in row[0].strip("|").split("|")]
+    check(cells[2] == "-" and cells[4] == "n/a" and cells[6] == "2/2" and cells[7] == "8192"
+          and cells[9] == "1", f"row: {cells}")
+    # Each run's reward is the median of its episodes.csv's avg_reward_per_step (< 1000 rows).
+    rewards = []
+    for t in ("1", "2"):
+        _, rows = read_csv_dicts(os.path.join(d, "fast", "4x4_simple_ppo_mlp", "trials", t,
+                                              "episodes.csv"))
+        rewards.append(statistics.median(float(r["avg_reward_per_step"]) for r in rows))
+    want = statistics.median(rewards)
+    check(cells[3].startswith(f"{want:.2f} ["), f"reward cell {cells[3]!r}, want {want:.2f}")
+    second, _ = run(cmd)
+    check("sweep: resuming: 2 done, 0 pruned, 0 failed; 0 were running" in second, second)
+    error_of(cmd[:-5] + ["--seeds", "3", "--progress", "0", "--no-figures"],
+             f"{d} holds study seed001 with 2 seeds and --budget 8192",
+             "use another --out, or the same --seeds and --budget")
+    rep, _ = run(["repro", "report", d, "--no-figures"])
+    check(row[0] in rep, rep)
+    if has_matplotlib() and subprocess.run(["python3", "-c", "import matplotlib"],
+                                           capture_output=True).returncode == 0:
+        run(["repro", "report", d])
+        check(os.path.getsize(os.path.join(d, "report", "fast_tb3_4x4_simple.png")) > 1000,
+              "no figure")
 
 
 def main():
