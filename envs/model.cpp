@@ -44,8 +44,10 @@ void resolve_robot(StepModel& m, const Settings& s) {
 }
 
 void resolve_observation(StepModel& m, const Settings& s) {
-  const bool ref16 = s.obs_layout == "ref16";
-  m.layout = ref16 ? ObsLayout::kRef16 : ObsLayout::kDra14;
+  const bool ref16 = s.obs_layout != "dra14";  // ref16 or ref16_ddpg
+  m.layout = s.obs_layout == "ref16"        ? ObsLayout::kRef16
+             : s.obs_layout == "ref16_ddpg" ? ObsLayout::kRef16Ddpg
+                                            : ObsLayout::kDra14;
   m.round_angles = s.round_angles;
   m.zone_readings = s.zone_readings;
   m.n_readings = m.lidar.n_readings();
@@ -89,7 +91,7 @@ StepModel::StepModel(World w, const LidarSpec& sensor)
 
 int observation_dim(const Settings& s) {
   const int n_read = s.sensor.n_rays / std::max(1, s.sensor.pool);
-  return n_read * (s.zone_readings ? 2 : 1) + (s.obs_layout == "ref16" ? 6 : 4);
+  return n_read * (s.zone_readings ? 2 : 1) + (s.obs_layout != "dra14" ? 6 : 4);
 }
 
 StepModel make_step_model(const Settings& s) {

@@ -2,6 +2,9 @@
 //   ref16 (NAV PPO, spec section 3): readings / range_norm, previous action (a0, a1), d / D,
 //         yaw / 360, world-frame bearing to the target / 360, (yaw - bearing) wrapped to
 //         [-180, 180) / 180.
+//   ref16_ddpg (NAV's DDPG env and training loop, spec section 3): ref16 with the previous
+//         action always 0 (the DDPG loops never update it) and the unsigned heading error
+//         |bearing - yaw| folded into [0, 180], / 180 (D is obs.distance_norm, 10.465 there).
 //   dra14 (seed 002 / DRA, 14-D for 10 rays): readings in m, previous v and w, heading to the
 //         target relative to the robot in [-pi, pi), distance (m, x 1 / obs.dra_distance_norm).
 // With obs.round_angles the reference's integer-degree yaw and 0.1 m offsets (ref16) or its
@@ -28,20 +31,26 @@ inline float wrap_deg_180(float d) {
   return d >= 180.0f ? d - 360.0f : (d < -180.0f ? d + 360.0f : d);
 }
 
+// |a - b| of two angles in [0, 360), folded into [0, 180] (NAV DDPG's unsigned heading error).
+inline float fold_deg_180(float d) {
+  const float a = std::fabs(d);
+  return a > 180.0f ? 360.0f - a : a;
+}
+
 // Python's round(): half to even (nearbyint in the default rounding mode).
 inline float round_even(float v) {
   return std::nearbyint(v);
 }
 
-// One robot's features (ref16: f0..f5, dra14: f0..f3). Branch-free so that features_range
-// vectorises it across robots.
-template <bool ref16, bool round_angles>
+// One robot's features (ref16 and ref16_ddpg: f0..f5, dra14: f0..f3). Branch-free so that
+// features_range vectorises it across robots.
+template <ObsLayout L, bool round_angles>
 inline void features_of(float inv_norm, float x, float y, float yaw, float tx, float ty, float a0,
                         float a1, float v, float w, float& f0, float& f1, float& f2, float& f3,
                         float& f4, float& f5) {
   float dx = tx - x, dy = ty - y;
   const float d = distance(dx, dy);
-  if constexpr (ref16) {
+  if constexpr (L != ObsLayout::kDra14) {
     float yaw_deg = rad_to_deg_0_360(yaw);
     if constexpr (round_angles) {
       yaw_deg = round_even(yaw_deg);
@@ -50,12 +59,14 @@ inline void features_of(float inv_norm, float x, float y, float yaw, float tx, f
       dy = round_even(dy * 10.0f) / 10.0f;
     }
     const float bearing = rad_to_deg_0_360(fast_atan2(dy, dx));
-    f0 = a0;
-    f1 = a1;
+    constexpr bool ddpg = L == ObsLayout::kRef16Ddpg;
+    f0 = ddpg ? 0.0f : a0;
+    f1 = ddpg ? 0.0f : a1;
     f2 = d * inv_norm;
     f3 = yaw_deg * (1.0f / 360.0f);
     f4 = bearing * (1.0f / 360.0f);
-    f5 = wrap_deg_180(yaw_deg - bearing) * (1.0f / 180.0f);
+    f5 = (ddpg ? fold_deg_180(bearing - yaw_deg) : wrap_deg_180(yaw_deg - bearing)) *
+         (1.0f / 180.0f);
   } else {
     float heading = wrap_angle(fast_atan2(dy, dx) - yaw);
     float dist = d;
@@ -71,7 +82,7 @@ inline void features_of(float inv_norm, float x, float y, float yaw, float tx, f
   }
 }
 
-template <bool ref16, bool round_angles>
+template <ObsLayout L, bool round_angles>
 void features_range(const BatchState& st, float inv_norm, Range r, float (*f)[kChunk]) {
   const float* __restrict x = view(st.x, r);
   const float* __restrict y = view(st.y, r);
@@ -92,8 +103,8 @@ void features_range(const BatchState& st, float inv_norm, Range r, float (*f)[kC
 #pragma omp simd
   for (int i = b; i < r.end; ++i) {
     const int k = i - b;
-    features_of<ref16, round_angles>(inv_norm, x[i], y[i], yaw[i], tx[i], ty[i], a0[i], a1[i], v[i],
-                                     w[i], f0[k], f1[k], f2[k], f3[k], f4[k], f5[k]);
+    features_of<L, round_angles>(inv_norm, x[i], y[i], yaw[i], tx[i], ty[i], a0[i], a1[i], v[i],
+                                 w[i], f0[k], f1[k], f2[k], f3[k], f4[k], f5[k]);
   }
 }
 
@@ -101,12 +112,17 @@ void features_range(const BatchState& st, float inv_norm, Range r, float (*f)[kC
 
 void observation_features(const StepModel& m, const BatchState& st, Range r, float (*f)[kChunk]) {
   const float inv_norm = m.inv_distance_norm;
-  if (m.layout == ObsLayout::kRef16)
-    m.round_angles ? features_range<true, true>(st, inv_norm, r, f)
-                   : features_range<true, false>(st, inv_norm, r, f);
-  else
-    m.round_angles ? features_range<false, true>(st, inv_norm, r, f)
-                   : features_range<false, false>(st, inv_norm, r, f);
+  switch (m.layout) {
+    case ObsLayout::kRef16:
+      return m.round_angles ? features_range<ObsLayout::kRef16, true>(st, inv_norm, r, f)
+                            : features_range<ObsLayout::kRef16, false>(st, inv_norm, r, f);
+    case ObsLayout::kRef16Ddpg:
+      return m.round_angles ? features_range<ObsLayout::kRef16Ddpg, true>(st, inv_norm, r, f)
+                            : features_range<ObsLayout::kRef16Ddpg, false>(st, inv_norm, r, f);
+    case ObsLayout::kDra14:
+      return m.round_angles ? features_range<ObsLayout::kDra14, true>(st, inv_norm, r, f)
+                            : features_range<ObsLayout::kDra14, false>(st, inv_norm, r, f);
+  }
 }
 
 void observe_one(const StepModel& m, const BatchState& st, int i, float* out) {

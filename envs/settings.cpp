@@ -39,7 +39,8 @@ ConfigSchema bind_settings(Settings& s) {
   c.add("sensor.offset_x", &s.sensor.offset_x, -10.0, 10.0,
         "sensor position ahead of the robot centre, m (TB3: -0.032)");
 
-  c.add("obs.layout", &s.obs_layout, {"ref16", "dra14"}, "observation layout (docs/ENVS.md)");
+  c.add("obs.layout", &s.obs_layout, {"ref16", "ref16_ddpg", "dra14"},
+        "observation layout (docs/ENVS.md)");
   c.add("obs.range_norm", &s.range_norm, 1e-6, 1000.0, "ref16: ranges are divided by this");
   c.add("obs.distance_norm", &s.distance_norm, 1e-6, 1e6, "ref16: target distance divisor D");
   c.add("obs.dra_distance_norm", &s.dra_distance_norm, 1e-6, 1e6,

@@ -60,7 +60,7 @@ struct Settings {
   LidarSpec sensor;
 
   // obs
-  std::string obs_layout = "ref16";  // ref16 | dra14
+  std::string obs_layout = "ref16";  // ref16 | ref16_ddpg | dra14
   float range_norm = 3.5f;           // ranges are divided by this in ref16
   float distance_norm = 10.748f;     // D in d/D
   float dra_distance_norm = 1.0f;    // dra14: the distance is divided by this (1: metres)

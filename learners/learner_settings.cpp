@@ -145,7 +145,8 @@ void validate_run_config(const RunConfig& c) {
   parse_widths("ppo.hidden", t.ppo.hidden);
   parse_widths("ddpg.actor_hidden", t.ddpg.actor_hidden);
   parse_widths("ddpg.critic_hidden", t.ddpg.critic_hidden);
-  if (c.env.obs_layout != "ref16" && c.env.obs_layout != "dra14")
+  if (c.env.obs_layout != "ref16" && c.env.obs_layout != "ref16_ddpg" &&
+      c.env.obs_layout != "dra14")
     throw ConfigError("obs.layout: unknown layout");
   if (t.algo == "ppo") {
     const int64_t batch = int64_t(t.ppo.steps_per_env) * c.env.n_envs;
@@ -335,6 +336,20 @@ std::vector<TrainPreset> build_presets() {
     f.assignments.push_back(ppo ? (small ? "train.steps=300000" : "train.steps=1000000")
                                 : (small ? "train.steps=300000" : "train.steps=600000"));
     out.push_back(f);
+  }
+  // The reference DDPG presets (not their fast variants, which keep the PPO code's
+  // observation and two-unit head) take the DDPG code's own observation and actor (spec 3, 5.3):
+  // the previous action always 0, the unsigned heading error, D = 10.465 in 8x8 (NAV's DDPG
+  // env; the class team's 4x4 keeps its 2.828), and the one-unit head whose sigmoid and tanh
+  // give both actions (Table I).
+  for (size_t i = 0; i < n_ref; ++i) {
+    TrainPreset& p = out[i];
+    if (p.name.size() < 5 || p.name.compare(p.name.size() - 5, 5, "_ddpg") != 0) continue;
+    p.assignments.push_back("obs.layout=ref16_ddpg");
+    p.assignments.push_back("ddpg.coupled_head=true");
+    if (p.world.find("8x8") != std::string::npos)
+      p.assignments.push_back("obs.distance_norm=10.465");
+    p.description += ", the DDPG code's observation and one-unit head";
   }
   // The proposed PPO with NAV-early's exploration schedule (the code that wrote the published
   // demo log; spec 5.1 "NAV-early"): variance 0.5, x0.95 once every 50 env steps after 30 000.

@@ -32,6 +32,7 @@ TEST(StepModel, ResolvesEveryChoiceKeyIntoItsEnum) {
   EXPECT_EQ(model_of("tb3_8x8_simple", {}).nonfinite_action, NonfiniteAction::kError);
   EXPECT_EQ(model_of("tb3_8x8_simple", {}).layout, ObsLayout::kRef16);
   EXPECT_EQ(model_of("tb3_8x8_simple", {"obs.layout=dra14"}).layout, ObsLayout::kDra14);
+  EXPECT_EQ(model_of("tb3_8x8_simple", {"obs.layout=ref16_ddpg"}).layout, ObsLayout::kRef16Ddpg);
   EXPECT_EQ(model_of("tb3_8x8_simple", {"target.mode=grid"}).target_mode, TargetMode::kGrid);
   EXPECT_EQ(model_of("robotis_stage4", {}).target_mode, TargetMode::kList);
   EXPECT_EQ(model_of("tb3_8x8_simple", {}).target_mode, TargetMode::kUniform);

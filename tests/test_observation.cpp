@@ -50,6 +50,49 @@ TEST(Observation, Ref16RoundedByHand) {
   }
 }
 
+// NAV's DDPG observation (obs.layout=ref16_ddpg): the previous action always 0, D = 10.465,
+// the unsigned heading error |bearing - yaw| folded into [0, 180]; the rest as ref16.
+TEST(Observation, Ref16DdpgByHand) {
+  const std::vector<std::string> base = {"run.n_envs=1", "sensor.noise=0", "start.x=0.3",
+                                         "start.y=-0.2", "start.yaw=-2.5"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> o = base;
+    o.insert(o.end(), extra.begin(), extra.end());
+    return with_target(o, 2.0, 0.1);
+  };
+  auto ddpg =
+      tst::make_env("tb3_8x8_simple", with({"obs.layout=ref16_ddpg", "obs.distance_norm=10.465"}));
+  auto ref = tst::make_env("tb3_8x8_simple", with({}));
+  ASSERT_EQ(ddpg->obs_dim(), 16);
+  // Hand values at the start: yaw -143.24 deg -> 216.76 -> 217; (dx, dy) = (1.7, 0.3), bearing
+  // 10.008 deg; |10.008 - 217| = 206.99 -> folded 153.01 (ref16's signed error: -153.01).
+  const float* o = obs_row(*ddpg, 0);
+  const double bearing = std::atan2(0.3, 1.7) / kDeg;
+  EXPECT_NEAR(o[12], std::hypot(1.7, 0.3) / 10.465, 1e-5);
+  EXPECT_NEAR(o[13], 217.0 / 360.0, 1e-6);
+  EXPECT_NEAR(o[14], bearing / 360.0, 1e-5);
+  EXPECT_NEAR(o[15], (360.0 - (217.0 - bearing)) / 180.0, 1e-5);
+  EXPECT_NEAR(obs_row(*ref, 0)[15], -(360.0 - (217.0 - bearing)) / 180.0, 1e-5);
+  const float acts[4][2] = {{0.6f, -0.4f}, {1.0f, 1.0f}, {0.2f, 0.9f}, {0.9f, -1.0f}};
+  for (const auto& a : acts) {
+    tst::step_all(*ddpg, a[0], a[1]);
+    tst::step_all(*ref, a[0], a[1]);
+    const float* d = obs_row(*ddpg, 0);
+    const float* r = obs_row(*ref, 0);
+    for (int k = 0; k < 10; ++k) EXPECT_EQ(d[k], r[k]) << k;  // the same readings
+    EXPECT_EQ(d[10], 0.0f);                                   // no previous action
+    EXPECT_EQ(d[11], 0.0f);
+    EXPECT_EQ(r[10], a[0]);
+    EXPECT_EQ(r[11], a[1]);
+    EXPECT_NEAR(d[12], r[12] * 10.748f / 10.465f, 1e-5);
+    EXPECT_EQ(d[13], r[13]);
+    EXPECT_EQ(d[14], r[14]);
+    EXPECT_NEAR(d[15], std::fabs(r[15]), 1e-6);  // unsigned, in [0, 1]
+    EXPECT_GE(d[15], 0.0f);
+    EXPECT_LE(d[15], 1.0f);
+  }
+}
+
 TEST(Observation, Ref16UnroundedByHand) {
   auto env = tst::make_env("tb3_8x8_complex",
                            with_target({"run.n_envs=1", "sensor.noise=0", "start.x=-0.4",

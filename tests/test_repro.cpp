@@ -65,6 +65,24 @@ TEST(Repro, Seed001CoversTheGridWithTheSpecsBands) {
   EXPECT_EQ(early.train.ppo.var_decay_every, ref8.train.ppo.var_decay_every);
 }
 
+// The reference DDPG presets take the DDPG code's observation and one-unit head (spec 3, 5.3);
+// their fast variants keep the PPO code's observation and the two-unit head.
+TEST(Repro, ReferenceDdpgPresetsAreTheDdpgCodes) {
+  for (const char* w : {"tb3_8x8_simple", "tb3_8x8_complex", "tb3_4x4_simple", "tb3_4x4_complex"}) {
+    const RunConfig ref = resolve_run_config(std::string(w) + "_ddpg", "", {});
+    EXPECT_EQ(ref.env.obs_layout, "ref16_ddpg") << w;
+    EXPECT_TRUE(ref.train.ddpg.coupled_head) << w;
+    const bool big = std::string(w).find("8x8") != std::string::npos;
+    EXPECT_EQ(ref.env.distance_norm, big ? 10.465f : 2.828f) << w;
+    const RunConfig fast = resolve_run_config(std::string(w) + "_ddpg_fast", "", {});
+    EXPECT_EQ(fast.env.obs_layout, "ref16") << w;
+    EXPECT_FALSE(fast.train.ddpg.coupled_head) << w;
+    EXPECT_EQ(fast.env.distance_norm, big ? 10.748f : 2.828f) << w;
+    // The PPO presets keep the PPO code's observation.
+    EXPECT_EQ(resolve_run_config(std::string(w) + "_ppo_res", "", {}).env.obs_layout, "ref16");
+  }
+}
+
 TEST(Repro, TailMedianAndVerdictByHand) {
   EXPECT_TRUE(std::isnan(tail_median({})));
   EXPECT_EQ(tail_median({3, 1, 2}), 2);
