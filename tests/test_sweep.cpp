@@ -438,3 +438,36 @@ tiebreak: updates.policy_loss
     EXPECT_TRUE(has(e.what(), "changes more than the points")) << e.what();
   }
 }
+
+// A trial whose loss goes non-finite (learning rates of 10, as tests/test_run_folder.cpp's
+// diverging run) is marked failed with the trainer's message; the other trials finish.
+TEST(Sweep, ANonFiniteLossFailsItsTrialAndTheSweepGoesOn) {
+  tst::TempDir d;
+  const std::string path = d.write("spec.yaml", R"(base: tb3_4x4_simple_ppo_mlp_fast
+set: {ppo.hidden: "16,16", run.n_envs: 8, ppo.steps_per_env: 16, train.log_every: 1}
+budget: 2560
+seeds: [1]
+params:
+  ppo.lr_actor: [0.0003, 10]
+  ppo.lr_critic: [0.001, 10]
+metric: updates.value_loss
+)");
+  SweepOptions o;
+  o.out_dir = d / "sw";
+  o.workers = 2;
+  o.quiet = true;
+  const SweepOutcome r = run_sweep(load_sweep_spec(path), o);
+  EXPECT_EQ(r.counts.at("done") + r.counts.at("failed"), 4);
+  SweepStore st(o.out_dir + "/sweep.sqlite", false, true);
+  const auto trials = st.trials();
+  ASSERT_EQ(trials.size(), 4u);
+  // The point with the default rates learns; the one with both rates at 10 diverges.
+  EXPECT_EQ(trials[0].label, "ppo.lr_actor=0.0003 ppo.lr_critic=0.001");
+  EXPECT_EQ(trials[0].status, "done") << trials[0].message;
+  EXPECT_TRUE(std::isfinite(trials[0].metric));
+  EXPECT_EQ(trials[3].label, "ppo.lr_actor=10 ppo.lr_critic=10");
+  EXPECT_EQ(trials[3].status, "failed");
+  EXPECT_TRUE(has(trials[3].message, "NaN") || has(trials[3].message, "infinite"))
+      << trials[3].message;
+  EXPECT_TRUE(has(trials[3].message, "train.on_nonfinite=continue")) << trials[3].message;
+}
