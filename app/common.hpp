@@ -34,8 +34,8 @@ Command add_repro(CLI::App& app);
 // Runs `python3 SCRIPT ARGS...` for a command's figures, SCRIPT being scripts/<name> of this
 // source tree or the file in the environment variable `env_override`; returns 0, or 1 with a
 // message prefixed by `who` when the script is missing or fails.
-int run_figures_script(const std::string& who, const std::string& name,
-                       const char* env_override, const std::vector<std::string>& args);
+int run_figures_script(const std::string& who, const std::string& name, const char* env_override,
+                       const std::vector<std::string>& args);
 
 // A value that must not start with '-' (CLI11's Range needs a type; this works for any).
 extern const CLI::Validator kNonNegative;

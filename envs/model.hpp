@@ -30,7 +30,7 @@ inline constexpr int kMaxStages = 64;  // target.count
 enum class Drive : uint8_t { kUnicycle, kDiffDrive };              // robot.drive
 enum class CollisionRule : uint8_t { kLidar, kContact, kEither };  // env.collision_rule
 enum class NonfiniteAction : uint8_t { kError, kZero };            // env.nonfinite_action
-enum class ObsLayout : uint8_t { kRef16, kRef16Ddpg, kDra14 };                 // obs.layout
+enum class ObsLayout : uint8_t { kRef16, kRef16Ddpg, kDra14 };     // obs.layout
 enum class TargetMode : uint8_t { kUniform, kGrid, kList };        // target.mode
 enum class TargetReject : uint8_t { kNone, kNavBars, kRobotis };   // target.reject
 enum class TargetOrder : uint8_t { kGiven, kNearest };             // target.order
