@@ -1239,6 +1239,14 @@ def sweep_mpi():
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_btl_vader_single_copy_mechanism="none",
                OMPI_MCA_rmaps_base_oversubscribe="1")
+    if os.environ.get("BATCHNAV_SANITIZED"):
+        # OpenMPI's components (dlopen'ed and closed again at MPI_Finalize) leave allocations
+        # that LeakSanitizer reports from "<unknown module>", which no suppression can name:
+        # under mpirun the sanitizer build checks memory errors and undefined behaviour, not
+        # leaks (the local sweeps of the other cases keep the leak check).
+        opts = [o for o in env.get("ASAN_OPTIONS", "").split(":") if o and
+                not o.startswith("detect_leaks=")]
+        env["ASAN_OPTIONS"] = ":".join(opts + ["detect_leaks=0"])
     trials_sql = ("SELECT id, point, seed, status, rung, env_steps, metric, tiebreak FROM trials "
                   "ORDER BY id")
     curves_sql = "SELECT trial, env_steps, name, value FROM metrics ORDER BY trial, env_steps, name"
