@@ -5,7 +5,8 @@
 
 For each world of the table (reference or fast), the average reward per step of every segment
 (episodes.csv's avg_reward_per_step) against the segment number, per algorithm: the median over
-seeds of each run's rolling median (window 100 segments) as a line, the seeds' range as a band,
+seeds of each run's rolling median (window 100 segments) as a line, the seeds' range as a band
+(both up to the shortest run's number of segments),
 and the published band shaded in the algorithm's colour. Writes <table>_<world>.png beside the
 JSON for each world with a finished run. Python 3 with matplotlib (python3-matplotlib)."""
 import csv
