@@ -77,13 +77,6 @@ void check_or_mark(const std::string& dir, const ReproArgs& a) {
       nlohmann::json{{"study", a.study}, {"seeds", a.seeds}, {"budget", a.budget}}.dump(2) + "\n");
 }
 
-bool selected(const ReproExperiment& e, const std::vector<std::string>& only) {
-  if (only.empty()) return true;
-  for (const auto& o : only)
-    if (e.id.find(o) != std::string::npos) return true;
-  return false;
-}
-
 int report(const ReproStudy& study, const std::string& dir, bool no_figures) {
   int rc = 0;
   bool any = false;
@@ -124,9 +117,7 @@ int run_study(const ReproArgs& a) {
         "repro: not under mpirun yet; run each experiment's sweep with `mpirun ... batchnav sweep "
         "DIR/<table>/<experiment>.yaml --out DIR/<table>/<experiment>` (the spec files repro "
         "writes)");
-  std::vector<const ReproExperiment*> todo;
-  for (const ReproExperiment* e : table_experiments(study, a.fast))
-    if (selected(*e, a.only)) todo.push_back(e);
+  const std::vector<const ReproExperiment*> todo = select_experiments(study, a.fast, a.only);
   if (todo.empty()) throw std::runtime_error("repro: --only selects no experiment (repro --list)");
   // Every spec is checked before anything runs.
   std::vector<SweepSpec> specs;
@@ -193,7 +184,8 @@ Command add_repro(CLI::App& app) {
                   "little)")
       ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
   cmd->add_flag("--fast", a->fast, "the _fast presets (a second table) instead of the reference");
-  cmd->add_option("--only", a->only, "only the experiments whose id contains one of these");
+  cmd->add_option("--only", a->only,
+                  "only these experiments: an id, or a part of ids (repro --list)");
   cmd->add_option("--workers", a->workers, "concurrent runs (default: cores / threads-per-run)")
       ->check(CLI::Range(1, 4096));
   cmd->add_option("--threads-per-run", a->threads, "each run's thread budget")

@@ -83,6 +83,25 @@ TEST(Repro, ReferenceDdpgPresetsAreTheDdpgCodes) {
   }
 }
 
+TEST(Repro, OnlySelectsAnIdAloneOrEveryIdContainingAPart) {
+  const ReproStudy& s = *find_repro_study("seed001");
+  auto ids = [&](bool fast, std::vector<std::string> only) {
+    std::vector<std::string> out;
+    for (const ReproExperiment* e : select_experiments(s, fast, only)) out.push_back(e->id);
+    return out;
+  };
+  EXPECT_EQ(ids(false, {}).size(), 16u);
+  EXPECT_EQ(ids(true, {}).size(), 12u);  // no fast preset for the early schedule
+  EXPECT_EQ(ids(false, {"4x4_simple_ppo_res"}), std::vector<std::string>{"4x4_simple_ppo_res"});
+  EXPECT_EQ(ids(false, {"4x4_simple_ppo"}),
+            (std::vector<std::string>{"4x4_simple_ppo_res", "4x4_simple_ppo_res_early",
+                                      "4x4_simple_ppo_mlp"}));
+  EXPECT_EQ(ids(false, {"4x4_complex_ddpg", "8x8_simple_ddpg"}),
+            (std::vector<std::string>{"8x8_simple_ddpg", "4x4_complex_ddpg"}));
+  EXPECT_TRUE(ids(true, {"4x4_simple_ppo_res_early"}).empty());
+  EXPECT_TRUE(ids(false, {"9x9"}).empty());
+}
+
 TEST(Repro, TailMedianAndVerdictByHand) {
   EXPECT_TRUE(std::isnan(tail_median({})));
   EXPECT_EQ(tail_median({3, 1, 2}), 2);

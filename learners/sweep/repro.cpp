@@ -198,6 +198,21 @@ std::vector<const ReproExperiment*> table_experiments(const ReproStudy& study, b
   return out;
 }
 
+std::vector<const ReproExperiment*> select_experiments(const ReproStudy& study, bool fast,
+                                                       const std::vector<std::string>& only) {
+  std::vector<const ReproExperiment*> out;
+  for (const ReproExperiment* e : table_experiments(study, fast)) {
+    bool take = only.empty();
+    for (const auto& o : only) {
+      bool exact = false;
+      for (const auto& x : study.experiments) exact = exact || x.id == o;
+      take = take || (exact ? e->id == o : e->id.find(o) != std::string::npos);
+    }
+    if (take) out.push_back(e);
+  }
+  return out;
+}
+
 std::string repro_spec_text(const ReproExperiment& e, int seeds, bool fast,
                             int64_t budget_override) {
   if (fast && e.fast_preset.empty()) throw std::invalid_argument(e.id + " has no fast preset");

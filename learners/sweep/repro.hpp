@@ -37,6 +37,10 @@ const ReproStudy* find_repro_study(const std::string& name);
 
 // The experiments of a table: the reference one, or (fast) those with a fast preset.
 std::vector<const ReproExperiment*> table_experiments(const ReproStudy& study, bool fast);
+// Those of `only` among them (all when it is empty): a value that is an experiment's id
+// selects that one; any other value selects the experiments whose id contains it.
+std::vector<const ReproExperiment*> select_experiments(const ReproStudy& study, bool fast,
+                                                       const std::vector<std::string>& only);
 
 // The sweep spec (YAML) of one experiment: its preset, `set`, the budget, `seeds` seeds, no
 // swept keys, the deterministic evaluation's success rate as the metric. budget > 0 replaces
