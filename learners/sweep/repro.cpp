@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "core/atomic_file.hpp"
+#include "learners/progress_text.hpp"
 #include "learners/sweep/store.hpp"
 #include "learners/trainer.hpp"
 
@@ -160,17 +161,6 @@ std::string num(double v, const char* fmt = "%.2f") {
   if (!std::isfinite(v)) return "-";
   char b[64];
   std::snprintf(b, sizeof b, fmt, v);
-  return b;
-}
-
-std::string clock_text(double s) {
-  if (!std::isfinite(s)) return "-";
-  char b[64];
-  const long t = long(std::lround(s));
-  if (t >= 3600)
-    std::snprintf(b, sizeof b, "%ldh%02ldm", t / 3600, (t % 3600) / 60);
-  else
-    std::snprintf(b, sizeof b, "%ldm%02lds", t / 60, t % 60);
   return b;
 }
 
@@ -329,8 +319,8 @@ std::string write_repro_report(const ReproStudy& study, const std::string& dir, 
        << " [" << num(r.reward_min) << ", " << num(r.reward_max) << "] | " << r.verdict << " | "
        << num(r.success_median, "%.3f") << " [" << num(r.success_min, "%.3f") << ", "
        << num(r.success_max, "%.3f") << "] | " << r.runs_done << "/" << r.runs << " | "
-       << r.env_steps << " | " << clock_text(r.wall_median) << " | " << r.threads << " | "
-       << e.gazebo_time << " |\n";
+       << r.env_steps << " | " << (std::isfinite(r.wall_median) ? clock_text(r.wall_median) : "-")
+       << " | " << r.threads << " | " << e.gazebo_time << " |\n";
     csv << e.id << "," << e.world << ",\"" << e.algorithm << "\","
         << (fast ? e.fast_preset : e.preset) << "," << (e.has_band ? num(e.band_lo, "%.17g") : "")
         << "," << (e.has_band ? num(e.band_hi, "%.17g") : "") << "," << r.runs_done << "," << r.runs
