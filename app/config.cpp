@@ -18,7 +18,7 @@ int run_config(const ConfigArgs& a) {
   Settings s = settings_of(a.common);
   const int readings = s.sensor.n_rays / s.sensor.pool;
   std::cout << "# derived: " << readings << " LiDAR readings per instance, observation width "
-            << (s.obs_layout != "dra14" ? readings + 6 : readings + 4) << " (" << s.obs_layout
+            << observation_dim(s) << " (" << s.obs_layout
             << "), 2 actions\n";
   std::cout << bind_settings(s).to_yaml(a.describe);
   return 0;
