@@ -39,7 +39,8 @@ inline constexpr unsigned kHashed = 2;    // part of BatchState::hash() (the sim
 inline constexpr unsigned kSaved = 4;     // written to checkpoints
 inline constexpr unsigned kOptional = 8;  // may be missing on restore (a per-instance parameter,
                                           // set when the env is built: an older checkpoint
-                                          // keeps the configured value)
+                                          // keeps the configured value; a counter added
+                                          // since, its value after reset)
 
 // Elements per instance of a column.
 enum class Width : uint8_t {
@@ -101,6 +102,8 @@ enum class Width : uint8_t {
   X(episode_end, uint8_t, kOne, kHashed | kSaved)                                          \
   /* steps in the segment; the goal-list index of the target (-1: none) */                 \
   X(step_count, int32_t, kOne, kHashed | kSaved)                                           \
+  /* steps in the episode, across its arrivals (env.max_episode_steps) */                  \
+  X(episode_steps, int32_t, kOne, kHashed | kSaved | kOptional)                            \
   X(target_index, int32_t, kOne, kHashed | kSaved)                                         \
   /* episodes and segments ended so far; scans taken (keys the sensor noise) */            \
   X(episode, uint32_t, kOne, kHashed | kSaved)                                             \

@@ -224,6 +224,7 @@ void BatchEnv::check_restored() const {
     range("ended_stage", i, st.ended_stage[i], 0, last_stage);
     range("target_index", i, st.target_index[i], -1, max_index);
     range("step_count", i, st.step_count[i], 0, m.max_steps - 1);  // a timeout resets it
+    range("episode_steps", i, st.episode_steps[i], 0, m.max_episode_steps - 1);
     range("outcome", i, st.outcome[i], 0, kImpassable);
     range("terminated", i, st.terminated[i], 0, 1);
     range("truncated", i, st.truncated[i], 0, 1);

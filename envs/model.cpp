@@ -1,6 +1,7 @@
 #include "envs/model.hpp"
 
 #include <algorithm>
+#include <cstdint>
 #include <sstream>
 #include <utility>
 
@@ -65,6 +66,7 @@ void resolve_episode(StepModel& m, const Settings& s) {
       s.nonfinite_action == "zero" ? NonfiniteAction::kZero : NonfiniteAction::kError;
   m.reward_exclusive = s.reward_exclusive;
   m.max_steps = s.max_steps;
+  m.max_episode_steps = s.max_episode_steps > 0 ? s.max_episode_steps : INT32_MAX;
   m.arrival_radius = s.arrival_radius, m.collision_range = s.collision_range;
   m.start_x = s.start_x, m.start_y = s.start_y, m.start_yaw = s.start_yaw;
 }
@@ -82,6 +84,8 @@ void resolve_targets(StepModel& m, const Settings& s) {
   m.target_grid = s.target_grid, m.target_clearance = s.target_clearance;
   m.target_noise = s.target_noise;
   m.n_stages = s.target_count;
+  m.first_goal =
+      s.target_first_goal && m.world.has_first_goal && m.target_mode != TargetMode::kUniform;
 }
 
 }  // namespace

@@ -66,6 +66,7 @@ struct StepModel {
   NonfiniteAction nonfinite_action{};
   bool reward_exclusive{};
   int max_steps{};
+  int max_episode_steps{};  // env.max_episode_steps, 0 (no cap) as INT32_MAX
   float arrival_radius{}, collision_range{};
   float start_x{}, start_y{}, start_yaw{};
 
@@ -75,7 +76,8 @@ struct StepModel {
   TargetOrder target_order{};
   float target_x_min{}, target_x_max{}, target_y_min{}, target_y_max{};
   float target_grid{}, target_clearance{}, target_noise{};
-  int n_stages{};  // target.count
+  int n_stages{};     // target.count
+  bool first_goal{};  // the world has a fixed first goal and target.first_goal is on
 
   // Fewest robots worth a thread of the step (about 5-10 us of work).
   int min_per_thread{};

@@ -17,8 +17,11 @@ namespace {
 void end_segment(const StepModel& m, BatchState& st, int i) {
   const int od = st.obs_dim;
   std::copy_n(st.obs.data() + size_t(i) * od, od, st.final_obs.data() + size_t(i) * od);
-  // An arrival ends the episode only at the last of a multi-stage episode's targets.
-  const bool full = st.outcome[i] != kArrival || (m.n_stages > 0 && st.stage[i] + 1 >= m.n_stages);
+  // An arrival ends the episode only at the last of a multi-stage episode's targets, or on
+  // the episode's last step (env.max_episode_steps).
+  const bool full = st.outcome[i] != kArrival ||
+                    (m.n_stages > 0 && st.stage[i] + 1 >= m.n_stages) ||
+                    st.episode_steps[i] >= m.max_episode_steps;
   st.ended_stage[i] = st.stage[i];
   st.end_x[i] = st.x[i];
   st.end_y[i] = st.y[i];
@@ -58,6 +61,7 @@ void reset_instance(const StepModel& m, BatchState& st, int i, bool full) {
     st.v[i] = st.w[i] = st.wheel_l[i] = st.wheel_r[i] = 0.0f;
     st.prev_a0[i] = st.prev_a1[i] = 0.0f;
     st.time[i] = 0.0f;
+    st.episode_steps[i] = 0;
     place_obstacles(m, st, i);
     sense_one(m, st, i);
   }

@@ -78,7 +78,8 @@ void classify(BatchState& st, Range r, const int32_t* code) {
 // Reward terms and termination, vectorised across the chunk's robots:
 //   collided = (rule lidar or either) and min reading < c_o, or (rule contact or either) and the
 //   disc touches; arrived = d <= c_d; the outcome is the first of arrival, collision,
-//   impassable zone, timeout (env.max_steps) that holds.
+//   impassable zone, timeout (env.max_steps in the segment or env.max_episode_steps in the
+//   episode) that holds.
 void score_step(const StepModel& m, BatchState& st, Range r, const ChunkScratch& s) {
   const float c_o = m.collision_range, c_d = m.arrival_radius;
   float lidar_hit_f[kChunk], obstacle_sum[kChunk], contact_f[kChunk], zone_f[kChunk];
@@ -92,6 +93,7 @@ void score_step(const StepModel& m, BatchState& st, Range r, const ChunkScratch&
   for (int k = 0; k < n; ++k) lidar_hit_f[k] = s.min_reading[k] < c_o ? 1.0f : 0.0f;
   obstacle_sums(m, st, r, obstacle_sum);
   const int rule = int(m.collision_rule), max_steps = m.max_steps;
+  const int max_episode_steps = m.max_episode_steps;
   const int kLidarRule = int(CollisionRule::kLidar), kContactRule = int(CollisionRule::kContact);
   const bool exclusive = m.reward_exclusive;
   const float* __restrict tx = view(st.target_x, r);
@@ -112,6 +114,7 @@ void score_step(const StepModel& m, BatchState& st, Range r, const ChunkScratch&
   float* __restrict rew = view(st.reward, r);
   float* __restrict ret = view(st.segment_return, r);
   int32_t* __restrict steps_col = view(st.step_count, r);
+  int32_t* __restrict episode_steps_col = view(st.episode_steps, r);
   int32_t code[kChunk];  // outcome, narrowed to the uint8 columns after the vector loop
 #pragma omp simd
   for (int i = b; i < r.end; ++i) {
@@ -143,10 +146,13 @@ void score_step(const StepModel& m, BatchState& st, Range r, const ChunkScratch&
     prev[i] = d;
     const int32_t steps = steps_col[i] + 1;
     steps_col[i] = steps;
+    const int32_t episode_steps = episode_steps_col[i] + 1;
+    episode_steps_col[i] = episode_steps;
+    const bool timeout = (steps >= max_steps) | (episode_steps >= max_episode_steps);
     code[i - b] = arrived    ? int32_t(kArrival)
                   : collided ? int32_t(kCollision)
                   : in_zone  ? int32_t(kImpassable)
-                             : (steps >= max_steps ? int32_t(kTimeout) : 0);
+                             : (timeout ? int32_t(kTimeout) : 0);
   }
   classify(st, r, code);
 }

@@ -66,7 +66,10 @@ ConfigSchema bind_settings(Settings& s) {
         "reward on entering an impassable zone");
   c.add("reward.exclusive", &s.reward_exclusive, "arrival / collision reward replaces the others");
 
-  c.add("env.max_steps", &s.max_steps, 1, 1 << 30, "steps before a segment is truncated");
+  c.add("env.max_steps", &s.max_steps, 1, 1 << 30,
+        "steps before a segment (one target) is truncated");
+  c.add("env.max_episode_steps", &s.max_episode_steps, 0, 1 << 30,
+        "steps before an episode, across its arrivals, is truncated (0: no cap)");
   c.add("env.arrival_radius", &s.arrival_radius, 0.0, 100.0, "arrival when d_t <= this, m");
   c.add("env.test_arrival_radius", &s.test_arrival_radius, 0.0, 100.0,
         "arrival radius of `batchnav eval`, the reference's test mode, m (0: env.arrival_radius)");
@@ -91,6 +94,9 @@ ConfigSchema bind_settings(Settings& s) {
         "rejection zones (docs/ENVS.md)");
   c.add("target.clearance", &s.target_clearance, 0.0, 100.0,
         "reject targets nearer than this to a collider, m");
+  c.add(
+      "target.first_goal", &s.target_first_goal,
+      "a run's first target is the world's fixed first goal where it has one (ROBOTIS: (0.6, 0))");
   c.add("target.count", &s.target_count, 0, 64,
         "targets per episode, visited in order (0: endless, a new one after each arrival)");
   c.add("target.order", &s.target_order, {"given", "nearest"},

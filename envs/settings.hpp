@@ -72,7 +72,8 @@ struct Settings {
   bool reward_exclusive = true;  // arrival / collision reward replaces the shaping terms
 
   // episode
-  int max_steps = 800;
+  int max_steps = 800;        // per segment (one target)
+  int max_episode_steps = 0;  // per episode, across its arrivals; 0: no cap
   float arrival_radius = 0.2f;
   float test_arrival_radius = 0.0f;  // evaluation (the reference's test mode); 0: arrival_radius
   float collision_range = 0.2f;      // c_o: minimum reading below this is a collision
@@ -88,6 +89,8 @@ struct Settings {
   float target_grid = 0.1f;
   std::string target_reject = "nav_bars";  // none | nav_bars | robotis
   float target_clearance = 0.0f;           // reject targets nearer than this to any collider
+  bool target_first_goal =
+      true;  // the world's fixed first goal (ROBOTIS: (0.6, 0)) where it has one
   // Multi-stage episodes (seed 000): K targets per episode, visited one after another; each
   // arrival ends a segment and the robot starts the next leg from where it arrived. 0: endless
   // (a new target after each arrival, the TurtleBot3 worlds).

@@ -138,7 +138,7 @@ void see_target(const StepModel& m, BatchState& st, int i) {
 // The target of robot i's next segment (respawn: after an arrival, from where it arrived).
 Vec2 draw_target(const StepModel& m, BatchState& st, int i, bool respawn) {
   const bool first = st.episode[i] == 0 && st.segment[i] == 0;
-  if (first && m.world.has_first_goal && m.target_mode != TargetMode::kUniform) {
+  if (first && m.first_goal) {
     st.target_index[i] = 0;
     return m.world.first_goal;
   }

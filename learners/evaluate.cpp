@@ -93,6 +93,8 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
   EvalResult r;
   if (episodes <= 0) return r;
   s.n_envs = episodes;
+  // Every episode is an instance's first: a world's fixed first goal would be every target.
+  s.target_first_goal = false;
   if (s.test_arrival_radius > 0.0f) s.arrival_radius = s.test_arrival_radius;
   r.arrival_radius_m = s.arrival_radius;
   r.targets_per_episode = std::max(1, s.target_count);

@@ -315,9 +315,9 @@ const std::vector<std::string> kCleaningDdpg = {"learner.algo=ddpg",
 // the critic at its second layer; OU exploration; reward eq. 5) and, where the seed gives no
 // number, the authors' code of the paper's time (DRA; spec 9; docs/REPRO.md lists each choice):
 // reward 200 x progress, -8 otherwise, -550 collision at 0.16 m, +500 arrival at 0.2 m with the
-// next target drawn, 500 steps per target, Adam 1e-3, gamma 0.99, tau 0.001, batch 128, replay
-// 100 000, one update per env step from 1000 stored transitions; 150 000 env steps (a few
-// hundred episodes: the authors' code "works after 250 episodes", spec 9).
+// next target drawn, 500 steps per episode across its arrivals, Adam 1e-3, gamma 0.99, tau 0.001,
+// batch 128, replay 100 000, one update per env step from 1000 stored transitions; 150 000 env
+// steps (a few hundred episodes: the authors' code "works after 250 episodes", spec 9).
 const std::vector<std::string> kDdpgSeed002 = {"learner.algo=ddpg",
                                                "run.n_envs=1",
                                                "robot.v_max=0.22",
@@ -334,6 +334,7 @@ const std::vector<std::string> kDdpgSeed002 = {"learner.algo=ddpg",
                                                "env.test_arrival_radius=0.2",
                                                "env.collision_range=0.16",
                                                "env.max_steps=500",
+                                               "env.max_episode_steps=500",
                                                "target.count=0",
                                                "ddpg.actor_hidden=512,512",
                                                "ddpg.critic_hidden=256,512",

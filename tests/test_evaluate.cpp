@@ -130,3 +130,25 @@ TEST(Evaluate, EveryEpisodeEndsOnceAndRatesAddUp) {
   EXPECT_EQ(again.arrivals, r.arrivals);
   EXPECT_EQ(again.mean_steps_all, r.mean_steps_all);
 }
+
+TEST(Evaluate, DrawsEveryTargetInAWorldWithAFixedFirstGoal) {
+  // The ROBOTIS stages start a run at the fixed goal (0.6, 0); evaluation's episodes are each
+  // an instance's first, so they draw their targets from the region instead.
+  const RunConfig c =
+      resolve_run_config("robotis_stage1_ddpg", "",
+                         {"ddpg.actor_hidden=8", "ddpg.critic_hidden=8,8", "env.max_steps=5"});
+  BatchEnv training(c.env);  // training keeps the first goal
+  EXPECT_FLOAT_EQ(training.state().target_x[0], 0.6f);
+  EXPECT_FLOAT_EQ(training.state().target_y[0], 0.0f);
+  std::unique_ptr<Agent> agent = make_agent(c, observation_dim(c.env));
+  std::vector<Vec2> targets;
+  evaluate(*agent, c.env, 40, 3, nullptr, &targets);
+  ASSERT_EQ(targets.size(), 40u);
+  int at_first_goal = 0;
+  for (const Vec2& t : targets) {
+    at_first_goal += t.x == 0.6f && t.y == 0.0f;
+    EXPECT_LE(std::fabs(t.x), 1.2f);
+    EXPECT_LE(std::fabs(t.y), 1.2f);
+  }
+  EXPECT_LE(at_first_goal, 2) << "the grid has hundreds of cells";
+}

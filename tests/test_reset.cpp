@@ -133,6 +133,49 @@ TEST(Reset, TimeoutAfter800Steps) {
   EXPECT_EQ(short_env->state().truncated[0], 1);
 }
 
+TEST(Reset, EpisodeCapCountsStepsAcrossArrivals) {
+  // env.max_episode_steps = 3 with a target in reach at every step: two arrivals go on from
+  // where they arrived (the episode's count goes on, the segment's restarts); the third, on the
+  // episode's last step, is still an arrival (terminated, no bootstrap) but ends the episode.
+  auto env = tst::make_env(
+      "tb3_8x8_simple",
+      {"run.n_envs=1", "sensor.noise=0", "target.reject=none", "target.x_min=0.2",
+       "target.x_max=0.24", "target.y_min=-0.02", "target.y_max=0.02", "env.max_episode_steps=3"});
+  const BatchState& st = env->state();
+  for (int k = 1; k <= 2; ++k) {
+    tst::step_all(*env, k == 1 ? 1.0f : 0.0f, 0.0f);
+    ASSERT_EQ(st.outcome[0], kArrival) << "step " << k;
+    EXPECT_EQ(st.episode_end[0], 0);
+    EXPECT_EQ(st.episode_steps[0], k);
+    EXPECT_EQ(st.step_count[0], 0);
+    EXPECT_NEAR(st.x[0], 0.05, 1e-6) << "the pose is kept";
+  }
+  tst::step_all(*env, 0.0f, 0.0f);
+  EXPECT_EQ(st.outcome[0], kArrival);
+  EXPECT_EQ(st.terminated[0], 1);
+  EXPECT_EQ(st.truncated[0], 0);
+  EXPECT_EQ(st.episode_end[0], 1);
+  EXPECT_EQ(st.episode[0], 1u);
+  EXPECT_EQ(st.episode_steps[0], 0);
+  EXPECT_EQ(st.x[0], 0.0f) << "back at the start pose";
+  EXPECT_FLOAT_EQ(st.prev_a0[0], 0.0f);
+
+  // Without an arrival the cap is a timeout, before env.max_steps.
+  auto spin = tst::make_env(
+      "tb3_8x8_simple",
+      with_target({"run.n_envs=1", "sensor.noise=0", "env.max_episode_steps=5"}, 3.0, 3.0));
+  for (int k = 1; k <= 4; ++k) {
+    tst::step_all(*spin, 0.0f, 0.3f);
+    ASSERT_EQ(spin->state().outcome[0], 0) << "step " << k;
+  }
+  tst::step_all(*spin, 0.0f, 0.3f);
+  EXPECT_EQ(spin->state().outcome[0], kTimeout);
+  EXPECT_EQ(spin->state().truncated[0], 1);
+  EXPECT_EQ(spin->state().episode_end[0], 1);
+  EXPECT_EQ(spin->state().episode[0], 1u);
+  EXPECT_EQ(spin->state().yaw[0], 0.0f);
+}
+
 TEST(Reset, FinalObsOnTimeoutHoldsEndState) {
   // env.max_steps = 1: every step times out. final_obs describes the moved robot and the old
   // target; obs the start pose, a fresh scan, zero previous action and the new target.

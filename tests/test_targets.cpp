@@ -189,6 +189,17 @@ TEST(Targets, RobotisFirstTargetAfterReset) {
   }
 }
 
+TEST(Targets, FirstGoalOffDrawsTheFirstTargetToo) {
+  // target.first_goal=false: the run's first targets come from the grid like every other.
+  for (const char* world : {"robotis_stage1", "robotis_stage4"}) {
+    auto env = tst::make_env(world, {"run.n_envs=64", "target.first_goal=false"});
+    int at_first_goal = 0;
+    for (int i = 0; i < env->n_envs(); ++i)
+      at_first_goal += env->state().target_x[i] == 0.6f && env->state().target_y[i] == 0.0f;
+    EXPECT_LT(at_first_goal, 16) << world;
+  }
+}
+
 TEST(Targets, Stage4GoalListNeverRepeats) {
   auto env = tst::make_env("robotis_stage4", {"run.n_envs=64", "env.max_steps=1"});
   const std::vector<Vec2>& goals = env->world().goal_list;
