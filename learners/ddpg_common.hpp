@@ -1,5 +1,5 @@
 // The parts of MDDPG (and so of DDPG, MDDPG with one actor) that stand on their own: one
-// instance's exploration action, the critic's TD step, and the update schedule with its
+// instance's exploration action and the update schedule with its
 // counters (rounds of ddpg.updates_per_round gradient steps at each episode end or every
 // ddpg.update_every env steps, learning_starts, the noise decay per round).
 #pragma once
@@ -39,13 +39,6 @@ inline void explore_action(const DdpgSettings& s, uint64_t seed, int i, int64_t 
   out[0] = clamp_a0(mean0 + n0);
   out[1] = clamp_a1(mean1 + n1);
 }
-
-// The critic's TD step: y = r + gamma (1 - done) Q'(s', a2), L = mean over the batch of
-// (Q(s, a) - y)^2, one Adam step on the critic. Returns L. y and dq are scratch.
-double critic_td_step(Network& critic, Adam& opt, const Network& critic_target, Workspace& ws,
-                      Workspace& ws_target, const ConstMatrixMap& s, const ConstMatrixMap& a,
-                      const ConstMatrixMap& s2, const ConstMatrixMap& a2, const Matrix& r,
-                      const Matrix& done, float gamma, Matrix& y, Matrix& dq);
 
 struct DdpgSchedule {
   float sigma = 0.0f;

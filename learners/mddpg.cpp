@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/memory.hpp"
+#include "core/parallel.hpp"
 #include "envs/env.hpp"
 #include "learners/state_io.hpp"
 
@@ -17,15 +18,18 @@ constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
 constexpr uint64_t kInit = 0x444450ull;      // "DDP"
 
 // The replay rings (n actors x `rings` rings of `cap` transitions: s, s', a, r, done) and the
-// minibatch (its columns, the critic's workspaces over the whole batch, its policy pass and
-// the actors' over each actor's share) against the memory available, before they are
-// allocated: a ddpg.buffer or ddpg.batch in range may still not fit.
+// minibatch (its columns, the target actors' workspaces over each actor's share, and per
+// thread the chunk workspaces of the gradient step) against the memory available, before
+// they are allocated: a ddpg.buffer or ddpg.batch in range may still not fit.
 void check_ddpg_memory(const DdpgSettings& d, int n, int rings, int64_t cap, int obs_dim,
                        const Network& actor, const Network& critic) {
   const double f = sizeof(float), b = d.batch, share = double(d.batch / n);
+  const double chunk = std::min(b, double(Mddpg::kTrainChunk));
   const double replay = double(n) * rings * double(cap) * (2.0 * obs_dim + 2 + 2) * f;
-  const double batch = b * (2.0 * obs_dim + 8) * f + 2 * workspace_bytes(critic, b) +
-                       workspace_bytes(critic, share) + 2 * n * workspace_bytes(actor, share);
+  const double per_thread =
+      4 * (3 * workspace_bytes(critic, chunk) + workspace_bytes(actor, chunk));
+  const double batch = b * (2.0 * obs_dim + 8) * f + n * workspace_bytes(actor, share) +
+                       std::max(1, thread_budget()) * per_thread;
   check_memory(replay + batch, "ddpg.buffer = " + std::to_string(d.buffer) + " (replay memory, " +
                                    gib_text(replay) +
                                    " GiB) with ddpg.batch = " + std::to_string(d.batch) +
@@ -92,7 +96,6 @@ Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_
   pending_obs_.resize(obs_dim, n_envs);
   pending_act_.assign(size_t(n_envs) * 2, 0.0f);
   act_ws_.resize(size_t(n));
-  ws_actor_.resize(size_t(n));
   ws_actor_t_.resize(size_t(n));
 }
 
@@ -166,22 +169,20 @@ bool Mddpg::update_due() const {
   return sched_.due(settings_);
 }
 
-double critic_td_step(Network& critic, Adam& opt, const Network& critic_target, Workspace& ws,
-                      Workspace& ws_target, const ConstMatrixMap& s, const ConstMatrixMap& a,
-                      const ConstMatrixMap& s2, const ConstMatrixMap& a2, const Matrix& r,
-                      const Matrix& done, float gamma, Matrix& y, Matrix& dq) {
-  const float inv_b = 1.0f / float(s.cols());
-  const ConstMatrixMap in_t[2] = {s2, a2};
-  const Matrix& q2 = critic_target.forward(ws_target, in_t);
-  y = r.array() + gamma * (1.0f - done.array()) * q2.array();
-  const ConstMatrixMap in_c[2] = {s, a};
-  const Matrix& q = critic.forward(ws, in_c);
-  dq = (2.0f * inv_b) * (q - y);
-  const double loss = double((q - y).squaredNorm()) * inv_b;
-  critic.zero_grad();
-  critic.backward(ws, dq);
-  opt.step(critic.params, critic.grads);
-  return loss;
+Mddpg::ChunkBuffers& Mddpg::chunk_buffers(int slot, Eigen::Index width) {
+  auto& slots = chunks_[size_t(slot)];
+  for (ChunkBuffers& c : slots)
+    if (c.width == width) return c;
+  for (ChunkBuffers& c : slots)
+    if (c.width == 0) return c.width = width, c;
+  slots[0].width = width;  // more widths than slots (not reached): reuse, reallocating
+  return slots[0];
+}
+
+// The chunks of `n` samples: equal widths of at most kTrainChunk (the last may be shorter).
+std::pair<int, Eigen::Index> Mddpg::chunking(Eigen::Index n) {
+  const int count = int((n + kTrainChunk - 1) / kTrainChunk);
+  return {count, count > 0 ? (n + count - 1) / count : 0};
 }
 
 // batch / N samples of each actor's rings into columns [k m, (k + 1) m) of s_, a_, r_, s2_, d_.
@@ -236,26 +237,58 @@ UpdateStats Mddpg::gradient_step() {
     const ConstMatrixMap s2k(s2_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
     a2_.middleCols(k * m, m) = actor_targets_[size_t(k)].forward(ws_actor_t_[size_t(k)], &s2k);
   }
-  const ConstMatrixMap a2m(a2_.data(), 2, b);
-  const double critic_loss =
-      critic_td_step(critic_, critic_opt_, critic_target_, ws_critic_, ws_critic_t_, s, a, s2, a2m,
-                     r_, d_, settings_.gamma, y_, dq_);
+  // The minibatch in fixed chunks on the pool's threads, each chunk's gradient into a buffer
+  // of its own, added in chunk order (GradientChunks): the same bits for any thread count.
+  const auto [n_chunks, width] = chunking(b);
+  const int slots = GradientChunks::slots(std::max(n_chunks, chunking(m).first));
+  if (chunks_.size() < size_t(slots)) chunks_.resize(size_t(slots));
+  chunk_loss_.assign(size_t(std::max(n_chunks, chunking(m).first)), 0.0);
+  const float inv_b = 1.0f / float(b), gamma = settings_.gamma;
+  grad_chunks_.run(
+      n_chunks, critic_.n_params(), critic_.grads.data(), [&](int c, int slot, float* g) {
+        const Eigen::Index c0 = c * width, cols = std::min(width, Eigen::Index(b) - c0);
+        ChunkBuffers& cb = chunk_buffers(slot, cols);
+        const ConstMatrixMap in_t[2] = {ConstMatrixMap(s2_.data() + c0 * obs_dim_, obs_dim_, cols),
+                                        ConstMatrixMap(a2_.data() + c0 * 2, 2, cols)};
+        const Matrix& q2 = critic_target_.forward(cb.critic_t, in_t);
+        cb.y = r_.middleCols(c0, cols).array() +
+               gamma * (1.0f - d_.middleCols(c0, cols).array()) * q2.array();
+        const ConstMatrixMap in_c[2] = {ConstMatrixMap(s_.data() + c0 * obs_dim_, obs_dim_, cols),
+                                        ConstMatrixMap(a_.data() + c0 * 2, 2, cols)};
+        const Matrix& q = critic_.forward(cb.critic, in_c);
+        cb.dq = (2.0f * inv_b) * (q - cb.y);
+        chunk_loss_[size_t(c)] = double((q - cb.y).squaredNorm());
+        critic_.backward_to(cb.critic, cb.dq, g);
+      });
+  double critic_loss = 0.0;
+  for (int c = 0; c < n_chunks; ++c) critic_loss += chunk_loss_[size_t(c)];
+  critic_loss *= inv_b;
+  critic_opt_.step(critic_.params, critic_.grads);
 
   // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic; the
-  // critic's own parameter gradients are not needed here, only d(Q)/d(a).
+  // critic's own parameter gradients are not needed here, only d(Q)/d(a). The share in fixed
+  // chunks as the critic's minibatch.
+  const auto [share_chunks, share_width] = chunking(m);
   double actor_loss = 0.0;
   for (int k = 0; k < n; ++k) {
     Network& actor = actors_[size_t(k)];
-    const ConstMatrixMap sk(s_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
-    const Matrix& mu = actor.forward(ws_actor_[size_t(k)], &sk);
-    const ConstMatrixMap mum(mu.data(), 2, m);
-    const ConstMatrixMap in_pi[2] = {sk, mum};
-    const Matrix& qpi = critic_.forward(ws_critic_pi_, in_pi);
-    actor_loss += -double(qpi.sum()) * inv_m;
-    dqa_.setConstant(1, m, -inv_m);
-    critic_.backward(ws_critic_pi_, dqa_, false, true, false);
-    actor.zero_grad();
-    actor.backward(ws_actor_[size_t(k)], ws_critic_pi_.grad(1));
+    grad_chunks_.run(
+        share_chunks, actor.n_params(), actor.grads.data(), [&](int c, int slot, float* g) {
+          const Eigen::Index c0 = c * share_width,
+                             cols = std::min(share_width, Eigen::Index(m) - c0);
+          ChunkBuffers& cb = chunk_buffers(slot, cols);
+          const ConstMatrixMap sk(s_.data() + (size_t(k) * m + c0) * obs_dim_, obs_dim_, cols);
+          const Matrix& mu = actor.forward(cb.actor, &sk);
+          const ConstMatrixMap in_pi[2] = {sk, ConstMatrixMap(mu.data(), 2, cols)};
+          const Matrix& qpi = critic_.forward(cb.critic_pi, in_pi);
+          chunk_loss_[size_t(c)] = -double(qpi.sum());
+          cb.dqa.setConstant(1, cols, -inv_m);
+          critic_.backward_to(cb.critic_pi, cb.dqa, nullptr, false, true);
+          actor.backward_to(cb.actor, cb.critic_pi.grad(1), g);
+        });
+    double share_loss = 0.0;
+    for (int c = 0; c < share_chunks; ++c) share_loss += chunk_loss_[size_t(c)];
+    actor_loss += share_loss * inv_m;
     actor_opts_[size_t(k)].step(actor.params, actor.grads);
   }
 

@@ -29,6 +29,7 @@
 #include "learners/adam.hpp"
 #include "learners/agent.hpp"
 #include "learners/buffers.hpp"
+#include "learners/data_parallel.hpp"
 #include "learners/ddpg_common.hpp"
 #include "learners/learner_settings.hpp"
 #include "learners/network.hpp"
@@ -66,6 +67,9 @@ class Mddpg : public Agent {
 
   // One gradient step on a minibatch drawn from the rings. Returns (actor loss, critic loss).
   UpdateStats gradient_step();
+  // Gradient steps run the minibatch (and each actor's share) in chunks of at most this many
+  // samples, on the pool's threads (mddpg.cpp).
+  static constexpr Eigen::Index kTrainChunk = 64;
   int n_actors() const { return int(actors_.size()); }
   int actor_of(int instance) const { return int(int64_t(instance) * n_actors() / n_envs_); }
   Network& actor(int k) { return actors_[size_t(k)]; }
@@ -105,10 +109,21 @@ class Mddpg : public Agent {
   std::vector<float> ou_;
   Matrix pending_obs_;
   std::vector<float> pending_act_;
-  std::vector<Workspace> act_ws_, ws_actor_, ws_actor_t_;  // per actor
+  std::vector<Workspace> act_ws_, ws_actor_t_;  // per actor
   Workspace det_ws_;  // act_deterministic (another batch than act's: its own workspace)
-  Workspace ws_critic_, ws_critic_t_, ws_critic_pi_;
-  Matrix s_, a_, r_, s2_, d_, y_, dq_, dqa_, a2_;
+  // A gradient step's chunk buffers, per thread slot and chunk width (a run has at most two
+  // widths per minibatch: its full chunks and a shorter last one; the actors' shares two more).
+  struct ChunkBuffers {
+    Eigen::Index width = 0;  // 0: unused
+    Workspace critic, critic_t, critic_pi, actor;
+    Matrix y, dq, dqa;
+  };
+  ChunkBuffers& chunk_buffers(int slot, Eigen::Index width);
+  static std::pair<int, Eigen::Index> chunking(Eigen::Index n);
+  std::vector<std::array<ChunkBuffers, 4>> chunks_;
+  GradientChunks grad_chunks_;
+  std::vector<double> chunk_loss_;
+  Matrix s_, a_, r_, s2_, d_, a2_;
   std::vector<int> kinds_;
 };
 

@@ -335,6 +335,12 @@ const Matrix& Network::forward(Workspace& ws, const ConstMatrixMap* inputs) cons
 
 void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0,
                        bool want_input_grad1, bool param_grads) {
+  backward_to(ws, d_out, param_grads ? grads.data() : nullptr, want_input_grad0, want_input_grad1);
+}
+
+void Network::backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
+                          bool want_input_grad0, bool want_input_grad1) const {
+  const bool param_grads = param_grad != nullptr;
   if (ws.net_ != this || d_out.rows() != dims_.back() || d_out.cols() != ws.batch_)
     throw std::invalid_argument("network: backward needs the forward of the same batch");
   // A buffer's gradient is assigned by its first contribution and added to by later ones, so
@@ -362,9 +368,9 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
       case Op::Kind::kLinear: {
         // y = W x + b:  dW += dy x^T,  db += sum_j dy,  dx += W^T dy.
         if (param_grads) {
-          Eigen::Map<Eigen::VectorXf> db(grads.data() + op.b, op.rows);
+          Eigen::Map<Eigen::VectorXf> db(param_grad + op.b, op.rows);
           gemm(false, true, op.rows, op.cols, ws.batch_, dy.data(), op.rows, x.data(), op.cols,
-               true, grads.data() + op.w, op.rows);
+               true, param_grad + op.w, op.rows);
           // Bias: sum the columns in a fixed order into an aligned scratch vector. (Eigen's
           // rowwise().sum() into a Map at an arbitrary offset picks its reduction order by the
           // destination's alignment, which would make runs differ in the last bits.)

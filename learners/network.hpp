@@ -79,6 +79,11 @@ class Network {
   // critic's d(Q)/d(action)).
   void backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0 = false,
                 bool want_input_grad1 = false, bool param_grads = true);
+  // As backward, adding the parameter gradients into param_grad (n_params() floats; nullptr:
+  // none) instead of `grads`: several threads can each take a batch's chunk into a buffer of
+  // their own (each with its own Workspace).
+  void backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
+                   bool want_input_grad0 = false, bool want_input_grad1 = false) const;
   void zero_grad();
 
   // Named parameter tensors in op order ("layer0.weight" (rows x cols, row-major as PyTorch),

@@ -73,13 +73,14 @@ std::vector<float> Ppo::sigma() const {
   return {s.begin(), s.end()};
 }
 
-Ppo::ChunkBuffers& Ppo::chunk_buffers(Eigen::Index width) {
-  for (ChunkBuffers& c : chunks_)
+Ppo::ChunkBuffers& Ppo::chunk_buffers(int slot, Eigen::Index width) {
+  auto& slots = chunks_[size_t(slot)];
+  for (ChunkBuffers& c : slots)
     if (c.width == width) return c;
-  for (ChunkBuffers& c : chunks_)
+  for (ChunkBuffers& c : slots)
     if (c.width == 0) return c.width = width, c;
-  chunks_[0].width = width;  // more widths than slots (not reached): reuse, reallocating
-  return chunks_[0];
+  slots[0].width = width;  // more widths than slots (not reached): reuse, reallocating
+  return slots[0];
 }
 
 void Ppo::act(const BatchState& st, float* actions, int64_t step) {
@@ -185,37 +186,43 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   const ConstMatrixMap act(all ? rollout_.act.data() : mb_act_.data(), BatchState::kActDim, b);
   const float inv_b = 1.0f / float(b);
   // The batch goes through the networks in equal column chunks of at most kTrainChunk samples
-  // (the last may be shorter), each chunk's gradient added to the others' before one optimiser
-  // step: the full-batch gradient, with activations small enough to stay in cache.
-  const Eigen::Index n_chunks = (b + kTrainChunk - 1) / kTrainChunk;
+  // (the last may be shorter) on the pool's threads, each chunk's gradient into a buffer of its
+  // own, the buffers added in chunk order before one optimiser step (GradientChunks): the
+  // full-batch gradient, the same bits for any thread count, with activations small enough to
+  // stay in cache.
+  const int n_chunks = int((b + kTrainChunk - 1) / kTrainChunk);
   const Eigen::Index chunk = (b + n_chunks - 1) / n_chunks;
-  // For each chunk: net's forward on it, loss(out, first sample, width, d_out) fills the
-  // loss gradient d_out (out_dim x width), then the backward adds the chunk's gradient. One
-  // workspace and gradient buffer per chunk width (chunk_buffers): nothing reallocates.
+  const int slots = GradientChunks::slots(n_chunks);
+  if (chunks_.size() < size_t(slots)) chunks_.resize(size_t(slots));
+  chunk_loss_.assign(size_t(n_chunks), ChunkLoss{});
+  // For each chunk: net's forward on it, loss(out, chunk, first sample, width, d_out) fills
+  // the loss gradient d_out (out_dim x width), then the backward adds the chunk's gradient.
+  // One workspace and gradient buffer per thread and chunk width (chunk_buffers): nothing
+  // reallocates.
   auto chunked = [&](Network& net, bool is_actor, auto&& loss) {
-    net.zero_grad();
-    for (Eigen::Index c = 0; c < n_chunks; ++c) {
+    grad_chunks_.run(n_chunks, net.n_params(), net.grads.data(), [&](int c, int slot, float* g) {
       const Eigen::Index c0 = c * chunk, cols = std::min(chunk, b - c0);
-      ChunkBuffers& cb = chunk_buffers(cols);
+      ChunkBuffers& cb = chunk_buffers(slot, cols);
       Workspace& ws = is_actor ? cb.actor_ws : cb.critic_ws;
       Matrix& d_out = is_actor ? cb.d_mean : cb.d_value;
       ConstMatrixMap o(obs_data + c0 * obs_dim_, obs_dim_, cols);
       const Matrix& out = net.forward(ws, &o);
       d_out.resize(out.rows(), cols);
-      loss(out, c0, cols, d_out);
-      net.backward(ws, d_out);
-    }
+      loss(out, c, c0, cols, d_out);
+      net.backward_to(ws, d_out, g);
+    });
   };
 
   // Actor: L = -mean(min(r A, clip(r, 1-eps, 1+eps) A)) - ent_coef * H.
   const std::array<float, 2> sig = sigma2();
   const float inv_var[2] = {1.0f / (sig[0] * sig[0]), 1.0f / (sig[1] * sig[1])};
   const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
-  double policy_loss = 0.0;
-  float dlogstd[2] = {0.0f, 0.0f};
   const float lo = 1.0f - settings_.clip, hi = 1.0f + settings_.clip;
+  // Each chunk's loss sums go into chunk_loss_[c], added in chunk order after the loop.
   chunked(actor_, true,
-          [&](const Matrix& mean, Eigen::Index c0, Eigen::Index cols, Matrix& d_mean) {
+          [&](const Matrix& mean, int c, Eigen::Index c0, Eigen::Index cols, Matrix& d_mean) {
+            double policy_loss = 0.0;
+            float dlogstd[2] = {0.0f, 0.0f};
             for (Eigen::Index q = 0; q < cols; ++q) {
               const Eigen::Index j = c0 + q;
               const float e0 = act(0, j) - mean(0, q), e1 = act(1, j) - mean(1, q);
@@ -230,7 +237,13 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
               dlogstd[0] += dlogp * (e0 * e0 * inv_var[0] - 1.0f);
               dlogstd[1] += dlogp * (e1 * e1 * inv_var[1] - 1.0f);
             }
+            ChunkLoss& l = chunk_loss_[size_t(c)];
+            l.policy = policy_loss, l.dlogstd[0] = dlogstd[0], l.dlogstd[1] = dlogstd[1];
           });
+  double policy_loss = 0.0;
+  float dlogstd[2] = {0.0f, 0.0f};
+  for (const ChunkLoss& l : chunk_loss_)
+    policy_loss += l.policy, dlogstd[0] += l.dlogstd[0], dlogstd[1] += l.dlogstd[1];
   actor_opt_.step(actor_.params, actor_.grads);
   const float entropy = 2.0f * (0.5f + kHalfLog2Pi) + log_sig_sum;
   if (settings_.learned_std) {
@@ -239,15 +252,18 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   }
 
   // Critic: L_v = vf_coef * mean((V - R)^2).
-  double value_loss = 0.0;
   chunked(critic_, false,
-          [&](const Matrix& v, Eigen::Index c0, Eigen::Index cols, Matrix& d_value) {
+          [&](const Matrix& v, int c, Eigen::Index c0, Eigen::Index cols, Matrix& d_value) {
+            double value_loss = 0.0;
             for (Eigen::Index q = 0; q < cols; ++q) {
               const float e = v(0, q) - ret[c0 + q];
               value_loss += double(e) * double(e);
               d_value(0, q) = 2.0f * settings_.vf_coef * inv_b * e;
             }
+            chunk_loss_[size_t(c)].value = value_loss;
           });
+  double value_loss = 0.0;
+  for (const ChunkLoss& l : chunk_loss_) value_loss += l.value;
   critic_opt_.step(critic_.params, critic_.grads);
 
   UpdateStats u;

@@ -13,6 +13,7 @@
 #include "learners/adam.hpp"
 #include "learners/agent.hpp"
 #include "learners/buffers.hpp"
+#include "learners/data_parallel.hpp"
 #include "learners/learner_settings.hpp"
 #include "learners/network.hpp"
 
@@ -65,12 +66,18 @@ class Ppo : public Agent {
     Workspace actor_ws, critic_ws;
     Matrix d_mean, d_value;
   };
-  ChunkBuffers& chunk_buffers(Eigen::Index width);
+  ChunkBuffers& chunk_buffers(int slot, Eigen::Index width);
+  struct ChunkLoss {  // one chunk's sums
+    double policy = 0.0, value = 0.0;
+    float dlogstd[2] = {0.0f, 0.0f};
+  };
   void gather_minibatch(const std::vector<int64_t>& idx);
   std::array<float, 2> sigma2() const;
 
   Workspace act_ws_, value_ws_, final_ws_;
-  std::array<ChunkBuffers, 4> chunks_;
+  std::vector<std::array<ChunkBuffers, 4>> chunks_;  // per thread slot (GradientChunks)
+  GradientChunks grad_chunks_;
+  std::vector<ChunkLoss> chunk_loss_;
   RolloutBuffer rollout_;
   int t_ = 0;  // steps stored in the current rollout
   int64_t updates_ = 0;

@@ -80,8 +80,8 @@ TEST(Memory, ReplayBufferBeyondTheMachine) {
 TEST(Memory, MinibatchBeyondTheMachine) {
   if (available_memory_bytes() > kTerabyte) GTEST_SKIP() << "more than 1 TB available";
   DdpgSettings s = small_ddpg();
-  s.batch = 1 << 20;  // the key's maximum, through a 60000-wide critic: terabytes of activations
-  s.critic_hidden = "60000";
+  s.batch = 1 << 20;  // the key's maximum, through a 60000-wide target actor: 0.5 TB of activations
+  s.actor_hidden = "60000";
   const std::string e = config_error([&] { Ddpg(s, 2, 4, 1); });
   expect_memory_message(e, "with ddpg.batch = 1048576 (minibatch");
 }
@@ -90,8 +90,8 @@ TEST(Memory, PpoRolloutBeyondTheMachine) {
   if (available_memory_bytes() > kTerabyte) GTEST_SKIP() << "more than 1 TB available";
   PpoSettings s;
   s.network = "mlp";
-  s.hidden = "4";
-  s.steps_per_env = 1 << 24;  // x 128 instances = 2^31 samples of 1000 floats: 8 TB
+  s.hidden = std::string("4");  // (from a char literal GCC 12 warns -Wrestrict falsely)
+  s.steps_per_env = 1 << 24;    // x 128 instances = 2^31 samples of 1000 floats: 8 TB
   const std::string e = config_error([&] { Ppo(s, 128, 1000, 1); });
   expect_memory_message(e, "ppo.steps_per_env x run.n_envs = 2147483648 samples");
 }

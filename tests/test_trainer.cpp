@@ -13,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <memory>
 #include <sstream>
@@ -592,37 +593,60 @@ TEST(CheckpointErrors, CorruptedTruncatedMissingAndForeign) {
 // ---- (e) threads
 // -------------------------------------------------------------------------------------
 
-TEST(TrainerDeterminism, SameSeedSameWeightsForOneAndTwoThreads) {
-  // 512 instances: enough for the simulator to split the batch over two threads.
-  const std::vector<std::string> o = {"run.n_envs=512", "ppo.steps_per_env=4"};
-  TempDir d1("t1"), d2("t2"), d3("seed");
-  auto with = [&](std::vector<std::string> extra) {
-    extra.insert(extra.begin(), o.begin(), o.end());
-    return ppo_config(4096, extra);
+TEST(TrainerDeterminism, SameSeedSameCheckpointForOneTwoAndThreeThreads) {
+  // Batches of several chunks, so that the learners' gradients run on several threads too:
+  // PPO 512 x 4 = 2048 samples (4 chunks of 512), DDPG minibatches of 256 (4 chunks of 64),
+  // MDDPG 512 (8 chunks; each of its 4 actors' shares 2). The checkpoint (weights, Adam
+  // moments, replay, env state) must be the same bytes for 1, 2 and 3 threads.
+  const std::vector<std::string> ppo = {"run.n_envs=512", "ppo.steps_per_env=4"};
+  const std::vector<std::string> ddpg = {"run.n_envs=512",           "ddpg.update_every=512",
+                                         "ddpg.learning_starts=512", "ddpg.random_steps=512",
+                                         "ddpg.batch=256",           "ddpg.buffer=4096"};
+  struct Case {
+    std::string name;
+    std::function<RunConfig(const std::string&)> config;
   };
-  run(with({"run.threads=1"}), d1.path.string());
-  run(with({"run.threads=2"}), d2.path.string());
-  set_thread_budget(1);
-  expect_same_state(state_path(d1.path.string()), state_path(d2.path.string()));
-  EXPECT_EQ(read_file(d1 / "episodes.csv"), read_file(d2 / "episodes.csv"));
+  auto with = [](std::vector<std::string> base, std::vector<std::string> more) {
+    base.insert(base.end(), more.begin(), more.end());
+    return base;
+  };
+  const std::vector<Case> cases = {
+      {"ppo_mlp", [&](const std::string& t) { return ppo_config(4096, with(ppo, {t})); }},
+      {"ppo_residual",
+       [&](const std::string& t) {
+         return ppo_config(4096, with(ppo, {t, "ppo.network=residual", "ppo.hidden=16"}));
+       }},
+      {"ddpg", [&](const std::string& t) { return ddpg_config(4096, with(ddpg, {t})); }},
+      {"mddpg", [&](const std::string& t) {
+         return resolve_run_config(
+             "cleaning_park_mddpg", "",
+             {"train.steps=1536", "ddpg.actor_hidden=16", "ddpg.critic_hidden=16,16",
+              "run.n_envs=8", "ddpg.buffer=1200", "ddpg.batch=512", "ddpg.update_every=256",
+              "ddpg.updates_per_round=2", "ddpg.learning_starts=512", "ddpg.random_steps=512",
+              "env.max_steps=60", "train.select_every=0", "train.eval_episodes=0",
+              "train.log_every=1", "train.progress_s=0", t});
+       }}};
+  for (const Case& k : cases) {
+    SCOPED_TRACE(k.name);
+    TempDir d1(k.name + "1"), d2(k.name + "2"), d3(k.name + "3");
+    run(k.config("run.threads=1"), d1.path.string());
+    run(k.config("run.threads=2"), d2.path.string());
+    run(k.config("run.threads=3"), d3.path.string());
+    set_thread_budget(1);
+    expect_same_state(state_path(d1.path.string()), state_path(d2.path.string()));
+    expect_same_state(state_path(d1.path.string()), state_path(d3.path.string()));
+    EXPECT_EQ(read_file(d1 / "episodes.csv"), read_file(d2 / "episodes.csv"));
+    EXPECT_EQ(updates_rows(d1.path.string()), updates_rows(d2.path.string()));
+    EXPECT_EQ(updates_rows(d1.path.string()), updates_rows(d3.path.string()));
+    EXPECT_GT(updates_rows(d1.path.string()).size(), 2u) << "the learner hardly updated";
+  }
   // Another seed gives other weights.
-  run(with({"run.threads=1", "run.seed=1"}), d3.path.string());
+  TempDir d1("t1"), d3("seed");
+  run(ppo_config(4096, with(ppo, {"run.threads=1"})), d1.path.string());
+  run(ppo_config(4096, with(ppo, {"run.threads=1", "run.seed=1"})), d3.path.string());
   const TensorFile a = load_safetensors(state_path(d1.path.string()));
   const TensorFile b = load_safetensors(state_path(d3.path.string()));
   EXPECT_NE(a.at("actor.layer0.weight").data, b.at("actor.layer0.weight").data);
-
-  TempDir e1("d1"), e2("d2");  // DDPG too
-  const std::vector<std::string> dd = {"run.n_envs=512", "ddpg.update_every=512",
-                                       "ddpg.learning_starts=512", "ddpg.random_steps=512"};
-  auto dwith = [&](const std::string& t) {
-    std::vector<std::string> x = dd;
-    x.push_back(t);
-    return ddpg_config(4096, x);
-  };
-  run(dwith("run.threads=1"), e1.path.string());
-  run(dwith("run.threads=2"), e2.path.string());
-  set_thread_budget(1);
-  expect_same_state(state_path(e1.path.string()), state_path(e2.path.string()));
 }
 
 TEST(TrainerDeterminism, FrozenLearnersGiveTheSameRunForOneAndTwoThreads) {

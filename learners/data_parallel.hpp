@@ -1,0 +1,70 @@
+// Data-parallel gradients with results that do not depend on the thread count.
+//
+// A batch is cut into fixed chunks (their number and sizes depend on the batch alone); each
+// chunk's gradient goes into a buffer of its own, on whichever of the pool's threads takes it;
+// the buffers are then added in chunk order, element by element: g = ((g_0 + g_1) + g_2) + ...
+// The sum is the same bits for 1, 2 or N threads, since neither the chunks nor the order of the
+// additions depend on who computed what. Chunks run in waves of kWave so that the buffers take
+// kWave x n_params floats whatever the batch (the order of the additions is still the chunks').
+#pragma once
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+#include "core/parallel.hpp"
+
+namespace batchnav {
+
+class GradientChunks {
+ public:
+  static constexpr int kWave = 16;  // chunks whose buffers exist at once
+
+  // Threads a call over n_chunks chunks may run on: slot < slots(n_chunks) in run()'s body.
+  static int slots(int n_chunks) { return parallel_threads(std::min(n_chunks, kWave), 1); }
+
+  // Sets out[0, n_params) to the sum over c in [0, n_chunks) of chunk c's gradient, where
+  // body(c, slot, g) adds chunk c's gradient into g (n_params floats, zero on entry), using the
+  // workspaces of `slot` (the running thread's: no two chunks run on one slot at once). body's
+  // other results (loss sums) go into per-chunk slots of the caller's, added in order after.
+  // Allocates only when n_params or the wave grows.
+  template <class Body>
+  void run(int n_chunks, int64_t n_params, float* out, Body&& body) {
+    if (n_chunks <= 1) {  // the chunk's gradient is the sum: straight into out
+      std::fill(out, out + n_params, 0.0f);
+      if (n_chunks == 1) body(0, 0, out);
+      return;
+    }
+    const int wave = std::min(n_chunks, kWave);
+    if (buffers_.size() < size_t(wave) * size_t(n_params))
+      buffers_.resize(size_t(wave) * size_t(n_params));
+    for (int first = 0; first < n_chunks; first += wave) {
+      const int count = std::min(wave, n_chunks - first);
+      parallel_for_chunks(count, 1, [&](int b, int e) {
+        for (int k = b; k < e; ++k) {
+          float* g = buffers_.data() + size_t(k) * size_t(n_params);
+          std::fill(g, g + n_params, 0.0f);
+          body(first + k, worker_index(), g);
+        }
+      });
+      // out (= the earlier waves' sum, or the first buffer) + the wave's buffers in order.
+      const bool start = first == 0;
+      parallel_for_chunks(int((n_params + kAddGrain - 1) / kAddGrain), 1, [&](int b, int e) {
+        const int64_t lo = int64_t(b) * kAddGrain, hi = std::min(n_params, int64_t(e) * kAddGrain);
+        for (int k = 0; k < count; ++k) {
+          const float* g = buffers_.data() + size_t(k) * size_t(n_params);
+          if (start && k == 0)
+            std::copy(g + lo, g + hi, out + lo);
+          else
+            for (int64_t i = lo; i < hi; ++i) out[i] += g[i];
+        }
+      });
+    }
+  }
+
+ private:
+  static constexpr int64_t kAddGrain = 1 << 15;  // floats per task of the sum
+  std::vector<float> buffers_;
+};
+
+}  // namespace batchnav
