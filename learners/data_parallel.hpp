@@ -24,15 +24,17 @@ class GradientChunks {
   static int slots(int n_chunks) { return parallel_threads(std::min(n_chunks, kWave), 1); }
 
   // Sets out[0, n_params) to the sum over c in [0, n_chunks) of chunk c's gradient, where
-  // body(c, slot, g) adds chunk c's gradient into g (n_params floats, zero on entry), using the
-  // workspaces of `slot` (the running thread's: no two chunks run on one slot at once). body's
-  // other results (loss sums) go into per-chunk slots of the caller's, added in order after.
-  // Allocates only when n_params or the wave grows.
+  // body(c, slot, g) writes chunk c's gradient to g (every one of its n_params floats: g holds
+  // another chunk's on entry), using the workspaces of `slot` (the running thread's: no two
+  // chunks run on one slot at once). body's other results (loss sums) go into per-chunk slots
+  // of the caller's, added in order after. Allocates only when n_params or the wave grows.
   template <class Body>
   void run(int n_chunks, int64_t n_params, float* out, Body&& body) {
     if (n_chunks <= 1) {  // the chunk's gradient is the sum: straight into out
-      std::fill(out, out + n_params, 0.0f);
-      if (n_chunks == 1) body(0, 0, out);
+      if (n_chunks == 1)
+        body(0, 0, out);
+      else
+        std::fill(out, out + n_params, 0.0f);
       return;
     }
     const int wave = std::min(n_chunks, kWave);
@@ -42,9 +44,7 @@ class GradientChunks {
       const int count = std::min(wave, n_chunks - first);
       parallel_for_chunks(count, 1, [&](int b, int e) {
         for (int k = b; k < e; ++k) {
-          float* g = buffers_.data() + size_t(k) * size_t(n_params);
-          std::fill(g, g + n_params, 0.0f);
-          body(first + k, worker_index(), g);
+          body(first + k, worker_index(), buffers_.data() + size_t(k) * size_t(n_params));
         }
       });
       // out (= the earlier waves' sum, or the first buffer) + the wave's buffers in order.

@@ -258,7 +258,7 @@ UpdateStats Mddpg::gradient_step() {
         const Matrix& q = critic_.forward(cb.critic, in_c);
         cb.dq = (2.0f * inv_b) * (q - cb.y);
         chunk_loss_[size_t(c)] = double((q - cb.y).squaredNorm());
-        critic_.backward_to(cb.critic, cb.dq, g);
+        critic_.backward_to(cb.critic, cb.dq, g, false, false, true);
       });
   double critic_loss = 0.0;
   for (int c = 0; c < n_chunks; ++c) critic_loss += chunk_loss_[size_t(c)];
@@ -284,7 +284,7 @@ UpdateStats Mddpg::gradient_step() {
           chunk_loss_[size_t(c)] = -double(qpi.sum());
           cb.dqa.setConstant(1, cols, -inv_m);
           critic_.backward_to(cb.critic_pi, cb.dqa, nullptr, false, true);
-          actor.backward_to(cb.actor, cb.critic_pi.grad(1), g);
+          actor.backward_to(cb.actor, cb.critic_pi.grad(1), g, false, false, true);
         });
     double share_loss = 0.0;
     for (int c = 0; c < share_chunks; ++c) share_loss += chunk_loss_[size_t(c)];

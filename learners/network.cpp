@@ -339,7 +339,7 @@ void Network::backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0
 }
 
 void Network::backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
-                          bool want_input_grad0, bool want_input_grad1) const {
+                          bool want_input_grad0, bool want_input_grad1, bool overwrite) const {
   const bool param_grads = param_grad != nullptr;
   if (ws.net_ != this || d_out.rows() != dims_.back() || d_out.cols() != ws.batch_)
     throw std::invalid_argument("network: backward needs the forward of the same batch");
@@ -360,7 +360,13 @@ void Network::backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
   bool bias_ready = false;  // a fused activation has summed the next Linear's bias gradient
   for (size_t k = ops_.size(); k-- > 0;) {
     const Op& op = ops_[k];
-    if (!has[size_t(op.out)]) continue;  // nothing flows back through this op
+    if (!has[size_t(op.out)]) {  // nothing flows back through this op
+      if (overwrite && param_grads && op.kind == Op::Kind::kLinear) {
+        std::fill_n(param_grad + op.w, int64_t(op.rows) * op.cols, 0.0f);
+        std::fill_n(param_grad + op.b, op.rows, 0.0f);
+      }
+      continue;
+    }
     const Matrix& dy = ws.grads_[size_t(op.out)];
     const Matrix& x = ws.values_[size_t(op.in0)];
     Matrix& dx = ws.grads_[size_t(op.in0)];
@@ -370,7 +376,7 @@ void Network::backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
         if (param_grads) {
           Eigen::Map<Eigen::VectorXf> db(param_grad + op.b, op.rows);
           gemm(false, true, op.rows, op.cols, ws.batch_, dy.data(), op.rows, x.data(), op.cols,
-               true, param_grad + op.w, op.rows);
+               !overwrite, param_grad + op.w, op.rows);
           // Bias: sum the columns in a fixed order into an aligned scratch vector. (Eigen's
           // rowwise().sum() into a Map at an arbitrary offset picks its reduction order by the
           // destination's alignment, which would make runs differ in the last bits.)
@@ -379,7 +385,10 @@ void Network::backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
             acc = dy.col(0);
             for (Eigen::Index j = 1; j < dy.cols(); ++j) acc += dy.col(j);
           }
-          db += acc;
+          if (overwrite)
+            db = acc;
+          else
+            db += acc;
         }
         bias_ready = false;
         if (needed(op.in0)) {

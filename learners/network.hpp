@@ -80,10 +80,12 @@ class Network {
   void backward(Workspace& ws, const Matrix& d_out, bool want_input_grad0 = false,
                 bool want_input_grad1 = false, bool param_grads = true);
   // As backward, adding the parameter gradients into param_grad (n_params() floats; nullptr:
-  // none) instead of `grads`: several threads can each take a batch's chunk into a buffer of
-  // their own (each with its own Workspace).
+  // none) instead of `grads`, or with `overwrite` writing them there (every element, with no
+  // zeroing first): several threads can each take a batch's chunk into a buffer of their own
+  // (each with its own Workspace).
   void backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
-                   bool want_input_grad0 = false, bool want_input_grad1 = false) const;
+                   bool want_input_grad0 = false, bool want_input_grad1 = false,
+                   bool overwrite = false) const;
   void zero_grad();
 
   // Named parameter tensors in op order ("layer0.weight" (rows x cols, row-major as PyTorch),

@@ -209,7 +209,7 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
       const Matrix& out = net.forward(ws, &o);
       d_out.resize(out.rows(), cols);
       loss(out, c, c0, cols, d_out);
-      net.backward_to(ws, d_out, g);
+      net.backward_to(ws, d_out, g, false, false, true);
     });
   };
 

@@ -517,6 +517,30 @@ TEST(NetworkBackward, GradientsAccumulateAndZeroGradClears) {
   for (float x : v.grads) ASSERT_EQ(x, 0.0f);
 }
 
+TEST(NetworkBackward, BackwardToOverwritesEveryElementAsBackwardAdds) {
+  // backward_to(..., overwrite) into a buffer of NaNs gives the same bits as backward() into
+  // zeroed grads: every element is written.
+  for (const bool actor : {false, true}) {
+    Network v = actor ? make_residual_actor(4, 8) : make_residual_v(4, 8);
+    v.init(11);
+    tst::Rng g(11);
+    const Matrix x = random_matrix(g, 4, 6, -1, 1);
+    const Matrix c = random_matrix(g, v.output_dim(), 6, -1, 1);
+    Workspace ws;
+    v.zero_grad();
+    run_forward(v, ws, {x});
+    v.backward(ws, c);
+    std::vector<float> out(v.grads.size(), std::nanf(""));
+    v.backward_to(ws, c, out.data(), false, false, true);
+    for (size_t i = 0; i < out.size(); ++i)
+      ASSERT_EQ(std::memcmp(&out[i], &v.grads[i], sizeof(float)), 0) << i << ": " << out[i];
+    // Without overwrite it adds: twice the gradient.
+    v.backward_to(ws, c, out.data());
+    for (size_t i = 0; i < out.size(); ++i)
+      EXPECT_NEAR(out[i], 2 * v.grads[i], 1e-6 * (1 + std::fabs(v.grads[i])));
+  }
+}
+
 // The same forward and backward must give bit-identical gradients wherever the parameter and
 // gradient arrays happen to sit in memory (the trainer promises bit-exact resumes and
 // thread-count independence; the heap decides the alignment of std::vector storage).
