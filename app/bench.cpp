@@ -100,8 +100,33 @@ std::vector<BenchRow> env_rows(const std::vector<BenchCase>& grid, double second
   return rows;
 }
 
-// The same world in the three modes: env only, env + inference, env + training.
+// The same world in the three modes: env only, env + inference, env + training. The training
+// rows alternate 1- and 2-thread windows of one warmed-up loop each, 3 rounds, and report the
+// medians with their ranges.
 void policy_rows(double seconds, bool quick, std::vector<BenchRow>& rows) {
+  std::vector<BenchRow> training[2];
+  for (const char* preset :
+       {"tb3_8x8_simple_ppo_mlp_fast", "tb3_8x8_simple_ppo_res_fast", "tb3_8x8_simple_ddpg_fast"}) {
+    TrainingLoop one(preset, 1), two(preset, 2);
+    const double w = quick ? 0.6 : 3.0;
+    const Interleaved m =
+        measure_interleaved({[&] { return one.window(w); }, [&] { return two.window(w); }}, 3);
+    for (int t = 0; t < 2; ++t) {
+      BenchRow r;
+      r.c = BenchCase{"tb3_8x8_simple", 10, resolve_run_config(preset, "", {}).env.n_envs, t + 1};
+      r.mode = "env+training";
+      r.preset = preset;
+      r.seconds = 3 * w;
+      r.windows = m.windows[size_t(t)];
+      r.steps_per_s = median_of(r.windows);
+      if (t == 1) {
+        r.one_thread_windows = m.windows[0];
+        r.one_thread_steps_per_s = median_of(r.one_thread_windows);
+      }
+      training[t].push_back(r);
+    }
+    std::fprintf(stderr, "\r  env+training: %s done            ", preset);
+  }
   for (int threads : {1, 2}) {
     BenchCase c{"tb3_8x8_simple", 10, 4096, threads};
     BenchRow r;
@@ -111,13 +136,9 @@ void policy_rows(double seconds, bool quick, std::vector<BenchRow>& rows) {
     r.mode = "env+inference";
     r.steps_per_s = measure_env_inference(4096, threads, seconds);
     rows.push_back(r);
-    for (const char* preset : {"tb3_8x8_simple_ppo_mlp_fast", "tb3_8x8_simple_ppo_res_fast",
-                               "tb3_8x8_simple_ddpg_fast"}) {
-      r.mode = "env+training";
-      r.c.n_envs = resolve_run_config(preset, "", {}).env.n_envs;
-      r.preset = preset;
-      r.steps_per_s = measure_env_training(preset, threads, quick ? 2.0 : 4.0);
-      rows.push_back(r);
+    for (BenchRow t : training[threads - 1]) {
+      t.colliders = r.colliders, t.tree = r.tree;  // the same world
+      rows.push_back(t);
     }
     std::fprintf(stderr, "\r  end-to-end rows, %d thread(s) done", threads);
   }
@@ -160,8 +181,9 @@ int run_bench(BenchArgs a) {
     std::cout << "(env+inference: the residual actor's mean action for every instance each "
                  "step; env+training: the named preset's whole loop of act, step, observe and "
                  "update, with its n_envs)\n\n"
-              << "learner updates, one thread (ppo: seconds per full-batch epoch of 8000 samples, "
-                 "lower is better; x pytorch > 1 means batchnav is faster)\n"
+              << "learner updates (ppo: seconds per full-batch epoch of 8000 samples, lower is "
+                 "better; x pytorch > 1 means batchnav is faster; ddpg and ppo rows: 1 and 2 "
+                 "threads in turn, the median of 3 windows each)\n"
               << learner_table(lrows, trows);
   if (!a.json.empty()) {
     std::vector<LearnerRow> all = lrows;

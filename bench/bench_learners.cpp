@@ -33,7 +33,8 @@ void random_obs(CounterRng& rng, float* o) {
 
 }  // namespace
 
-double measure_ddpg_updates(int minibatch, double seconds) {
+Interleaved ddpg_update_windows(int minibatch, const std::vector<int>& threads, double window_s,
+                                int rounds) {
   DdpgSettings s;  // D1: 400-300, lr 1e-4 / 1e-3, tau 0.005
   s.batch = minibatch;
   s.buffer = 100000;
@@ -46,10 +47,19 @@ double measure_ddpg_updates(int minibatch, double seconds) {
     agent.replay().push(o, a, rng.uniform(-1.0f, 1.0f), o2, rng.uniform() < 0.01f);
   }
   for (int i = 0; i < 5; ++i) agent.gradient_step();
-  return best_rate(seconds, [&] {
-    for (int i = 0; i < 10; ++i) agent.gradient_step();
-    return 10.0;
-  });
+  std::vector<std::function<double()>> variants;
+  for (int t : threads)
+    variants.push_back([&agent, t, window_s] {
+      set_thread_budget(t);
+      auto work = [&] {
+        for (int i = 0; i < 10; ++i) agent.gradient_step();
+        return 10.0;
+      };
+      const double rate = window_rate(window_s, work);
+      set_thread_budget(1);
+      return rate;
+    });
+  return measure_interleaved(variants, rounds);
 }
 
 namespace {
@@ -74,16 +84,29 @@ void fill_rollout(Ppo& agent) {
 }
 }  // namespace
 
-double measure_ppo_epoch_s(const std::string& network, int samples, double seconds) {
+Interleaved ppo_epoch_windows(const std::string& network, int samples,
+                              const std::vector<int>& threads, double window_s, int rounds) {
   Ppo agent(bench_ppo(network, samples), 1, kObs, 1);
   fill_rollout(agent);
   const std::vector<int64_t> all;  // empty: the whole batch, as the reference's epochs
-  agent.gradient_step(all);
-  const double rate = best_rate(seconds, [&] {
+  for (int t : threads) {          // each thread count's buffers, before any window
+    set_thread_budget(t);
     agent.gradient_step(all);
-    return 1.0;
-  });
-  return 1.0 / rate;
+  }
+  set_thread_budget(1);
+  std::vector<std::function<double()>> variants;
+  for (int t : threads)
+    variants.push_back([&agent, &all, t, window_s] {
+      set_thread_budget(t);
+      auto work = [&] {
+        agent.gradient_step(all);
+        return 1.0;
+      };
+      const double seconds_per_epoch = 1.0 / window_rate(window_s, work);
+      set_thread_budget(1);
+      return seconds_per_epoch;
+    });
+  return measure_interleaved(variants, rounds);
 }
 
 double measure_inference(const std::string& network, int batch, double seconds) {
@@ -117,16 +140,23 @@ double measure_env_inference(int n_envs, int threads, double seconds) {
   return rate;
 }
 
-double measure_env_training(const std::string& preset, int threads, double seconds) {
-  RunConfig c = resolve_run_config(preset, "", {"run.threads=" + std::to_string(threads)});
-  set_thread_budget(threads);
-  BatchEnv env(c.env);
-  std::unique_ptr<Agent> agent = make_agent(c, env.obs_dim());
-  env.reset(1);
-  const BatchState& st = env.state();
+struct TrainingLoop::Impl {
+  RunConfig c;
+  BatchEnv env;
+  std::unique_ptr<Agent> agent;
+  int threads;
   int64_t step = 0, env_steps = 0;
-  // Whole rollout-and-update cycles, so the learner's share is counted in full.
-  auto cycle = [&] {
+  Impl(const std::string& preset, int t)
+      : c(resolve_run_config(preset, "", {"run.threads=" + std::to_string(t)})),
+        env(c.env),
+        threads(t) {
+    agent = make_agent(c, env.obs_dim());
+    env.reset(1);
+  }
+  // Whole rollout-and-update cycles of at least 4096 env steps, so that the learner's share
+  // is counted in full.
+  double cycle() {
+    const BatchState& st = env.state();
     const int64_t start = env_steps;
     do {
       agent->act(st, env.action_block(), step++);
@@ -136,30 +166,70 @@ double measure_env_training(const std::string& preset, int threads, double secon
       while (agent->update_due()) agent->update();
     } while (!agent->at_boundary() || env_steps - start < 4096);
     return double(env_steps - start);
-  };
-  cycle();  // warm-up (and DDPG's learning_starts / random steps are passed once here)
+  }
+};
+
+TrainingLoop::TrainingLoop(const std::string& preset, int threads)
+    : impl_(std::make_unique<Impl>(preset, threads)) {
+  set_thread_budget(threads);
+  // Warm-up: past DDPG's random steps and learning_starts, so that every window updates.
+  do impl_->cycle();
+  while (impl_->agent->updates() == 0 && impl_->env_steps < 1000000);
+  impl_->cycle();
+  set_thread_budget(1);
+}
+
+TrainingLoop::~TrainingLoop() = default;
+
+double TrainingLoop::window(double seconds) {
+  set_thread_budget(impl_->threads);
   const auto t0 = Clock::now();
   double done = 0.0;
-  do done += cycle();
+  do done += impl_->cycle();
   while (since(t0) < seconds);
+  const double rate = done / since(t0);
   set_thread_budget(1);
-  return done / since(t0);
+  return rate;
+}
+
+Interleaved measure_interleaved(const std::vector<std::function<double()>>& variants, int rounds) {
+  Interleaved out;
+  out.windows.assign(variants.size(), {});
+  for (int r = 0; r < rounds; ++r)
+    for (size_t v = 0; v < variants.size(); ++v) out.windows[v].push_back(variants[v]());
+  return out;
+}
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 std::vector<LearnerRow> learner_rows(bool quick, double seconds) {
   std::vector<LearnerRow> rows;
   set_thread_budget(1);
+  // 1 and 2 threads in turn, 3 rounds: each row the median of its 3 windows.
+  const std::vector<int> threads = {1, 2};
+  auto add = [&](LearnerRow r, const Interleaved& m, double LearnerRow::*figure) {
+    for (size_t t = 0; t < threads.size(); ++t) {
+      r.threads = threads[t];
+      r.windows = m.windows[t];
+      r.*figure = median_of(r.windows);
+      rows.push_back(r);
+    }
+  };
   for (int mb : {64, 100, 256}) {
     LearnerRow r;
     r.algo = "ddpg", r.network = "mlp400-300", r.minibatch = mb;
-    r.updates_per_s = measure_ddpg_updates(mb, seconds);
-    rows.push_back(r);
+    add(r, ddpg_update_windows(mb, threads, seconds / 3.0, 3), &LearnerRow::updates_per_s);
   }
   for (const char* net : {"residual", "mlp400-300"}) {
     LearnerRow r;
     r.algo = "ppo", r.network = net, r.minibatch = 8000;
-    r.epoch_s = measure_ppo_epoch_s(net, 8000, quick ? seconds : 2.0 * seconds);
-    rows.push_back(r);
+    add(r, ppo_epoch_windows(net, 8000, threads, (quick ? seconds : 2.0 * seconds) / 3.0, 3),
+        &LearnerRow::epoch_s);
   }
   for (const char* net : {"residual", "mlp400-300"})
     for (int b : {1, 4096}) {
@@ -185,8 +255,9 @@ std::string learner_table(const std::vector<LearnerRow>& rows,
                           const std::vector<LearnerRow>& torch_rows) {
   std::ostringstream os;
   char b[256];
-  std::snprintf(b, sizeof b, "%-10s %-11s %9s %7s %16s %16s %9s\n", "algo", "network", "minibatch",
-                "threads", "batchnav", "pytorch", "x pytorch");
+  std::snprintf(b, sizeof b, "%-10s %-11s %9s %7s %16s %16s %9s %11s  %s\n", "algo", "network",
+                "minibatch", "threads", "batchnav", "pytorch", "x pytorch", "x 1 thread",
+                "windows (median of)");
   os << b;
   for (const auto& r : rows) {
     const LearnerRow* t = match(torch_rows, r);
@@ -207,8 +278,23 @@ std::string learner_table(const std::vector<LearnerRow>& rows,
       std::snprintf(x, sizeof x, "%.2f", ratio);
     else
       std::snprintf(x, sizeof x, "-");
-    std::snprintf(b, sizeof b, "%-10s %-11s %9d %7d %16s %16s %9s\n", r.algo.c_str(),
-                  r.network.c_str(), r.minibatch, r.threads, o, p, x);
+    // Against the same row on one thread, and the windows' range.
+    char s[16] = "-", w[96] = "";
+    LearnerRow one = r;
+    one.threads = 1;
+    const LearnerRow* base = r.threads > 1 ? match(rows, one) : nullptr;
+    if (base && ours > 0) {
+      const double b1 = r.algo == "ddpg"  ? base->updates_per_s
+                        : r.algo == "ppo" ? base->epoch_s
+                                          : base->samples_per_s;
+      std::snprintf(s, sizeof s, "%.2f", r.algo == "ppo" ? b1 / ours : ours / b1);
+    }
+    if (!r.windows.empty()) {
+      const auto [lo, hi] = std::minmax_element(r.windows.begin(), r.windows.end());
+      std::snprintf(w, sizeof w, "%zu: [%.4g, %.4g]", r.windows.size(), *lo, *hi);
+    }
+    std::snprintf(b, sizeof b, "%-10s %-11s %9d %7d %16s %16s %9s %11s  %s\n", r.algo.c_str(),
+                  r.network.c_str(), r.minibatch, r.threads, o, p, x, s, w);
     os << b;
   }
   return os.str();
@@ -225,6 +311,7 @@ nlohmann::ordered_json learner_json(const std::vector<LearnerRow>& rows) {
     if (r.algo == "ddpg") row["updates_per_s"] = finite_or_null(r.updates_per_s);
     if (r.algo == "ppo") row["epoch_s"] = finite_or_null(r.epoch_s);
     if (r.algo == "inference") row["samples_per_s"] = finite_or_null(r.samples_per_s);
+    if (!r.windows.empty()) row["windows"] = r.windows;
     out.push_back(std::move(row));
   }
   return out;

@@ -11,6 +11,8 @@
 // bench/torch_learners.py measures the same updates in PyTorch.
 #pragma once
 
+#include <functional>
+#include <memory>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
@@ -25,20 +27,47 @@ struct LearnerRow {
   std::string network;            // mlp400-300 | residual
   int minibatch = 0;
   int threads = 1;
-  double updates_per_s = 0.0;  // ddpg
-  double epoch_s = 0.0;        // ppo
-  double samples_per_s = 0.0;  // inference
+  double updates_per_s = 0.0;   // ddpg
+  double epoch_s = 0.0;         // ppo
+  double samples_per_s = 0.0;   // inference
+  std::vector<double> windows;  // when the figure is their median (ddpg, ppo)
 };
 
-double measure_ddpg_updates(int minibatch, double seconds);
-double measure_ppo_epoch_s(const std::string& network, int samples, double seconds);
 double measure_inference(const std::string& network, int batch, double seconds);
 
 // The whole loop on tb3_8x8_simple with 10 rays: the deterministic residual actor for every
 // instance each step ("env+inference"), or a training preset's full loop of act, step,
 // observe and update ("env+training").
 double measure_env_inference(int n_envs, int threads, double seconds);
-double measure_env_training(const std::string& preset, int threads, double seconds);
+
+// A training preset's whole loop on `threads` threads, warmed up (past DDPG's random steps and
+// learning_starts) when built; window(s) runs whole cycles for at least s seconds and returns
+// robot steps per second. Two loops (1 and 2 threads) alternate windows in one run.
+class TrainingLoop {
+ public:
+  TrainingLoop(const std::string& preset, int threads);
+  ~TrainingLoop();
+  double window(double seconds);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Windows of each variant, taken in turn (variant 0, 1, ..., 0, 1, ...) `rounds` times, so that
+// all of them see the same machine: windows[v][r] is variant v's figure in round r.
+struct Interleaved {
+  std::vector<std::vector<double>> windows;
+};
+Interleaved measure_interleaved(const std::vector<std::function<double()>>& variants, int rounds);
+double median_of(std::vector<double> v);
+
+// DDPG gradient steps per second, and PPO seconds per full-batch epoch, at each thread count of
+// `threads` in turn (one agent: the same weights and replay for every window).
+Interleaved ddpg_update_windows(int minibatch, const std::vector<int>& threads, double window_s,
+                                int rounds);
+Interleaved ppo_epoch_windows(const std::string& network, int samples,
+                              const std::vector<int>& threads, double window_s, int rounds);
 
 std::vector<LearnerRow> learner_rows(bool quick, double seconds);
 std::string learner_table(const std::vector<LearnerRow>& rows,

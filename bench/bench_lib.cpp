@@ -301,10 +301,25 @@ std::string bench_table(const std::vector<BenchRow>& rows) {
     }
     if (r.one_thread_steps_per_s > 0)
       std::snprintf(scaling, sizeof scaling, "%.2f", r.steps_per_s / r.one_thread_steps_per_s);
+    std::string preset = r.preset;
+    if (!r.windows.empty()) {  // median of the windows: their range, and the ratios' range
+      const auto [lo, hi] = std::minmax_element(r.windows.begin(), r.windows.end());
+      char w[160];
+      std::snprintf(w, sizeof w, "  median of %zu [%.4g, %.4g]", r.windows.size(), *lo, *hi);
+      preset += w;
+      if (r.one_thread_windows.size() == r.windows.size()) {
+        std::vector<double> x;
+        for (size_t k = 0; k < r.windows.size(); ++k)
+          x.push_back(r.windows[k] / r.one_thread_windows[k]);
+        const auto [xl, xh] = std::minmax_element(x.begin(), x.end());
+        std::snprintf(w, sizeof w, ", x 1 thread per round [%.2f, %.2f]", *xl, *xh);
+        preset += w;
+      }
+    }
     std::snprintf(buf, sizeof buf, "%-16s %5d %7d %7d %13s %5d %5s %14.4g %14s %8s %11s  %s\n",
                   r.c.world.c_str(), r.c.n_rays, r.c.n_envs, r.c.threads, r.mode.c_str(),
                   r.colliders, r.tree ? "yes" : "no", r.steps_per_s, b2d, ratio, scaling,
-                  r.preset.c_str());
+                  preset.c_str());
     os << buf;
   }
   // How far apart the cores' 1-thread figures were, over the rows that measured them per core.
@@ -361,6 +376,11 @@ std::string bench_json(const std::vector<BenchRow>& rows, const std::string& mac
         {"one_thread_per_cpu", per_cpu},
         {"seconds", finite_or_null(r.seconds)},
     };
+    if (!r.windows.empty()) {
+      row["figure"] = "median of the windows";
+      row["windows"] = r.windows;
+      if (!r.one_thread_windows.empty()) row["one_thread_windows"] = r.one_thread_windows;
+    }
     if (!r.preset.empty()) row["preset"] = r.preset;
     out["rows"].push_back(std::move(row));
   }

@@ -77,6 +77,9 @@ struct BenchRow {
                                         // (the mean over the CPUs of one_thread_per_cpu)
   std::vector<std::pair<int, double>> one_thread_per_cpu;  // (CPU, robot steps/s)
   double seconds = 0.0;                                    // time measured for steps_per_s
+  // env+training: each window's figure (steps_per_s is their median), and for threads > 1 the
+  // 1-thread windows taken in turn with them (one_thread_steps_per_s is their median).
+  std::vector<double> windows, one_thread_windows;
 };
 
 // Robot steps per second of BatchEnv for a case, measured for at least min_seconds.
