@@ -293,9 +293,11 @@ std::string learner_table(const std::vector<LearnerRow>& rows,
       const auto [lo, hi] = std::minmax_element(r.windows.begin(), r.windows.end());
       std::snprintf(w, sizeof w, "%zu: [%.4g, %.4g]", r.windows.size(), *lo, *hi);
     }
-    std::snprintf(b, sizeof b, "%-10s %-11s %9d %7d %16s %16s %9s %11s  %s\n", r.algo.c_str(),
+    std::snprintf(b, sizeof b, "%-10s %-11s %9d %7d %16s %16s %9s %11s  %s", r.algo.c_str(),
                   r.network.c_str(), r.minibatch, r.threads, o, p, x, s, w);
-    os << b;
+    std::string line = b;
+    line.erase(line.find_last_not_of(' ') + 1);  // no trailing blanks where no windows
+    os << line << "\n";
   }
   return os.str();
 }
@@ -312,6 +314,7 @@ nlohmann::ordered_json learner_json(const std::vector<LearnerRow>& rows) {
     if (r.algo == "ppo") row["epoch_s"] = finite_or_null(r.epoch_s);
     if (r.algo == "inference") row["samples_per_s"] = finite_or_null(r.samples_per_s);
     if (!r.windows.empty()) row["windows"] = r.windows;
+    if (!r.blas.empty()) row["blas"] = r.blas;
     out.push_back(std::move(row));
   }
   return out;
@@ -350,6 +353,14 @@ std::vector<LearnerRow> read_torch_rows(const std::string& path) {
       r.updates_per_s = figure("updates_per_s");
       r.epoch_s = figure("epoch_s");
       r.samples_per_s = figure("samples_per_s");
+      r.blas = n.value("blas", std::string());
+      if (n.contains("windows")) r.windows = n["windows"].get<std::vector<double>>();
+      if (r.impl == "pytorch" && r.blas.rfind("OpenBLAS", 0) != 0)
+        throw std::runtime_error(
+            path + ": learner row " + std::to_string(i) + ": PyTorch's BLAS is " +
+            (r.blas.empty() ? std::string("not recorded") : "'" + r.blas + "'") +
+            ", not OpenBLAS, which batchnav's learners use: the comparison is refused (Debian's "
+            "python3-torch with libopenblas0: scripts/setup --with-torch)");
       out.push_back(r);
     } catch (const Json::exception& e) {
       throw std::runtime_error(path + ": learner row " + std::to_string(i) + ": " + e.what());

@@ -31,6 +31,7 @@ struct LearnerRow {
   double epoch_s = 0.0;         // ppo
   double samples_per_s = 0.0;   // inference
   std::vector<double> windows;  // when the figure is their median (ddpg, ppo)
+  std::string blas;             // pytorch: the BLAS it used (bench/torch_learners.py)
 };
 
 double measure_inference(const std::string& network, int batch, double seconds);
@@ -77,7 +78,9 @@ nlohmann::ordered_json learner_json(const std::vector<LearnerRow>& rows);
 // The rows of the JSON array bench/torch_learners.py writes, or the learner_rows of a
 // `batchnav bench --json` file: those of algo ddpg, ppo and inference (others, such as the
 // script's sgemm row, are skipped). Throws std::runtime_error naming the file on a file that
-// cannot be read or is not such JSON, and naming the row on a row that lacks a field.
+// cannot be read or is not such JSON, naming the row on a row that lacks a field, and refusing
+// a PyTorch row whose "blas" is missing or not OpenBLAS (batchnav's learners use OpenBLAS: the
+// comparison would be of two BLAS libraries).
 std::vector<LearnerRow> read_torch_rows(const std::string& path);
 
 }  // namespace batchnav

@@ -42,21 +42,18 @@ class GradientChunks {
       buffers_.resize(size_t(wave) * size_t(n_params));
     for (int first = 0; first < n_chunks; first += wave) {
       const int count = std::min(wave, n_chunks - first);
+      // Chunk 0 writes straight into out (g_0 is the sum's first term); the others into
+      // the wave's buffers, added to out in chunk order.
+      const int skip = first == 0 ? 1 : 0;
+      auto buffer = [&](int k) { return buffers_.data() + size_t(k) * size_t(n_params); };
       parallel_for_chunks(count, 1, [&](int b, int e) {
-        for (int k = b; k < e; ++k) {
-          body(first + k, worker_index(), buffers_.data() + size_t(k) * size_t(n_params));
-        }
+        for (int k = b; k < e; ++k) body(first + k, worker_index(), k < skip ? out : buffer(k));
       });
-      // out (= the earlier waves' sum, or the first buffer) + the wave's buffers in order.
-      const bool start = first == 0;
       parallel_for_chunks(int((n_params + kAddGrain - 1) / kAddGrain), 1, [&](int b, int e) {
         const int64_t lo = int64_t(b) * kAddGrain, hi = std::min(n_params, int64_t(e) * kAddGrain);
-        for (int k = 0; k < count; ++k) {
-          const float* g = buffers_.data() + size_t(k) * size_t(n_params);
-          if (start && k == 0)
-            std::copy(g + lo, g + hi, out + lo);
-          else
-            for (int64_t i = lo; i < hi; ++i) out[i] += g[i];
+        for (int k = skip; k < count; ++k) {
+          const float* g = buffer(k);
+          for (int64_t i = lo; i < hi; ++i) out[i] += g[i];
         }
       });
     }

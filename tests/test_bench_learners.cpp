@@ -42,6 +42,7 @@ std::vector<LearnerRow> some_rows() {
   LearnerRow d, p, i;
   d.algo = "ddpg", d.network = "mlp400-300", d.minibatch = 100, d.updates_per_s = 512.5;
   p.impl = "pytorch", p.algo = "ppo", p.network = "residual", p.minibatch = 8000, p.epoch_s = 0.07;
+  p.blas = "OpenBLAS 0.3.21";
   i.algo = "inference", i.network = "mlp400-300", i.minibatch = 4096, i.threads = 2;
   i.samples_per_s = 5.25e5;
   return {d, p, i};
@@ -82,9 +83,9 @@ TEST_F(LearnerRows, ReadsTheTorchScriptsArray) {
     {"impl": "pytorch", "torch_version": "1.13", "malloc": "tuned", "algo": "sgemm",
      "network": "1024x1024", "minibatch": 1024, "threads": 1, "gflops": 90.5, "blas": "x"},
     {"impl": "pytorch", "algo": "ddpg", "network": "mlp400-300", "minibatch": 64, "threads": 1,
-     "updates_per_s": 329.0},
-    {"algo": "ppo", "network": "residual-normal", "minibatch": 8000, "threads": 1,
-     "epoch_s": null}])");
+     "updates_per_s": 329.0, "blas": "OpenBLAS 0.3.21 core=Haswell", "windows": [320, 329, 331]},
+    {"algo": "ppo", "network": "residual-normal", "minibatch": 8000, "threads": 2,
+     "epoch_s": null, "blas": "OpenBLAS 0.3.21"}])");
   const std::vector<LearnerRow> rows = read_torch_rows(p);
   ASSERT_EQ(rows.size(), 2u);
   EXPECT_EQ(rows[0].algo, "ddpg");
@@ -92,6 +93,27 @@ TEST_F(LearnerRows, ReadsTheTorchScriptsArray) {
   EXPECT_EQ(rows[1].impl, "pytorch");  // the default
   EXPECT_EQ(rows[1].network, "residual-normal");
   EXPECT_EQ(rows[1].epoch_s, 0.0);  // null: not measured
+  EXPECT_EQ(rows[0].windows, (std::vector<double>{320, 329, 331}));
+  EXPECT_EQ(rows[0].blas, "OpenBLAS 0.3.21 core=Haswell");
+  EXPECT_EQ(rows[1].threads, 2);
+}
+
+TEST_F(LearnerRows, RefusesPyTorchRowsWithoutOpenBlas) {
+  const std::string mkl = write("mkl.json", R"([{"impl": "pytorch", "algo": "ddpg",
+    "network": "mlp400-300", "minibatch": 64, "threads": 1, "updates_per_s": 1.0,
+    "blas": "NOT OpenBLAS: /usr/lib/libmkl_rt.so"}])");
+  EXPECT_NE(error_of(mkl).find(mkl + ": learner row 0: PyTorch's BLAS is 'NOT OpenBLAS: "
+                                     "/usr/lib/libmkl_rt.so', not OpenBLAS"),
+            std::string::npos)
+      << error_of(mkl);
+  const std::string none = write("noblas.json", R"([{"impl": "pytorch", "algo": "ppo",
+    "network": "residual", "minibatch": 8000, "threads": 1, "epoch_s": 0.1}])");
+  EXPECT_NE(error_of(none).find("PyTorch's BLAS is not recorded"), std::string::npos)
+      << error_of(none);
+  // batchnav's own rows need no BLAS record.
+  EXPECT_EQ(error_of(write("ours.json", R"([{"impl": "batchnav", "algo": "ppo",
+    "network": "residual", "minibatch": 8000, "threads": 1, "epoch_s": 0.1}])")),
+            "");
 }
 
 TEST_F(LearnerRows, BadFilesNameThemselves) {

@@ -618,9 +618,10 @@ import json, os, sys
 if sys.argv[1] == "-c":
     sys.exit(0 if {torch_ok} else 1)
 args = sys.argv[2:]
-rows = [{{"impl": "pytorch", "algo": "sgemm", "network": "1024x1024", "minibatch": 1024, "threads": 1, "gflops": 50}},
-        {{"impl": "pytorch", "algo": "ddpg", "network": "mlp400-300", "minibatch": 100, "threads": 1, "updates_per_s": 10.0}},
-        {{"impl": "pytorch", "algo": "ppo", "network": "residual", "minibatch": 8000, "threads": 1, "epoch_s": 100.0}}]
+blas = "OpenBLAS 0.3.21 core=Haswell"
+rows = [{{"impl": "pytorch", "algo": "sgemm", "network": "1024x1024", "minibatch": 1024, "threads": 1, "gflops": 50, "blas": blas}},
+        {{"impl": "pytorch", "algo": "ddpg", "network": "mlp400-300", "minibatch": 100, "threads": 1, "updates_per_s": 10.0, "blas": blas}},
+        {{"impl": "pytorch", "algo": "ppo", "network": "residual", "minibatch": 8000, "threads": 1, "epoch_s": 100.0, "blas": blas}}]
 json.dump(rows, open(args[args.index("--json") + 1], "w"))
 open({path(name + ".env")!r}, "w").write(json.dumps({{k: v for k, v in os.environ.items() if k.startswith("OPENBLAS")}}))
 print("fake torch run", args)
@@ -644,7 +645,8 @@ def bench_learners_script():
     check("measuring with OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset" in err, err)
     ours = {}
     for line in out.splitlines():
-        m = re.match(r"^(ddpg|ppo|inference)\s+(\S+)\s+(\d+)\s+1\s+([0-9.e+-]+) \S+\s+(\S+)\s+(\S+)$", line)
+        m = re.match(r"^(ddpg|ppo|inference)\s+(\S+)\s+(\d+)\s+1\s+([0-9.e+-]+) \S+\s+(\S+)\s+(\S+)"
+                     r"\s+-(\s+3: \[\S+, \S+\])?$", line)
         if m:
             ours[(m.group(1), m.group(2), int(m.group(3)))] = (float(m.group(4)), m.group(5), m.group(6))
     check(len(ours) == 9, f"learner table: {out}")
@@ -657,14 +659,17 @@ def bench_learners_script():
     check(ours[("ddpg", "mlp400-300", 64)][1:] == ("-", "-"), "a row PyTorch did not measure")
     d = json.load(open(f))
     impls = sorted({r["impl"] for r in d["learner_rows"]})
-    check(impls == ["batchnav", "pytorch"] and len(d["learner_rows"]) == 11,
+    # batchnav: ddpg 3 and ppo 2 rows on 1 and 2 threads, inference 4 on 1; PyTorch's 2.
+    check(impls == ["batchnav", "pytorch"] and len(d["learner_rows"]) == 16,
           f"learner_rows: {d['learner_rows']}")
+    two = [r for r in d["learner_rows"] if r["impl"] == "batchnav" and r["threads"] == 2]
+    check(len(two) == 5 and all(len(r["windows"]) == 3 for r in two), f"2-thread rows: {two}")
     # Without PyTorch: said clearly, batchnav's rows alone.
     py = fake_python("no_torch_python", False)
     out, err = run([script, "--quick", "--python", py, "--bin", ARGS.batchnav], env=env,
                    prog=sys.executable)
     check("PyTorch is missing" in err and "python3-torch" in err, f"no torch: {err}")
-    check(re.search(r"^ddpg\s+mlp400-300\s+100\s+1\s+\S+ upd/s\s+-\s+-$", out, re.M), out)
+    check(re.search(r"^ddpg\s+mlp400-300\s+100\s+1\s+\S+ upd/s\s+-\s+-\s+-\s+3: \[", out, re.M), out)
 
 
 # ---------------------------------------------------------------------------------- chunk times
