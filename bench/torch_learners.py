@@ -22,9 +22,12 @@ What is counted (everything inside the timed loop; setup is not):
 Adam uses foreach=True (faster than the default per-parameter loop in torch 1.13 on CPU);
 zero_grad(set_to_none=True). Each row is measured at every thread count of --threads in turn
 (1, 2, 1, 2, ...), 3 windows of about S seconds each after a warm-up, and reports the median of
-its 3 windows ("windows" in the JSON). Per thread count: torch.set_num_threads(N) and OpenBLAS's
-own pool set to N (torch.set_num_threads does not reach it with Debian's torch);
-set_num_interop_threads(1). The JSON records the BLAS (every row), torch.__config__.show() and
+its 3 windows ("windows" in the JSON). Per thread count N: OpenBLAS's own pool set to N
+(torch.set_num_threads does not reach it with Debian's torch), torch's intra-op threads
+(OpenMP, the elementwise ops) set by --intraop (default 1), set_num_interop_threads(1). On
+this project's 2-core machine intra-op 1 is PyTorch's faster 2-thread configuration (DDPG
+minibatch 100: 521 updates/s against 182 with intra-op 2; PPO MLP epoch 0.061 s against 0.121:
+its OpenMP workers spin against OpenBLAS's); --intraop N gives the other. The JSON records the BLAS (every row), torch.__config__.show() and
 threadpoolctl's view where it is installed; a torch that does not use OpenBLAS is refused (exit
 status 3): batchnav's side uses OpenBLAS, and another BLAS would compare libraries, not learners.
 
@@ -42,6 +45,7 @@ ap.add_argument("--seconds", type=float, default=None)
 ap.add_argument("--quick", action="store_true")
 ap.add_argument("--json", default=None)
 ap.add_argument("--stock-malloc", action="store_true", help="leave glibc malloc at its defaults")
+ap.add_argument("--intraop", default="1", help="torch's intra-op threads: 1, or N (the row's thread count)")
 args = ap.parse_args()
 MALLOC = "glibc-default"
 if not args.stock_malloc:  # must happen before torch allocates anything
@@ -56,6 +60,8 @@ try:
 except ValueError:
     ap.error("--threads: expected positive thread counts separated by commas, e.g. 1,2; got %r" % args.threads)
 N = max(THREADS)
+if args.intraop not in ("1", "N"):
+    ap.error("--intraop: 1 or N, got %r" % args.intraop)
 os.environ["OPENBLAS_NUM_THREADS"] = str(N)  # read by OpenBLAS when torch loads it
 os.environ["OMP_NUM_THREADS"] = str(N)
 
@@ -76,7 +82,7 @@ OPENBLAS = None  # the ctypes handle of the OpenBLAS torch loaded (blas_info)
 
 
 def set_threads(n):
-    torch.set_num_threads(n)
+    torch.set_num_threads(n if args.intraop == "N" else 1)
     if OPENBLAS is not None:
         OPENBLAS.openblas_set_num_threads(n)
 
@@ -323,7 +329,8 @@ def main():
             v = median(w)
             print("%-10s %-16s %9d %7d  %s [%.4g, %.4g]" % (algo, net, mb, t, txt % v, min(w), max(w)), flush=True)
             rows.append(dict(base, algo=algo, network=net, minibatch=mb, threads=t, windows=w,
-                             torch_threads=t, **{key: v}))
+                             openblas_threads=t, torch_intraop_threads=t if args.intraop == "N" else 1,
+                             **{key: v}))
     if args.json:
         d = os.path.dirname(os.path.abspath(args.json))
         fd, tmp = tempfile.mkstemp(dir=d, prefix=".torch_learners.", suffix=".json")
