@@ -9,6 +9,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -62,6 +63,29 @@ class GradientChunks {
  private:
   static constexpr int64_t kAddGrain = 1 << 15;  // floats per task of the sum
   std::vector<float> buffers_;
+};
+
+// Each thread slot's buffers for the chunk widths in use (a run has a few: its batches' full
+// chunks and shorter last ones), so that a slot's workspaces keep their shape from one chunk
+// to the next and nothing reallocates. B has a member `width` (0: unused).
+template <class B, size_t K = 4>
+class SlotBuffers {
+ public:
+  void reserve(int slots) {
+    if (slots_.size() < size_t(slots)) slots_.resize(size_t(slots));
+  }
+  B& get(int slot, int64_t width) {
+    std::array<B, K>& s = slots_[size_t(slot)];
+    for (B& b : s)
+      if (b.width == width) return b;
+    for (B& b : s)
+      if (b.width == 0) return b.width = width, b;
+    s[0].width = width;  // more widths than K (not reached): reuse, reallocating
+    return s[0];
+  }
+
+ private:
+  std::vector<std::array<B, K>> slots_;
 };
 
 }  // namespace batchnav

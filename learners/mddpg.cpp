@@ -169,16 +169,6 @@ bool Mddpg::update_due() const {
   return sched_.due(settings_);
 }
 
-Mddpg::ChunkBuffers& Mddpg::chunk_buffers(int slot, Eigen::Index width) {
-  auto& slots = chunks_[size_t(slot)];
-  for (ChunkBuffers& c : slots)
-    if (c.width == width) return c;
-  for (ChunkBuffers& c : slots)
-    if (c.width == 0) return c.width = width, c;
-  slots[0].width = width;  // more widths than slots (not reached): reuse, reallocating
-  return slots[0];
-}
-
 // The chunks of `n` samples: equal widths of at most kTrainChunk (the last may be shorter).
 std::pair<int, Eigen::Index> Mddpg::chunking(Eigen::Index n) {
   const int count = int((n + kTrainChunk - 1) / kTrainChunk);
@@ -241,13 +231,13 @@ UpdateStats Mddpg::gradient_step() {
   // of its own, added in chunk order (GradientChunks): the same bits for any thread count.
   const auto [n_chunks, width] = chunking(b);
   const int slots = GradientChunks::slots(std::max(n_chunks, chunking(m).first));
-  if (chunks_.size() < size_t(slots)) chunks_.resize(size_t(slots));
+  chunks_.reserve(slots);
   chunk_loss_.assign(size_t(std::max(n_chunks, chunking(m).first)), 0.0);
   const float inv_b = 1.0f / float(b), gamma = settings_.gamma;
   grad_chunks_.run(
       n_chunks, critic_.n_params(), critic_.grads.data(), [&](int c, int slot, float* g) {
         const Eigen::Index c0 = c * width, cols = std::min(width, Eigen::Index(b) - c0);
-        ChunkBuffers& cb = chunk_buffers(slot, cols);
+        ChunkBuffers& cb = chunks_.get(slot, cols);
         const ConstMatrixMap in_t[2] = {ConstMatrixMap(s2_.data() + c0 * obs_dim_, obs_dim_, cols),
                                         ConstMatrixMap(a2_.data() + c0 * 2, 2, cols)};
         const Matrix& q2 = critic_target_.forward(cb.critic_t, in_t);
@@ -276,7 +266,7 @@ UpdateStats Mddpg::gradient_step() {
         share_chunks, actor.n_params(), actor.grads.data(), [&](int c, int slot, float* g) {
           const Eigen::Index c0 = c * share_width,
                              cols = std::min(share_width, Eigen::Index(m) - c0);
-          ChunkBuffers& cb = chunk_buffers(slot, cols);
+          ChunkBuffers& cb = chunks_.get(slot, cols);
           const ConstMatrixMap sk(s_.data() + (size_t(k) * m + c0) * obs_dim_, obs_dim_, cols);
           const Matrix& mu = actor.forward(cb.actor, &sk);
           const ConstMatrixMap in_pi[2] = {sk, ConstMatrixMap(mu.data(), 2, cols)};

@@ -118,9 +118,8 @@ class Mddpg : public Agent {
     Workspace critic, critic_t, critic_pi, actor;
     Matrix y, dq, dqa;
   };
-  ChunkBuffers& chunk_buffers(int slot, Eigen::Index width);
   static std::pair<int, Eigen::Index> chunking(Eigen::Index n);
-  std::vector<std::array<ChunkBuffers, 4>> chunks_;
+  SlotBuffers<ChunkBuffers> chunks_;
   GradientChunks grad_chunks_;
   std::vector<double> chunk_loss_;
   Matrix s_, a_, r_, s2_, d_, a2_;

@@ -73,16 +73,6 @@ std::vector<float> Ppo::sigma() const {
   return {s.begin(), s.end()};
 }
 
-Ppo::ChunkBuffers& Ppo::chunk_buffers(int slot, Eigen::Index width) {
-  auto& slots = chunks_[size_t(slot)];
-  for (ChunkBuffers& c : slots)
-    if (c.width == width) return c;
-  for (ChunkBuffers& c : slots)
-    if (c.width == 0) return c.width = width, c;
-  slots[0].width = width;  // more widths than slots (not reached): reuse, reallocating
-  return slots[0];
-}
-
 void Ppo::act(const BatchState& st, float* actions, int64_t step) {
   const int n = st.n;
   ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
@@ -193,7 +183,7 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   const int n_chunks = int((b + kTrainChunk - 1) / kTrainChunk);
   const Eigen::Index chunk = (b + n_chunks - 1) / n_chunks;
   const int slots = GradientChunks::slots(n_chunks);
-  if (chunks_.size() < size_t(slots)) chunks_.resize(size_t(slots));
+  chunks_.reserve(slots);
   chunk_loss_.assign(size_t(n_chunks), ChunkLoss{});
   // For each chunk: net's forward on it, loss(out, chunk, first sample, width, d_out) fills
   // the loss gradient d_out (out_dim x width), then the backward adds the chunk's gradient.
@@ -202,7 +192,7 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   auto chunked = [&](Network& net, bool is_actor, auto&& loss) {
     grad_chunks_.run(n_chunks, net.n_params(), net.grads.data(), [&](int c, int slot, float* g) {
       const Eigen::Index c0 = c * chunk, cols = std::min(chunk, b - c0);
-      ChunkBuffers& cb = chunk_buffers(slot, cols);
+      ChunkBuffers& cb = chunks_.get(slot, cols);
       Workspace& ws = is_actor ? cb.actor_ws : cb.critic_ws;
       Matrix& d_out = is_actor ? cb.d_mean : cb.d_value;
       ConstMatrixMap o(obs_data + c0 * obs_dim_, obs_dim_, cols);

@@ -66,7 +66,6 @@ class Ppo : public Agent {
     Workspace actor_ws, critic_ws;
     Matrix d_mean, d_value;
   };
-  ChunkBuffers& chunk_buffers(int slot, Eigen::Index width);
   struct ChunkLoss {  // one chunk's sums
     double policy = 0.0, value = 0.0;
     float dlogstd[2] = {0.0f, 0.0f};
@@ -75,7 +74,7 @@ class Ppo : public Agent {
   std::array<float, 2> sigma2() const;
 
   Workspace act_ws_, value_ws_, final_ws_;
-  std::vector<std::array<ChunkBuffers, 4>> chunks_;  // per thread slot (GradientChunks)
+  SlotBuffers<ChunkBuffers> chunks_;  // per thread slot (GradientChunks) and chunk width
   GradientChunks grad_chunks_;
   std::vector<ChunkLoss> chunk_loss_;
   RolloutBuffer rollout_;
