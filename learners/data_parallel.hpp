@@ -14,6 +14,8 @@
 #include <vector>
 
 #include "core/parallel.hpp"
+#include "learners/agent.hpp"
+#include "learners/network.hpp"
 
 namespace batchnav {
 
@@ -86,6 +88,50 @@ class SlotBuffers {
 
  private:
   std::vector<std::array<B, K>> slots_;
+};
+
+// A network's forward over n samples (columns) in fixed chunks of at most kChunk on the pool's
+// threads: the chunks depend on n alone, so each sample's output is the same bits for any
+// thread count (and for n <= kChunk the one forward it was before).
+class ChunkedForward {
+ public:
+  static constexpr int kChunk = 256;
+
+  // out(first, cols, y) for each chunk, y its output (output_dim x cols); called on the thread
+  // that ran the chunk, so out must only write the chunk's own columns.
+  template <class Out>
+  void run(const Network& net, const float* in, int in_dim, int n, Out&& out) {
+    const int chunks = (n + kChunk - 1) / kChunk;
+    if (chunks == 0) return;
+    const int width = (n + chunks - 1) / chunks;
+    buffers_.reserve(parallel_threads(chunks, 1));
+    parallel_for_chunks(chunks, 1, [&](int b, int e) {
+      for (int c = b; c < e; ++c) {
+        const int first = c * width, cols = std::min(width, n - first);
+        Workspace& ws = buffers_.get(worker_index(), cols).ws;
+        ConstMatrixMap x(in + int64_t(first) * in_dim, in_dim, cols);
+        out(first, cols, net.forward(ws, &x));
+      }
+    });
+  }
+
+  // The deterministic policy (agent.hpp mean_actions) over the chunks: the actor's output for
+  // obs (n x obs_dim, row-major) clamped to the action bounds, into actions (n x 2).
+  void mean_actions(const Network& actor, const float* obs, int obs_dim, int n, float* actions) {
+    run(actor, obs, obs_dim, n, [&](int first, int cols, const Matrix& mean) {
+      for (int q = 0; q < cols; ++q) {
+        actions[2 * (first + q)] = clamp_a0(mean(0, q));
+        actions[2 * (first + q) + 1] = clamp_a1(mean(1, q));
+      }
+    });
+  }
+
+ private:
+  struct Buffer {
+    int64_t width = 0;
+    Workspace ws;
+  };
+  SlotBuffers<Buffer> buffers_;
 };
 
 }  // namespace batchnav

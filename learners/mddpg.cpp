@@ -139,7 +139,7 @@ int Mddpg::eval_actor() const {
 }
 
 void Mddpg::act_deterministic(const float* obs, int n, float* actions) {
-  mean_actions(actors_[size_t(eval_actor())], det_ws_, obs, obs_dim_, n, actions);
+  det_forward_.mean_actions(actors_[size_t(eval_actor())], obs, obs_dim_, n, actions);
 }
 
 void Mddpg::observe(const BatchState& st, int64_t env_steps) {

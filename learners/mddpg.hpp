@@ -110,7 +110,7 @@ class Mddpg : public Agent {
   Matrix pending_obs_;
   std::vector<float> pending_act_;
   std::vector<Workspace> act_ws_, ws_actor_t_;  // per actor
-  Workspace det_ws_;  // act_deterministic (another batch than act's: its own workspace)
+  ChunkedForward det_forward_;  // act_deterministic (its own workspaces: another batch than act's)
   // A gradient step's chunk buffers, per thread slot and chunk width (a run has at most two
   // widths per minibatch: its full chunks and a shorter last one; the actors' shares two more).
   struct ChunkBuffers {

@@ -76,8 +76,15 @@ std::vector<float> Ppo::sigma() const {
 void Ppo::act(const BatchState& st, float* actions, int64_t step) {
   const int n = st.n;
   ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
-  const Matrix& mean = actor_.forward(act_ws_, &obs);
-  const Matrix& value = critic_.forward(value_ws_, &obs);
+  // Both networks over the batch in fixed chunks on the pool's threads (ChunkedForward).
+  act_mean_.resize(2, n), act_value_.resize(1, n);
+  forward_.run(actor_, st.obs.data(), obs_dim_, n, [&](int first, int cols, const Matrix& y) {
+    act_mean_.middleCols(first, cols) = y;
+  });
+  value_forward_.run(
+      critic_, st.obs.data(), obs_dim_, n,
+      [&](int first, int cols, const Matrix& y) { act_value_.middleCols(first, cols) = y; });
+  const Matrix &mean = act_mean_, &value = act_value_;
   const std::array<float, 2> sig = sigma2();
   const float log_sig_sum = std::log(sig[0]) + std::log(sig[1]);
   const size_t base = size_t(t_) * size_t(n);
@@ -100,7 +107,7 @@ void Ppo::act(const BatchState& st, float* actions, int64_t step) {
 }
 
 void Ppo::act_deterministic(const float* obs, int n, float* actions) {
-  mean_actions(actor_, act_ws_, obs, obs_dim_, n, actions);
+  forward_.mean_actions(actor_, obs, obs_dim_, n, actions);
 }
 
 void Ppo::observe(const BatchState& st, int64_t env_steps) {
@@ -140,9 +147,11 @@ void Ppo::observe(const BatchState& st, int64_t env_steps) {
   ++t_;
   if (t_ == rollout_.steps) {
     if (settings_.bootstrap) {
-      ConstMatrixMap obs(st.obs.data(), obs_dim_, n);
-      const Matrix& v = critic_.forward(value_ws_, &obs);
-      for (int i = 0; i < n; ++i) rollout_.last_value[size_t(i)] = v(0, i);
+      value_forward_.run(critic_, st.obs.data(), obs_dim_, n,
+                         [&](int first, int cols, const Matrix& v) {
+                           for (int q = 0; q < cols; ++q)
+                             rollout_.last_value[size_t(first + q)] = v(0, q);
+                         });
     } else {
       std::fill(rollout_.last_value.begin(), rollout_.last_value.end(), 0.0f);
     }

@@ -73,7 +73,11 @@ class Ppo : public Agent {
   void gather_minibatch(const std::vector<int64_t>& idx);
   std::array<float, 2> sigma2() const;
 
-  Workspace act_ws_, value_ws_, final_ws_;
+  Workspace final_ws_;
+  // The actor's forward (act(), act_deterministic()) and the critic's (act(), the rollout's
+  // last values): one each, so that a workspace keeps its network's shapes.
+  ChunkedForward forward_, value_forward_;
+  Matrix act_mean_, act_value_;       // act(): the networks' outputs over the batch
   SlotBuffers<ChunkBuffers> chunks_;  // per thread slot (GradientChunks) and chunk width
   GradientChunks grad_chunks_;
   std::vector<ChunkLoss> chunk_loss_;

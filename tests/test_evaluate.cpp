@@ -9,10 +9,14 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <vector>
 
+#include "core/parallel.hpp"
+#include "core/rng.hpp"
 #include "envs/env.hpp"
 #include "learners/evaluate.hpp"
 #include "learners/make_agent.hpp"
+#include "learners/ppo.hpp"
 
 using namespace batchnav;
 
@@ -151,4 +155,31 @@ TEST(Evaluate, DrawsEveryTargetInAWorldWithAFixedFirstGoal) {
     EXPECT_LE(std::fabs(t.y), 1.2f);
   }
   EXPECT_LE(at_first_goal, 2) << "the grid has hundreds of cells";
+}
+
+TEST(Evaluate, BatchedInferenceIsTheSameForAnyThreadCount) {
+  // The deterministic policy over 1000 instances runs in 4 chunks of 250 on the pool's threads
+  // (ChunkedForward): the same bits on 1, 2 and 3 threads; over 200 (one chunk) it is the one
+  // forward of agent.hpp's mean_actions.
+  const RunConfig c = resolve_run_config("tb3_4x4_simple_ppo_res_fast", "", {"ppo.hidden=32"});
+  std::unique_ptr<Agent> agent = make_agent(c, observation_dim(c.env));
+  const int n = 1000, d = observation_dim(c.env);
+  std::vector<float> obs(size_t(n) * d);
+  CounterRng rng(stream_key(3, 4));
+  for (float& x : obs) x = rng.uniform(-1.0f, 1.0f);
+  std::vector<std::vector<float>> out;
+  for (int t : {1, 2, 3}) {
+    set_thread_budget(t);
+    out.emplace_back(size_t(n) * 2);
+    agent->act_deterministic(obs.data(), n, out.back().data());
+  }
+  set_thread_budget(1);
+  EXPECT_EQ(out[0], out[1]);
+  EXPECT_EQ(out[0], out[2]);
+  Network& actor = dynamic_cast<Ppo&>(*agent).actor();
+  Workspace ws;
+  std::vector<float> one(200 * 2), batched(200 * 2);
+  mean_actions(actor, ws, obs.data(), d, 200, one.data());
+  agent->act_deterministic(obs.data(), 200, batched.data());
+  EXPECT_EQ(one, batched);
 }
