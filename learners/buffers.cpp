@@ -3,6 +3,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "core/parallel.hpp"
+
 namespace batchnav {
 
 void ReplayBuffer::reset(int64_t capacity, int obs_dim, int act_dim) {
@@ -62,37 +64,49 @@ void RolloutBuffer::reset(int n_instances, int n_steps, int obs_width, int act_w
   last_value.assign(size_t(n), 0.0f);
 }
 
-void compute_advantages(RolloutBuffer& rb, float gamma, float lambda, bool bootstrap) {
-  for (int i = 0; i < rb.n; ++i) {
-    float next_adv = 0.0f, next_ret = 0.0f;
-    for (int t = rb.steps - 1; t >= 0; --t) {
-      const size_t k = size_t(t) * size_t(rb.n) + size_t(i);
-      float v_next;
-      bool chain = false;  // does A_{t+1} continue this segment?
-      if (rb.terminated[k]) {
-        v_next = 0.0f;
-      } else if (rb.truncated[k]) {
-        v_next = bootstrap ? rb.final_value[k] : 0.0f;
-      } else if (t == rb.steps - 1) {
-        v_next = bootstrap ? rb.last_value[size_t(i)] : 0.0f;
-      } else {
-        v_next = rb.value[k + size_t(rb.n)];
-        chain = true;
-      }
-      if (lambda == 1.0f) {  // Monte-Carlo: the reference's own arithmetic, G_t - V(s_t)
-        const float g = rb.reward[k] + gamma * (chain ? next_ret : v_next);
-        rb.ret[k] = g;
-        rb.advantage[k] = g - rb.value[k];
-        next_ret = g;
-        continue;
-      }
-      const float delta = rb.reward[k] + gamma * v_next - rb.value[k];
-      const float adv = chain ? delta + gamma * lambda * next_adv : delta;
-      rb.advantage[k] = adv;
-      rb.ret[k] = adv + rb.value[k];
-      next_adv = adv;
+namespace {
+// Instance i's column of the rollout, from its last step back.
+void advantages_of(RolloutBuffer& rb, int i, float gamma, float lambda, bool bootstrap) {
+  float next_adv = 0.0f, next_ret = 0.0f;
+  for (int t = rb.steps - 1; t >= 0; --t) {
+    const size_t k = size_t(t) * size_t(rb.n) + size_t(i);
+    float v_next;
+    bool chain = false;  // does A_{t+1} continue this segment?
+    if (rb.terminated[k]) {
+      v_next = 0.0f;
+    } else if (rb.truncated[k]) {
+      v_next = bootstrap ? rb.final_value[k] : 0.0f;
+    } else if (t == rb.steps - 1) {
+      v_next = bootstrap ? rb.last_value[size_t(i)] : 0.0f;
+    } else {
+      v_next = rb.value[k + size_t(rb.n)];
+      chain = true;
     }
+    if (lambda == 1.0f) {  // Monte-Carlo: the reference's own arithmetic, G_t - V(s_t)
+      const float g = rb.reward[k] + gamma * (chain ? next_ret : v_next);
+      rb.ret[k] = g;
+      rb.advantage[k] = g - rb.value[k];
+      next_ret = g;
+      continue;
+    }
+    const float delta = rb.reward[k] + gamma * v_next - rb.value[k];
+    const float adv = chain ? delta + gamma * lambda * next_adv : delta;
+    rb.advantage[k] = adv;
+    rb.ret[k] = adv + rb.value[k];
+    next_adv = adv;
   }
+}
+}  // namespace
+
+void compute_advantages(RolloutBuffer& rb, float gamma, float lambda, bool bootstrap) {
+  // Each instance's column on its own, the pool's threads taking groups of 16 instances (from
+  // 256 instances a thread): the same bits for any thread count.
+  parallel_for_chunks(
+      rb.n, 16,
+      [&](int begin, int end) {
+        for (int i = begin; i < end; ++i) advantages_of(rb, i, gamma, lambda, bootstrap);
+      },
+      256);
 }
 
 }  // namespace batchnav
