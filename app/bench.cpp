@@ -102,11 +102,15 @@ std::vector<BenchRow> env_rows(const std::vector<BenchCase>& grid, double second
 
 // The same world in the three modes: env only, env + inference, env + training. The training
 // rows alternate 1- and 2-thread windows of one warmed-up loop each, 3 rounds, and report the
-// medians with their ranges.
+// medians with their ranges; the full run adds the reference (one-instance) PPO presets. (Not
+// the reference DDPG: its update rounds come at episode ends, so its rate depends on how well the
+// policy drives: a policy that keeps arriving ends no episode and updates nothing.)
 void policy_rows(double seconds, bool quick, std::vector<BenchRow>& rows) {
   std::vector<BenchRow> training[2];
-  for (const char* preset :
-       {"tb3_8x8_simple_ppo_mlp_fast", "tb3_8x8_simple_ppo_res_fast", "tb3_8x8_simple_ddpg_fast"}) {
+  std::vector<std::string> presets = {"tb3_8x8_simple_ppo_mlp_fast", "tb3_8x8_simple_ppo_res_fast",
+                                      "tb3_8x8_simple_ddpg_fast"};
+  if (!quick) presets.insert(presets.end(), {"tb3_8x8_simple_ppo_res", "tb3_8x8_simple_ppo_mlp"});
+  for (const std::string& preset : presets) {
     TrainingLoop one(preset, 1), two(preset, 2);
     const double w = quick ? 0.6 : 3.0;
     const Interleaved m =
@@ -125,7 +129,7 @@ void policy_rows(double seconds, bool quick, std::vector<BenchRow>& rows) {
       }
       training[t].push_back(r);
     }
-    std::fprintf(stderr, "\r  env+training: %s done            ", preset);
+    std::fprintf(stderr, "\r  env+training: %s done            ", preset.c_str());
   }
   for (int threads : {1, 2}) {
     BenchCase c{"tb3_8x8_simple", 10, 4096, threads};
