@@ -89,8 +89,8 @@ struct Settings {
   float target_grid = 0.1f;
   std::string target_reject = "nav_bars";  // none | nav_bars | robotis
   float target_clearance = 0.0f;           // reject targets nearer than this to any collider
-  bool target_first_goal =
-      true;  // the world's fixed first goal (ROBOTIS: (0.6, 0)) where it has one
+  // The world's fixed first goal (ROBOTIS: (0.6, 0)) as a run's first target, where it has one.
+  bool target_first_goal = true;
   // Multi-stage episodes (seed 000): K targets per episode, visited one after another; each
   // arrival ends a segment and the robot starts the next leg from where it arrived. 0: endless
   // (a new target after each arrival, the TurtleBot3 worlds).

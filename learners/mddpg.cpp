@@ -218,7 +218,6 @@ UpdateStats Mddpg::gradient_step() {
   draw_minibatch();
   const int b = settings_.batch, n = n_actors(), m = b / n;
   const float inv_m = 1.0f / float(m);
-  const ConstMatrixMap s(s_.data(), obs_dim_, b), s2(s2_.data(), obs_dim_, b), a(a_.data(), 2, b);
 
   // Critic: y = r + gamma (1 - done) Q'(s', mu'_k(s')) with k the actor that made the
   // transition; L = mean over the minibatch = eq. 11's mean over actors (equal shares).
@@ -230,9 +229,9 @@ UpdateStats Mddpg::gradient_step() {
   // The minibatch in fixed chunks on the pool's threads, each chunk's gradient into a buffer
   // of its own, added in chunk order (GradientChunks): the same bits for any thread count.
   const auto [n_chunks, width] = chunking(b);
-  const int slots = GradientChunks::slots(std::max(n_chunks, chunking(m).first));
-  chunks_.reserve(slots);
-  chunk_loss_.assign(size_t(std::max(n_chunks, chunking(m).first)), 0.0);
+  const auto [share_chunks, share_width] = chunking(m);  // the actor step's, below
+  chunks_.reserve(GradientChunks::slots(std::max(n_chunks, share_chunks)));
+  chunk_loss_.assign(size_t(std::max(n_chunks, share_chunks)), 0.0);
   const float inv_b = 1.0f / float(b), gamma = settings_.gamma;
   grad_chunks_.run(
       n_chunks, critic_.n_params(), critic_.grads.data(), [&](int c, int slot, float* g) {
@@ -258,7 +257,6 @@ UpdateStats Mddpg::gradient_step() {
   // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic; the
   // critic's own parameter gradients are not needed here, only d(Q)/d(a). The share in fixed
   // chunks as the critic's minibatch.
-  const auto [share_chunks, share_width] = chunking(m);
   double actor_loss = 0.0;
   for (int k = 0; k < n; ++k) {
     Network& actor = actors_[size_t(k)];
