@@ -191,12 +191,11 @@ UpdateStats Ppo::gradient_step(const std::vector<int64_t>& idx) {
   // stay in cache.
   const int n_chunks = int((b + kTrainChunk - 1) / kTrainChunk);
   const Eigen::Index chunk = (b + n_chunks - 1) / n_chunks;
-  const int slots = GradientChunks::slots(n_chunks);
-  chunks_.reserve(slots);
+  chunks_.reserve(GradientChunks::slots(n_chunks));
   chunk_loss_.assign(size_t(n_chunks), ChunkLoss{});
   // For each chunk: net's forward on it, loss(out, chunk, first sample, width, d_out) fills
   // the loss gradient d_out (out_dim x width), then the backward adds the chunk's gradient.
-  // One workspace and gradient buffer per thread and chunk width (chunk_buffers): nothing
+  // One workspace and loss-gradient buffer per thread and chunk width (chunks_): nothing
   // reallocates.
   auto chunked = [&](Network& net, bool is_actor, auto&& loss) {
     grad_chunks_.run(n_chunks, net.n_params(), net.grads.data(), [&](int c, int slot, float* g) {
