@@ -13,6 +13,7 @@
 #include "app/common.hpp"
 #include "bench/bench_learners.hpp"
 #include "bench/bench_lib.hpp"
+#include "bench/time_to_target.hpp"
 #include "core/atomic_file.hpp"
 #include "core/lidar.hpp"
 #include "core/parallel.hpp"
@@ -33,6 +34,10 @@ struct CaseArgs {
 
 struct BenchArgs {
   bool quick = false, no_learners = false, only_learners = false, no_baseline = false;
+  bool time_to_target = false;
+  int seeds = 3;
+  double target = 0.9;
+  std::vector<std::string> presets;
   std::string json, torch_json;
   double seconds = 0.0;
   CaseArgs cases;
@@ -148,7 +153,48 @@ void policy_rows(double seconds, bool quick, std::vector<BenchRow>& rows) {
   }
 }
 
+// The time-to-target rows alone: each preset x seed on 1 and 2 threads in turn.
+int run_time_to_target(const BenchArgs& a) {
+  std::vector<std::string> presets = a.presets;
+  if (presets.empty())
+    for (const char* w : {"tb3_4x4_simple", "tb3_8x8_simple"})
+      for (const char* l : {"ppo_mlp_fast", "ppo_res_fast", "ddpg_fast"})
+        presets.push_back(std::string(w) + "_" + l);
+  for (const auto& p : presets) (void)resolve_run_config(p, "", {});  // an unknown preset says so
+  if (!a.json.empty()) check_writable(a.json);
+  std::vector<uint64_t> seeds;
+  for (int s = 1; s <= a.seeds; ++s) seeds.push_back(uint64_t(s));
+  TimeToTargetOptions o;
+  o.target = a.target;
+  std::fprintf(stderr,
+               "bench: time to target (%.0f %% success): %zu presets x %d seeds x 1 and 2 "
+               "threads\n",
+               100.0 * o.target, presets.size(), a.seeds);
+  const auto rows = time_to_target_rows(presets, seeds, {1, 2}, o, [](const std::string& line) {
+    std::fprintf(stderr, "  %s\n", line.c_str());
+  });
+  std::cout << "machine: " << machine_description() << "\n" << time_to_target_table(rows, o);
+  if (!a.json.empty()) {
+    nlohmann::ordered_json j;
+    j["machine"] = machine_description();
+    j["time_to_target"] = time_to_target_json(rows, o);
+    write_file_atomic(a.json, j.dump(2) + "\n");
+    std::cout.flush();
+    std::fprintf(stderr, "bench: wrote %s\n", a.json.c_str());
+  }
+  return 0;
+}
+
 int run_bench(BenchArgs a) {
+  if (a.time_to_target) {
+    if (a.quick || a.only_learners || a.no_learners || a.cases.any() || !a.torch_json.empty())
+      throw std::invalid_argument(
+          "bench: --time-to-target runs only the time-to-target rows; drop --quick, "
+          "--learners-only, --no-learners, --torch-json and the named cases");
+    return run_time_to_target(a);
+  }
+  if (!a.presets.empty() || a.seeds != 3 || a.target != 0.9)
+    throw std::invalid_argument("bench: --preset, --seeds and --target belong to --time-to-target");
   const bool learners = (!a.no_learners || a.only_learners) && !a.cases.any();
   if (a.cases.any() && a.only_learners)
     throw std::invalid_argument(
@@ -214,6 +260,17 @@ Command add_bench(CLI::App& app) {
   cmd->add_option("--torch-json", a->torch_json,
                   "PyTorch's figures for the learner rows (bench/torch_learners.py --json; "
                   "scripts/bench_learners runs both)");
+  cmd->add_flag("--time-to-target", a->time_to_target,
+                "only the time-to-target rows: env steps and wall time until the deterministic "
+                "policy reaches 90 % success, 1 and 2 threads (minutes)");
+  cmd->add_option("--preset", a->presets,
+                  "with --time-to-target: these training presets (default: the ppo_mlp, ppo_res "
+                  "and ddpg fast presets of tb3_4x4_simple and tb3_8x8_simple)");
+  cmd->add_option("--seeds", a->seeds, "with --time-to-target: seeds 1..N per preset (default 3)")
+      ->check(CLI::Range(1, 100));
+  cmd->add_option("--target", a->target,
+                  "with --time-to-target: the deterministic success rate to reach (default 0.9)")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_flag("--no-baseline", a->no_baseline,
                 "skip the Box2D baseline (its columns read - ; 0 in the JSON): only our steps/s");
   cmd->add_option("--world", a->cases.worlds,

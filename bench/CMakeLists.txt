@@ -1,6 +1,6 @@
 # Measurement code shared by `batchnav bench` and the Google Benchmark binary.
 find_package(nlohmann_json 3 REQUIRED)
-add_library(batchnav_bench_lib bench_lib.cpp bench_learners.cpp)
+add_library(batchnav_bench_lib bench_lib.cpp bench_learners.cpp time_to_target.cpp)
 target_include_directories(batchnav_bench_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(batchnav_bench_lib PUBLIC batchnav_learners nlohmann_json::nlohmann_json)
 

@@ -22,7 +22,7 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 set(BATCHNAV_CLI_CASES basics rollout_columns rollout_actions_file rollout_actions_errors
   rollout_bad_inputs render_png render_svg train_eval train_run_folder
   outputs_that_are_not_files train_ddpg bench_named_cases bench_markdown
-  bench_bad_inputs bench_learners_script chunk_times_one_row_per_chunk chunk_times_split
+  bench_bad_inputs bench_time_to_target bench_learners_script chunk_times_one_row_per_chunk chunk_times_split
   chunk_times_step_times sweep_run_status_report sweep_bad_specs sweep_lock
   sweep_failed_trial sweep_kill9 repro_kill9 sweep_mpi repro_study repro_parallel_mpi)
 foreach(cli_case IN LISTS BATCHNAV_CLI_CASES)

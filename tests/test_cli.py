@@ -600,12 +600,42 @@ def bench_bad_inputs():
     error_of(["bench", "--world", "nope"], "unknown world 'nope'")
     error_of(["bench", "--learners-only", "--envs", 64], "--learners-only measures no env cases")
     error_of(["bench", "--no-learners", "--torch-json", path("t.json")], "--torch-json")
+    error_of(["bench", "--time-to-target", "--quick"], "--time-to-target runs only")
+    error_of(["bench", "--seeds", 2], "--seeds and --target belong to --time-to-target")
+    error_of(["bench", "--time-to-target", "--preset", "nope"], "nope")
     with open(path("t.json"), "w") as f:
         f.write("[{\"algo\": \"ddpg\", ")
     error_of(["bench", "--learners-only", "--torch-json", path("t.json")], f"{path('t.json')}: not JSON")
     # An output that cannot be written fails before minutes of measuring.
     fails_up_front(["bench", "--json", path("no_such_dir/b.json")],
                    f"{path('no_such_dir/b.json')}: its folder", "does not exist")
+
+
+@case
+def bench_time_to_target():
+    # Each seed on 1 and 2 threads: the same env steps (the learners' results do not depend on
+    # the thread count), one evaluation per reached run at target 0 (the first), and the table's
+    # "steps as 1 thread" column says they agree. A run's wall time excludes its evaluations.
+    f = path("ttt.json")
+    out, _ = run(["bench", "--time-to-target", "--preset", "tb3_4x4_simple_ddpg_fast", "--seeds", 2,
+                  "--target", 0, "--json", f])
+    d = json.load(open(f))["time_to_target"]
+    check(d["target_success"] == 0 and d["episodes"] == 200 and d["eval_every"] == 4096, str(d))
+    rows = d["rows"]
+    check([r["threads"] for r in rows] == [1, 2], f"rows: {rows}")
+    for r in rows:
+        check(r["preset"] == "tb3_4x4_simple_ddpg_fast" and r["world"] == "tb3_4x4_simple" and
+              r["budget"] == 300000 and r["reached"] == 2, str(r))
+        check([x["seed"] for x in r["runs"]] == [1, 2], str(r))
+        for x in r["runs"]:
+            check(x["reached"] and x["evaluations"] == 1 and x["train_s"] > 0 and x["eval_s"] > 0,
+                  str(x))
+            # The first update boundary at or after 4096 steps (32 instances a step).
+            check(4096 <= x["env_steps"] < 4096 + 32 * 1000, str(x))
+    check([x["env_steps"] for x in rows[0]["runs"]] == [x["env_steps"] for x in rows[1]["runs"]],
+          f"env steps differ by thread count: {rows}")
+    line = [l for l in out.splitlines() if l.startswith("tb3_4x4_simple_ddpg_fast") and " 2 " in l]
+    check(len(line) == 1 and line[0].rstrip().endswith("yes"), f"table: {out}")
 
 
 def fake_python(name, torch_ok):
