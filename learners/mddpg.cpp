@@ -1,6 +1,7 @@
 #include "learners/mddpg.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <limits>
 #include <string>
@@ -28,8 +29,11 @@ void check_ddpg_memory(const DdpgSettings& d, int n, int rings, int64_t cap, int
   const double replay = double(n) * rings * double(cap) * (2.0 * obs_dim + 2 + 2) * f;
   const double per_thread =
       4 * (3 * workspace_bytes(critic, chunk) + workspace_bytes(actor, chunk));
+  // The actor step's chunk gradients past each actor's chunk 0 (gradient_step).
+  const double actor_chunks = double(n) * (std::ceil(share / double(Mddpg::kTrainChunk)) - 1.0) *
+                              double(actor.n_params()) * f;
   const double batch = b * (2.0 * obs_dim + 8) * f + n * workspace_bytes(actor, share) +
-                       std::max(1, thread_budget()) * per_thread;
+                       actor_chunks + std::max(1, thread_budget()) * per_thread;
   check_memory(replay + batch, "ddpg.buffer = " + std::to_string(d.buffer) + " (replay memory, " +
                                    gib_text(replay) +
                                    " GiB) with ddpg.batch = " + std::to_string(d.batch) +
@@ -222,10 +226,12 @@ UpdateStats Mddpg::gradient_step() {
   // Critic: y = r + gamma (1 - done) Q'(s', mu'_k(s')) with k the actor that made the
   // transition; L = mean over the minibatch = eq. 11's mean over actors (equal shares).
   a2_.resize(2, b);
-  for (int k = 0; k < n; ++k) {
-    const ConstMatrixMap s2k(s2_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
-    a2_.middleCols(k * m, m) = actor_targets_[size_t(k)].forward(ws_actor_t_[size_t(k)], &s2k);
-  }
+  parallel_for_chunks(n, 1, [&](int k0, int k1) {  // each target actor its own workspace
+    for (int k = k0; k < k1; ++k) {
+      const ConstMatrixMap s2k(s2_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
+      a2_.middleCols(k * m, m) = actor_targets_[size_t(k)].forward(ws_actor_t_[size_t(k)], &s2k);
+    }
+  });
   // The minibatch in fixed chunks on the pool's threads, each chunk's gradient into a buffer
   // of its own, added in chunk order (GradientChunks): the same bits for any thread count.
   const auto [n_chunks, width] = chunking(b);
@@ -256,28 +262,52 @@ UpdateStats Mddpg::gradient_step() {
 
   // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic; the
   // critic's own parameter gradients are not needed here, only d(Q)/d(a). The share in fixed
-  // chunks as the critic's minibatch.
+  // chunks as the critic's minibatch; every actor's chunks are tasks of one parallel loop
+  // (actor k's chunk 0 straight into its grads, the others into buffers of their own), and
+  // each actor's sum adds them in chunk order, as GradientChunks does: the same bits as one
+  // actor after another, for any thread count.
+  const int64_t np = actors_[0].n_params();
+  const int tasks = n * share_chunks;
+  if (actor_buffers_.size() < size_t(n) * size_t(share_chunks - 1) * size_t(np))
+    actor_buffers_.resize(size_t(n) * size_t(share_chunks - 1) * size_t(np));
+  auto buffer = [&](int k, int c) {
+    return c == 0 ? actors_[size_t(k)].grads.data()
+                  : actor_buffers_.data() +
+                        (size_t(k) * size_t(share_chunks - 1) + size_t(c - 1)) * size_t(np);
+  };
+  chunks_.reserve(parallel_threads(tasks, 1));
+  chunk_loss_.resize(std::max(chunk_loss_.size(), size_t(tasks)));
+  parallel_for_chunks(tasks, 1, [&](int t0, int t1) {
+    for (int t = t0; t < t1; ++t) {
+      const int k = t / share_chunks, c = t % share_chunks;
+      Network& actor = actors_[size_t(k)];
+      const Eigen::Index c0 = c * share_width, cols = std::min(share_width, Eigen::Index(m) - c0);
+      ChunkBuffers& cb = chunks_.get(worker_index(), cols);
+      const ConstMatrixMap sk(s_.data() + (size_t(k) * m + c0) * obs_dim_, obs_dim_, cols);
+      const Matrix& mu = actor.forward(cb.actor, &sk);
+      const ConstMatrixMap in_pi[2] = {sk, ConstMatrixMap(mu.data(), 2, cols)};
+      const Matrix& qpi = critic_.forward(cb.critic_pi, in_pi);
+      chunk_loss_[size_t(t)] = -double(qpi.sum());
+      cb.dqa.setConstant(1, cols, -inv_m);
+      critic_.backward_to(cb.critic_pi, cb.dqa, nullptr, false, true);
+      actor.backward_to(cb.actor, cb.critic_pi.grad(1), buffer(k, c), false, false, true);
+    }
+  });
+  parallel_for_chunks(n, 1, [&](int k0, int k1) {  // each actor's sum and Adam step
+    for (int k = k0; k < k1; ++k) {
+      float* out = actors_[size_t(k)].grads.data();
+      for (int c = 1; c < share_chunks; ++c) {
+        const float* g = buffer(k, c);
+        for (int64_t i = 0; i < np; ++i) out[i] += g[i];
+      }
+      actor_opts_[size_t(k)].step(actors_[size_t(k)].params, actors_[size_t(k)].grads);
+    }
+  });
   double actor_loss = 0.0;
   for (int k = 0; k < n; ++k) {
-    Network& actor = actors_[size_t(k)];
-    grad_chunks_.run(
-        share_chunks, actor.n_params(), actor.grads.data(), [&](int c, int slot, float* g) {
-          const Eigen::Index c0 = c * share_width,
-                             cols = std::min(share_width, Eigen::Index(m) - c0);
-          ChunkBuffers& cb = chunks_.get(slot, cols);
-          const ConstMatrixMap sk(s_.data() + (size_t(k) * m + c0) * obs_dim_, obs_dim_, cols);
-          const Matrix& mu = actor.forward(cb.actor, &sk);
-          const ConstMatrixMap in_pi[2] = {sk, ConstMatrixMap(mu.data(), 2, cols)};
-          const Matrix& qpi = critic_.forward(cb.critic_pi, in_pi);
-          chunk_loss_[size_t(c)] = -double(qpi.sum());
-          cb.dqa.setConstant(1, cols, -inv_m);
-          critic_.backward_to(cb.critic_pi, cb.dqa, nullptr, false, true);
-          actor.backward_to(cb.actor, cb.critic_pi.grad(1), g, false, false, true);
-        });
     double share_loss = 0.0;
-    for (int c = 0; c < share_chunks; ++c) share_loss += chunk_loss_[size_t(c)];
+    for (int c = 0; c < share_chunks; ++c) share_loss += chunk_loss_[size_t(k * share_chunks + c)];
     actor_loss += share_loss * inv_m;
-    actor_opts_[size_t(k)].step(actor.params, actor.grads);
   }
 
   soft_update(critic_target_.params, critic_.params, settings_.tau);

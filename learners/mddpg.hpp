@@ -122,6 +122,7 @@ class Mddpg : public Agent {
   SlotBuffers<ChunkBuffers> chunks_;
   GradientChunks grad_chunks_;
   std::vector<double> chunk_loss_;
+  std::vector<float> actor_buffers_;  // the actor step's chunk gradients past each chunk 0
   Matrix s_, a_, r_, s2_, d_, a2_;
   std::vector<int> kinds_;
 };
