@@ -90,14 +90,7 @@ bool inside_run(const std::string& out, const std::string& dir) {
 }
 
 int run_eval(const EvalArgs& a) {
-  namespace fs = std::filesystem;
-  // The run folder D, or its checkpoint folder D/checkpoint (with or without a trailing
-  // slash): both stand for D.
-  std::string dir = a.checkpoint;
-  fs::path given(dir);
-  if (given.filename().empty() && given.has_parent_path()) given = given.parent_path();
-  if (given.filename() == "checkpoint")
-    dir = given.has_parent_path() ? given.parent_path().string() : ".";
+  const std::string dir = run_folder_of(a.checkpoint);
   // The outputs are checked before the evaluation, which may take minutes.
   if (!a.json.empty()) check_writable(a.json);
   if (!a.render.empty()) check_picture_path(a.render);
@@ -108,35 +101,10 @@ int run_eval(const EvalArgs& a) {
                               (!a.render.empty() && inside_run(a.render, dir))))
     lock = std::make_unique<FolderLock>(dir, "an evaluation writing into the run");
   LoadedCheckpoint ck = load_checkpoint(dir);
-  Settings s = ck.config.env;
-  if (!a.world.empty() && a.world != s.world) {
-    s = resolve_settings(a.world, "", a.overrides);
-  } else {
-    ConfigSchema schema = bind_settings(s);
-    for (const auto& o : a.overrides) schema.set_override(o);
-    validate_settings(s);
-  }
+  const bool draw = !a.render.empty();
+  Settings s = eval_settings(ck.config.env, *ck.agent, a.world, a.overrides, a.episodes, draw);
   if (a.threads >= 0) s.threads = a.threads;
   set_thread_budget(s.threads);
-  const bool draw = !a.render.empty();
-  {
-    s.n_envs = 1;
-    BatchEnv probe(s);  // the observation must be the one the policy was trained on
-    const int want = observation_dim(ck.config.env);
-    if (probe.obs_dim() != want)
-      throw std::runtime_error(
-          "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
-          "-wide observations; the checkpoint's policy takes " + std::to_string(want));
-    // One instance per episode: its env state, the policy's activations and, when drawing,
-    // its path (a point per step, with the vector's room to grow).
-    const double path_points = double(s.max_steps) * std::max(1, s.target_count) + 2;
-    const double per_episode = double(probe.state().bytes_per_instance()) +
-                               ck.agent->deterministic_bytes_per_instance() +
-                               (draw ? path_points * 2 * sizeof(Vec2) : 0.0);
-    check_memory(double(a.episodes) * per_episode,
-                 "eval --episodes " + std::to_string(a.episodes) + (draw ? " with --render" : ""));
-  }
-  s.n_envs = a.episodes;
   warn_on_observation_change(ck.config.env, s);
   std::vector<std::vector<Vec2>> paths;
   std::vector<Vec2> targets;

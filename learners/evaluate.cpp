@@ -4,8 +4,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "core/memory.hpp"
 #include "core/rng.hpp"
 #include "envs/env.hpp"
 
@@ -161,6 +163,44 @@ std::string eval_json(const EvalResult& r, const std::string& world, const std::
       "mean_path_length_m, mean_steps and mean_time_to_target_s are over successful episodes";
   // A path that is not UTF-8 is written with U+FFFD in place of its bad bytes (not an error).
   return j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n";
+}
+
+std::string run_folder_of(const std::string& given_path) {
+  namespace fs = std::filesystem;
+  fs::path given(given_path);
+  if (given.filename().empty() && given.has_parent_path()) given = given.parent_path();
+  if (given.filename() == "checkpoint")
+    return given.has_parent_path() ? given.parent_path().string() : ".";
+  return given_path;
+}
+
+Settings eval_settings(const Settings& trained, const Agent& agent, const std::string& world,
+                       const std::vector<std::string>& overrides, int episodes, bool keep_paths) {
+  Settings s = trained;
+  if (!world.empty() && world != s.world) {
+    s = resolve_settings(world, "", overrides);
+  } else {
+    ConfigSchema schema = bind_settings(s);
+    for (const auto& o : overrides) schema.set_override(o);
+    validate_settings(s);
+  }
+  s.n_envs = 1;
+  BatchEnv probe(s);  // the observation must be the one the policy was trained on
+  const int want = observation_dim(trained);
+  if (probe.obs_dim() != want)
+    throw std::runtime_error(
+        "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
+        "-wide observations; the checkpoint's policy takes " + std::to_string(want));
+  // One instance per episode: its env state, the policy's activations and, when drawing, its
+  // path (a point per step, with the vector's room to grow).
+  const double path_points = double(s.max_steps) * std::max(1, s.target_count) + 2;
+  const double per_episode = double(probe.state().bytes_per_instance()) +
+                             agent.deterministic_bytes_per_instance() +
+                             (keep_paths ? path_points * 2 * sizeof(Vec2) : 0.0);
+  check_memory(double(episodes) * per_episode, "eval --episodes " + std::to_string(episodes) +
+                                                   (keep_paths ? " with --render" : ""));
+  s.n_envs = episodes;
+  return s;
 }
 
 }  // namespace batchnav

@@ -41,4 +41,17 @@ EvalResult evaluate(Agent& agent, Settings env_settings, int episodes, uint64_t 
 // indent, a newline at the end).
 std::string eval_json(const EvalResult& r, const std::string& world, const std::string& source);
 
+// A run folder named as given: D or its checkpoint folder D/checkpoint (with or without a
+// trailing slash) both stand for D.
+std::string run_folder_of(const std::string& given);
+
+// The settings a trained policy is evaluated in (`batchnav eval`, the Python package): the
+// run's env settings with `overrides`, or, with `world` other than the run's, that world's with
+// them; n_envs = episodes. Throws ConfigError on a bad override, std::runtime_error when the
+// world's observation is not the width the policy takes, and when `episodes` instances (with
+// their paths, when keep_paths) would not fit in memory.
+Settings eval_settings(const Settings& trained, const Agent& agent, const std::string& world,
+                       const std::vector<std::string>& overrides, int episodes,
+                       bool keep_paths = false);
+
 }  // namespace batchnav
