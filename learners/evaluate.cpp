@@ -188,9 +188,8 @@ Settings eval_settings(const Settings& trained, const Agent& agent, const std::s
   BatchEnv probe(s);  // the observation must be the one the policy was trained on
   const int want = observation_dim(trained);
   if (probe.obs_dim() != want)
-    throw std::runtime_error(
-        "eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
-        "-wide observations; the checkpoint's policy takes " + std::to_string(want));
+    throw ConfigError("eval: world " + s.world + " gives " + std::to_string(probe.obs_dim()) +
+                      "-wide observations; the checkpoint's policy takes " + std::to_string(want));
   // One instance per episode: its env state, the policy's activations and, when drawing, its
   // path (a point per step, with the vector's room to grow).
   const double path_points = double(s.max_steps) * std::max(1, s.target_count) + 2;

@@ -47,9 +47,9 @@ std::string run_folder_of(const std::string& given);
 
 // The settings a trained policy is evaluated in (`batchnav eval`, the Python package): the
 // run's env settings with `overrides`, or, with `world` other than the run's, that world's with
-// them; n_envs = episodes. Throws ConfigError on a bad override, std::runtime_error when the
-// world's observation is not the width the policy takes, and when `episodes` instances (with
-// their paths, when keep_paths) would not fit in memory.
+// them; n_envs = episodes. Throws ConfigError on a bad override and when the world's
+// observation is not the width the policy takes; check_memory's error when `episodes`
+// instances (with their paths, when keep_paths) would not fit in memory.
 Settings eval_settings(const Settings& trained, const Agent& agent, const std::string& world,
                        const std::vector<std::string>& overrides, int episodes,
                        bool keep_paths = false);

@@ -1,0 +1,288 @@
+"""batchnav from Python: a Gymnasium-style vector env over the simulator's own buffers, training,
+trained policies and their evaluation (docs/PYTHON.md).
+
+    import batchnav
+    with batchnav.VecEnv("tb3_4x4_simple", 64, seed=1) as env:
+        obs, info = env.reset()
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+Config keys are keyword arguments with ``__`` for the dot (``reward__arrive=150`` is the CLI's
+``reward.arrive=150``), or a dict ``config={"reward.arrive": 150}``; both may be given.
+"""
+
+import json as _json
+import os as _os
+
+import numpy as _np
+
+from . import _core
+
+__all__ = ["VecEnv", "Box", "Policy", "train", "evaluate", "worlds", "presets"]
+
+
+def _overrides(config, kwargs):
+    """key=value strings from a config dict and ``a__b=v`` keyword arguments."""
+    items = []
+    if config is not None:
+        if not isinstance(config, dict):
+            raise TypeError(f"config must be a dict of config keys, got {type(config).__name__}")
+        items += list(config.items())
+    items += [(k.replace("__", "."), v) for k, v in kwargs.items()]
+    out = []
+    for k, v in items:
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = ",".join(str(x) for x in v)
+        out.append(f"{k}={v}")
+    return out
+
+
+def _threads(threads):
+    if threads is None:
+        return 0
+    if isinstance(threads, bool) or not isinstance(threads, int):
+        raise TypeError(f"threads must be an int or None, got {type(threads).__name__}")
+    return threads
+
+
+try:  # gymnasium's Box where it is installed, else the small one below
+    from gymnasium.spaces import Box as _GymBox
+except ImportError:  # pragma: no cover - depends on the machine
+    _GymBox = None
+
+
+class _SmallBox:
+    """A box in R^n with gymnasium.spaces.Box's basic fields: shape, dtype, low, high,
+    sample() and contains()."""
+
+    def __init__(self, low, high, shape, dtype=_np.float32, seed=None):
+        self.shape = tuple(shape)
+        self.dtype = _np.dtype(dtype)
+        self.low = _np.broadcast_to(_np.asarray(low, dtype=self.dtype), self.shape).copy()
+        self.high = _np.broadcast_to(_np.asarray(high, dtype=self.dtype), self.shape).copy()
+        self._rng = _np.random.default_rng(seed)
+
+    def seed(self, seed=None):
+        self._rng = _np.random.default_rng(seed)
+
+    def sample(self):
+        lo = _np.where(_np.isfinite(self.low), self.low, -1.0)
+        hi = _np.where(_np.isfinite(self.high), self.high, 1.0)
+        return self._rng.uniform(lo, hi).astype(self.dtype)
+
+    def contains(self, x):
+        x = _np.asarray(x)
+        return x.shape == self.shape and bool(_np.all(x >= self.low) and _np.all(x <= self.high))
+
+    def __repr__(self):
+        return f"Box({self.low.min()}, {self.high.max()}, {self.shape}, {self.dtype})"
+
+
+def Box(low, high, shape, dtype=_np.float32):
+    """gymnasium.spaces.Box when gymnasium is importable, else an equivalent small Box."""
+    if _GymBox is not None:
+        return _GymBox(low=_np.broadcast_to(_np.asarray(low, dtype), shape).copy(),
+                       high=_np.broadcast_to(_np.asarray(high, dtype), shape).copy(),
+                       shape=shape, dtype=dtype)
+    return _SmallBox(low, high, shape, dtype)
+
+
+class VecEnv:
+    """``num_envs`` instances of one world stepped together in C++ (Gymnasium's vector-env
+    shape, same-step autoreset).
+
+    ``step(actions)`` returns ``(obs, reward, terminated, truncated, info)``. Those arrays are
+    NumPy views of the env's own buffers: the same objects every step, their contents
+    overwritten by the next ``step()`` or ``reset()`` (copy what you keep). Where an instance's
+    segment ended (terminated or truncated), ``obs`` is already the first observation of the next
+    one and ``info["final_obs"]`` holds the observation it ended with (valid where
+    ``info["_final_obs"]`` is True); ``info["outcome"]`` says how it ended (0 none, 1 arrival,
+    2 collision, 3 timeout, 4 impassable zone). The views are read-only; ``env.actions`` is the
+    writable action block (``num_envs x 2``, float32): write it in place and call ``step()``
+    with no argument (or pass it) to step without a copy. A view keeps the buffers alive after
+    ``close()``, with its last contents.
+
+    ``pose``, ``target`` and ``ranges`` are copies, made when read (those columns are stored in
+    per-thread parts).
+    """
+
+    metadata = {"autoreset_mode": "same-step"}
+
+    def __init__(self, world, num_envs, seed=0, threads=None, config=None, **overrides):
+        self._core = _core.VecEnvCore(str(world), int(num_envs), int(seed), _threads(threads),
+                                      _overrides(config, overrides))
+        c = self._core
+        self.num_envs = c.n_envs
+        self.world = c.world
+        self._obs, self._final_obs = c.obs(), c.final_obs()
+        self._reward, self._terminated, self._truncated = c.reward(), c.terminated(), c.truncated()
+        self._outcome, self._actions = c.outcome(), c.actions()
+        self._mask = _np.zeros(self.num_envs, dtype=bool)
+        d = c.obs_dim
+        self.single_observation_space = Box(-_np.inf, _np.inf, (d,))
+        self.single_action_space = Box(_np.array([0.0, -1.0]), _np.array([1.0, 1.0]), (2,))
+        self.observation_space = Box(-_np.inf, _np.inf, (self.num_envs, d))
+        self.action_space = Box(_np.tile([0.0, -1.0], (self.num_envs, 1)),
+                                _np.tile([1.0, 1.0], (self.num_envs, 1)), (self.num_envs, 2))
+        self._mask.setflags(write=False)
+
+    # -- Gymnasium's vector API
+    def reset(self, seed=None, options=None):
+        """Every instance at the start pose with a fresh target. ``seed`` seeds every random
+        stream; without one the first reset uses the constructor's seed and later ones the next
+        seed of its stream. ``options`` is accepted and must be None or empty."""
+        if options:
+            raise ValueError(f"reset: options are not supported, got {options!r}")
+        self._core.reset(None if seed is None else int(seed))
+        return self._obs, {}
+
+    def step(self, actions=None):
+        """``actions``: float32, shape (num_envs, 2), C-contiguous (a0 in [0, 1]: forward speed,
+        a1 in [-1, 1]: turn rate; values outside are clamped; NaN or infinite values follow
+        ``env.nonfinite_action``: an error by default, the env left as it was). None: the
+        actions already written into ``env.actions``."""
+        self._core.step(actions)
+        m = self._mask
+        m.setflags(write=True)
+        _np.logical_or(self._terminated, self._truncated, out=m)
+        m.setflags(write=False)
+        info = {"final_obs": self._final_obs, "_final_obs": m, "outcome": self._outcome}
+        return self._obs, self._reward, self._terminated, self._truncated, info
+
+    def close(self):
+        self._core.close()
+
+    @property
+    def closed(self):
+        return self._core.closed
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def __repr__(self):
+        state = "closed" if self.closed else f"{self.num_envs} envs"
+        return f"VecEnv({self.world!r}, {state})"
+
+    # -- views and copies
+    @property
+    def actions(self):
+        self._core.n_envs  # raises on a closed env
+        return self._actions
+
+    @property
+    def obs(self):
+        self._core.n_envs
+        return self._obs
+
+    @property
+    def outcome(self):
+        self._core.n_envs
+        return self._outcome
+
+    @property
+    def pose(self):
+        """(num_envs, 3) float32 copy: x, y (m), yaw (rad)."""
+        return self._core.pose()
+
+    @property
+    def target(self):
+        """(num_envs, 2) float32 copy: the current target's x, y (m)."""
+        return self._core.target()
+
+    @property
+    def ranges(self):
+        """(num_envs, readings) float32 copy of the last LiDAR scan (m)."""
+        return self._core.ranges()
+
+    @property
+    def threads(self):
+        return self._core.threads
+
+    def state_hash(self):
+        """The simulated state's hash (BatchState::hash): equal states, equal hashes."""
+        return self._core.state_hash()
+
+
+class Policy:
+    """A trained policy (a `batchnav train` run folder), acting deterministically in C++."""
+
+    def __init__(self, core):
+        self._core = core
+
+    @classmethod
+    def load(cls, checkpoint_dir):
+        """The run folder D (or D/checkpoint)."""
+        d = _os.fspath(checkpoint_dir)
+        if not _os.path.isdir(d):
+            raise FileNotFoundError(f"{d}: no such run folder")
+        return cls(_core.PolicyCore(d))
+
+    def act(self, obs):
+        """Mean actions (n, 2) float32 for observations (n, obs_dim) float32."""
+        return self._core.act(obs)
+
+    @property
+    def obs_dim(self):
+        return self._core.obs_dim
+
+    @property
+    def world(self):
+        return self._core.world
+
+    @property
+    def algo(self):
+        return self._core.algo
+
+    @property
+    def env_steps(self):
+        return self._core.env_steps
+
+    def evaluate(self, episodes=200, seed=12345, world=None, threads=None, config=None,
+                 **overrides):
+        """`batchnav eval`: ``episodes`` deterministic episodes, the same fields as
+        ``eval --json`` as a dict."""
+        text = self._core.evaluate(int(episodes), int(seed), world or "",
+                                   _overrides(config, overrides),
+                                   -1 if threads is None else _threads(threads))
+        return _json.loads(text)
+
+
+def evaluate(checkpoint_dir, episodes=200, seed=12345, world=None, threads=None, config=None,
+             **overrides):
+    """`batchnav eval --checkpoint DIR --json`: the same fields, as a dict."""
+    return Policy.load(checkpoint_dir).evaluate(episodes, seed, world, threads, config,
+                                                **overrides)
+
+
+def train(preset, out, callback=None, resume=False, force=False, threads=None, quiet=True,
+          config=None, **overrides):
+    """`batchnav train --preset PRESET --out OUT key=value...` in this process.
+
+    ``callback(report)``, if given, sees each updates.csv row (``report["kind"] ==
+    "update"``) and each selection evaluation (``"selection"``) as a dict; returning False
+    stops the run at that update boundary with a checkpoint (``resume=True`` takes it on).
+    An exception in the callback stops the run the same way and is raised here. Returns a
+    dict: env_steps, episodes, updates, wall_s, env_steps_per_s, stopped, out, and eval (the
+    final evaluation's ``eval --json`` fields, None when the run was stopped)."""
+    o = _overrides(config, overrides)
+    s = _core.train("" if preset is None else str(preset), _os.fspath(out), o, bool(resume),
+                    bool(force), -1 if threads is None else _threads(threads), bool(quiet),
+                    callback)
+    text = s.pop("eval_json")
+    s["eval"] = None if text is None else _json.loads(text)
+    return s
+
+
+def worlds():
+    """{name: description} of the world presets."""
+    return dict(_core.worlds())
+
+
+def presets():
+    """{name: {"world": ..., "description": ...}} of the training presets."""
+    return {n: {"world": w, "description": d} for n, w, d in _core.presets()}

@@ -1,0 +1,464 @@
+// batchnav._core: the C++ side of the Python package (python/batchnav/__init__.py builds the
+// Gymnasium-shaped API on it). The env's exported blocks (obs, final_obs, reward, terminated,
+// truncated, outcome, action) are handed out as NumPy arrays over BatchState's own columns:
+// no copy per step. Each such array holds a reference to the env's state (a capsule with a
+// shared_ptr), so the memory stays valid while any array lives, also after close().
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <mutex>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/config.hpp"
+#include "core/parallel.hpp"
+#include "core/rng.hpp"
+#include "envs/env.hpp"
+#include "envs/worlds.hpp"
+#include "learners/checkpoint.hpp"
+#include "learners/evaluate.hpp"
+#include "learners/learner_settings.hpp"
+#include "learners/trainer.hpp"
+
+namespace py = pybind11;
+using namespace batchnav;
+
+namespace {
+
+// thread budget n (0: all hardware threads) for the calls below; the budget is the process's.
+void use_threads(int n) {
+  if (thread_budget() != (n > 0 ? n : int(std::thread::hardware_concurrency())))
+    set_thread_budget(n);
+}
+
+struct EnvCore {
+  std::unique_ptr<BatchEnv> env;
+  std::mutex m;  // one step or reset at a time
+};
+
+// A NumPy array over `data` (shape, element strides) that keeps `owner` alive.
+template <class T>
+py::array view(const std::shared_ptr<EnvCore>& owner, T* data, std::vector<py::ssize_t> shape,
+               bool writeable, const py::dtype& dt = py::dtype::of<T>()) {
+  std::vector<py::ssize_t> strides(shape.size());
+  py::ssize_t s = py::ssize_t(sizeof(T));
+  for (size_t k = shape.size(); k-- > 0;) {
+    strides[k] = s;
+    s *= shape[k];
+  }
+  auto* keep = new std::shared_ptr<EnvCore>(owner);
+  py::capsule base(keep, [](void* p) { delete static_cast<std::shared_ptr<EnvCore>*>(p); });
+  py::array a(dt, shape, strides, data, base);
+  if (!writeable) a.attr("setflags")(py::arg("write") = false);
+  return a;
+}
+
+class VecEnvCore {
+ public:
+  VecEnvCore(const std::string& world, int n, int64_t seed, int threads,
+             const std::vector<std::string>& overrides) {
+    if (n < 1 || n > (1 << 24))
+      throw std::invalid_argument("num_envs = " + std::to_string(n) +
+                                  " is out of range [1, 16777216]");
+    if (seed < 0) throw std::invalid_argument("seed = " + std::to_string(seed) + " is negative");
+    if (threads < 0 || threads > 1024)
+      throw std::invalid_argument("threads = " + std::to_string(threads) +
+                                  " is out of range [0, 1024] (0: all hardware threads)");
+    Settings s = resolve_settings(world, "", overrides);
+    s.n_envs = n;
+    s.seed = seed;
+    s.threads = threads;
+    validate_settings(s);
+    threads_ = threads;
+    seed_ = uint64_t(seed);
+    use_threads(threads_);
+    core_ = std::make_shared<EnvCore>();
+    core_->env = std::make_unique<BatchEnv>(s);
+  }
+
+  void close() { core_.reset(); }
+  bool closed() const { return !core_; }
+
+  void reset(std::optional<int64_t> seed) {
+    auto c = live();
+    if (seed) {
+      if (*seed < 0)
+        throw std::invalid_argument("seed = " + std::to_string(*seed) + " is negative");
+      seed_ = uint64_t(*seed);
+      resets_ = 0;
+    }
+    // The first reset after a seed uses it as it is (the env's own reset(seed)); later ones
+    // without a seed draw the next seed of its stream.
+    const uint64_t s =
+        resets_ == 0 ? seed_ : stream_key(seed_, 0x5245534554ull /* RESET */, uint64_t(resets_));
+    ++resets_;
+    py::gil_scoped_release nogil;
+    std::lock_guard<std::mutex> lock(c->m);
+    use_threads(threads_);
+    c->env->reset(s);
+  }
+
+  // actions: None (the action block holds them) or a C-contiguous float32 (num_envs, 2) array.
+  void step(const py::object& actions) {
+    auto c = live();
+    BatchEnv& env = *c->env;
+    const float* data = nullptr;
+    py::array a;
+    if (!actions.is_none()) {
+      if (!py::isinstance<py::array>(actions))
+        throw py::type_error("actions must be a numpy.ndarray of float32, shape (" +
+                             std::to_string(env.n_envs()) + ", 2); got " +
+                             std::string(py::str(py::type::of(actions))));
+      a = py::reinterpret_borrow<py::array>(actions);
+      if (!a.dtype().is(py::dtype::of<float>()))
+        throw py::type_error("actions must be float32; got " + std::string(py::str(a.dtype())) +
+                             " (use actions.astype(numpy.float32))");
+      if (a.ndim() != 2 || a.shape(0) != env.n_envs() || a.shape(1) != 2) {
+        std::string shape = "(";
+        for (py::ssize_t k = 0; k < a.ndim(); ++k)
+          shape += (k ? ", " : "") + std::to_string(a.shape(k));
+        shape += a.ndim() == 1 ? ",)" : ")";
+        throw std::invalid_argument("actions must have shape (" + std::to_string(env.n_envs()) +
+                                    ", 2); got " + shape);
+      }
+      if (!(a.flags() & py::array::c_style))
+        throw std::invalid_argument(
+            "actions must be C-contiguous (use numpy.ascontiguousarray(actions))");
+      data = static_cast<const float*>(a.data());
+    }
+    py::gil_scoped_release nogil;
+    std::lock_guard<std::mutex> lock(c->m);
+    use_threads(threads_);
+    if (data == nullptr || data == env.action_block())
+      env.step();
+    else
+      env.step(std::span<const float>(data, size_t(env.n_envs()) * 2));
+  }
+
+  int n_envs() { return live()->env->n_envs(); }
+  int obs_dim() { return live()->env->obs_dim(); }
+  int threads() const { return threads_; }
+  std::string world() { return live()->env->settings().world; }
+  int n_readings() { return live()->env->lidar().n_readings(); }
+  uint64_t state_hash() { return live()->env->state().hash(); }
+
+  py::array obs() {
+    auto c = live();
+    BatchState& st = state(*c);
+    return view(c, st.obs.data(), {st.n, st.obs_dim}, false);
+  }
+  py::array final_obs() {
+    auto c = live();
+    BatchState& st = state(*c);
+    return view(c, st.final_obs.data(), {st.n, st.obs_dim}, false);
+  }
+  py::array reward() {
+    auto c = live();
+    BatchState& st = state(*c);
+    return view(c, st.reward.data(), {st.n}, false);
+  }
+  py::array terminated() {
+    auto c = live();
+    BatchState& st = state(*c);  // 0 / 1 bytes: a bool array's representation
+    return view(c, st.terminated.data(), {st.n}, false, py::dtype("bool"));
+  }
+  py::array truncated() {
+    auto c = live();
+    BatchState& st = state(*c);
+    return view(c, st.truncated.data(), {st.n}, false, py::dtype("bool"));
+  }
+  py::array outcome() {
+    auto c = live();
+    BatchState& st = state(*c);
+    return view(c, st.outcome.data(), {st.n}, false);
+  }
+  py::array actions() {
+    auto c = live();
+    return view(c, c->env->action_block(), {c->env->n_envs(), 2}, true);
+  }
+
+  // Copies (the columns behind them are split in per-thread parts).
+  py::array_t<float> pose() {
+    auto c = live();
+    const BatchState& st = c->env->state();
+    py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(3)});
+    auto o = out.mutable_unchecked<2>();
+    for (int i = 0; i < st.n; ++i) o(i, 0) = st.x[i], o(i, 1) = st.y[i], o(i, 2) = st.yaw[i];
+    return out;
+  }
+  py::array_t<float> target() {
+    auto c = live();
+    const BatchState& st = c->env->state();
+    py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(2)});
+    auto o = out.mutable_unchecked<2>();
+    for (int i = 0; i < st.n; ++i) o(i, 0) = st.target_x[i], o(i, 1) = st.target_y[i];
+    return out;
+  }
+  py::array_t<float> ranges() {
+    auto c = live();
+    const BatchState& st = c->env->state();
+    const int rays = c->env->lidar().n_readings();
+    py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(rays)});
+    auto o = out.mutable_unchecked<2>();
+    for (int i = 0; i < st.n; ++i) {
+      const float* r = st.ranges.row(size_t(i));
+      for (int k = 0; k < rays; ++k) o(i, k) = r[k];
+    }
+    return out;
+  }
+
+ private:
+  std::shared_ptr<EnvCore> live() const {
+    if (!core_) throw std::runtime_error("the VecEnv is closed");
+    return core_;
+  }
+  static BatchState& state(EnvCore& c) { return const_cast<BatchState&>(c.env->state()); }
+
+  std::shared_ptr<EnvCore> core_;
+  int threads_ = 0;
+  uint64_t seed_ = 0;
+  int64_t resets_ = 1;  // the env's constructor reset with the seed
+};
+
+// The C++ env's own rollout of the same world, seed and actions (T, n, 2), for the tests:
+// every step's obs, final_obs, reward, terminated, truncated and outcome stacked, and the
+// state hash at the end.
+py::dict reference_rollout(const std::string& world, int n, int64_t seed, int threads,
+                           const std::vector<std::string>& overrides,
+                           py::array_t<float, py::array::c_style | py::array::forcecast> acts) {
+  if (acts.ndim() != 3 || acts.shape(1) != n || acts.shape(2) != 2)
+    throw std::invalid_argument("actions must have shape (T, n, 2)");
+  Settings s = resolve_settings(world, "", overrides);
+  s.n_envs = n, s.seed = seed, s.threads = threads;
+  use_threads(threads);
+  BatchEnv env(s);
+  const py::ssize_t T = acts.shape(0), d = env.obs_dim();
+  py::array_t<float> obs({T, py::ssize_t(n), d}), fin({T, py::ssize_t(n), d}),
+      rew({T, py::ssize_t(n)});
+  py::array_t<uint8_t> term({T, py::ssize_t(n)}), trunc({T, py::ssize_t(n)}),
+      outc({T, py::ssize_t(n)});
+  const BatchState& st = env.state();
+  for (py::ssize_t t = 0; t < T; ++t) {
+    env.step(std::span<const float>(acts.data(t, 0, 0), size_t(n) * 2));
+    std::memcpy(obs.mutable_data(t), st.obs.data(), sizeof(float) * size_t(n * d));
+    std::memcpy(fin.mutable_data(t), st.final_obs.data(), sizeof(float) * size_t(n * d));
+    std::memcpy(rew.mutable_data(t), st.reward.data(), sizeof(float) * size_t(n));
+    std::memcpy(term.mutable_data(t), st.terminated.data(), size_t(n));
+    std::memcpy(trunc.mutable_data(t), st.truncated.data(), size_t(n));
+    std::memcpy(outc.mutable_data(t), st.outcome.data(), size_t(n));
+  }
+  py::dict out;
+  out["obs"] = obs, out["final_obs"] = fin, out["reward"] = rew;
+  out["terminated"] = term, out["truncated"] = trunc, out["outcome"] = outc;
+  out["hash"] = st.hash();
+  return out;
+}
+
+// A trained policy: the run's agent, acting deterministically on batches of observations.
+class PolicyCore {
+ public:
+  explicit PolicyCore(const std::string& dir) : dir_(run_folder_of(dir)) {
+    LoadedCheckpoint ck = load_checkpoint(dir_);
+    config_ = ck.config;
+    agent_ = std::move(ck.agent);
+    env_steps_ = ck.env_steps;
+    obs_dim_ = observation_dim(config_.env);
+  }
+  py::array_t<float> act(py::array obs_in) {
+    if (!obs_in.dtype().is(py::dtype::of<float>()))
+      throw py::type_error("obs must be float32; got " + std::string(py::str(obs_in.dtype())));
+    if (obs_in.ndim() != 2 || obs_in.shape(1) != obs_dim_)
+      throw std::invalid_argument("obs must have shape (n, " + std::to_string(obs_dim_) + ")");
+    if (!(obs_in.flags() & py::array::c_style))
+      throw std::invalid_argument("obs must be C-contiguous (use numpy.ascontiguousarray(obs))");
+    const int n = int(obs_in.shape(0));
+    py::array_t<float> out({py::ssize_t(n), py::ssize_t(2)});
+    const float* o = static_cast<const float*>(obs_in.data());
+    float* a = out.mutable_data();
+    {
+      py::gil_scoped_release nogil;
+      std::lock_guard<std::mutex> lock(m_);
+      if (n > 0) agent_->act_deterministic(o, n, a);
+    }
+    return out;
+  }
+  // The same fields as `batchnav eval --json`, as the JSON text.
+  std::string evaluate(int episodes, int64_t seed, const std::string& world,
+                       const std::vector<std::string>& overrides, int threads) {
+    if (episodes < 1 || episodes > (1 << 20))
+      throw std::invalid_argument("episodes = " + std::to_string(episodes) +
+                                  " is out of range [1, 1048576]");
+    if (seed < 0) throw std::invalid_argument("seed = " + std::to_string(seed) + " is negative");
+    Settings s = eval_settings(config_.env, *agent_, world, overrides, episodes);
+    if (threads >= 0) s.threads = threads;
+    py::gil_scoped_release nogil;
+    std::lock_guard<std::mutex> lock(m_);
+    use_threads(s.threads);
+    const EvalResult r = evaluate_fn(s, episodes, uint64_t(seed));
+    return eval_json(r, s.world, dir_);
+  }
+  int obs_dim() const { return obs_dim_; }
+  std::string world() const { return config_.env.world; }
+  std::string algo() const { return config_.train.algo; }
+  int64_t env_steps() const { return env_steps_; }
+  std::string dir() const { return dir_; }
+
+ private:
+  EvalResult evaluate_fn(const Settings& s, int episodes, uint64_t seed) {
+    return batchnav::evaluate(*agent_, s, episodes, seed);
+  }
+  std::string dir_;
+  RunConfig config_;
+  std::unique_ptr<Agent> agent_;
+  int64_t env_steps_ = 0;
+  int obs_dim_ = 0;
+  std::mutex m_;
+};
+
+// `batchnav train`: the preset (or none) with the overrides into `out`. The callback, if given,
+// sees each updates.csv row and selection result as a dict and may stop the run by returning
+// False. Returns the summary, with the final evaluation's JSON where one was made.
+py::dict train_run(const std::string& preset, const std::string& out,
+                   const std::vector<std::string>& overrides, bool resume, bool force, int threads,
+                   bool quiet, const py::object& callback) {
+  TrainOptions o;
+  o.out_dir = out;
+  o.resume = resume;
+  o.force = force;
+  o.quiet = quiet;
+  o.stop_on_signals = false;
+  RunConfig c;
+  if (!resume) {
+    c = resolve_run_config(preset, "", overrides);
+    if (threads >= 0) c.env.threads = threads;
+  } else {
+    if (!preset.empty() || !overrides.empty())
+      throw std::invalid_argument(
+          "train(resume=True) continues the run in `out` with its own config: pass no preset "
+          "or overrides");
+    o.threads = threads;
+  }
+  std::exception_ptr callback_error;
+  if (!callback.is_none())
+    o.on_report = [&](const TrainReport& r) -> bool {
+      py::gil_scoped_acquire gil;
+      try {
+        py::dict d;
+        d["env_steps"] = r.env_steps, d["episodes"] = r.episodes, d["updates"] = r.updates;
+        if (r.row) {
+          const UpdateRow& u = *r.row;
+          d["kind"] = "update";
+          d["elapsed_s"] = u.elapsed_s, d["env_steps_per_s"] = u.env_steps_per_s;
+          d["policy_loss"] = u.policy_loss, d["value_loss"] = u.value_loss;
+          d["entropy"] = u.entropy, d["noise_scale"] = u.noise_scale;
+          d["segments"] = u.episodes, d["success_rate"] = u.success_rate;
+          d["collision_rate"] = u.collision_rate;
+          d["avg_reward_per_step"] = u.avg_reward_per_step;
+        } else if (r.selection) {
+          const EvalResult& e = *r.selection;
+          d["kind"] = "selection";
+          d["success_rate"] = e.success_rate, d["collision_rate"] = e.collision_rate;
+          d["timeout_rate"] = e.timeout_rate, d["mean_steps"] = e.mean_steps;
+        }
+        const py::object ret = callback(d);
+        return ret.is_none() || ret.cast<bool>();
+      } catch (py::error_already_set&) {
+        callback_error = std::current_exception();
+        return false;
+      }
+    };
+  TrainSummary s;
+  {
+    py::gil_scoped_release nogil;
+    Trainer trainer(c, o);
+    while (!trainer.done()) {
+      trainer.step();
+      if (callback_error) break;
+    }
+    // A callback that raised stops the run as one returning False: a checkpoint at this
+    // update boundary, no final evaluation.
+    s = trainer.finish();
+  }
+  if (callback_error) std::rethrow_exception(callback_error);
+  py::dict d;
+  d["env_steps"] = s.env_steps, d["episodes"] = s.episodes, d["updates"] = s.updates;
+  d["wall_s"] = s.wall_s, d["env_steps_per_s"] = s.env_steps_per_s;
+  d["stopped"] = s.stopped;
+  d["out"] = out;
+  d["eval_json"] = s.evaluated ? py::object(py::str(eval_json(s.eval, "", out))) : py::none();
+  return d;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "batchnav's C++ core (use the batchnav package)";
+  static py::exception<ConfigError> config_error(m, "ConfigError", PyExc_ValueError);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const ConfigError& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    } catch (const CheckpointError& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    }
+  });
+
+  m.def("worlds", [] {
+    std::vector<std::pair<std::string, std::string>> out;
+    for (const auto& w : world_presets()) out.emplace_back(w.name, w.description);
+    return out;
+  });
+  m.def("presets", [] {
+    std::vector<std::tuple<std::string, std::string, std::string>> out;
+    for (const auto& p : train_presets()) out.emplace_back(p.name, p.world, p.description);
+    return out;
+  });
+  m.def("resolve_config", [](const std::string& preset, const std::vector<std::string>& o) {
+    RunConfig c = resolve_run_config(preset, "", o);
+    return bind_run_config(c).to_yaml();
+  });
+
+  py::class_<VecEnvCore>(m, "VecEnvCore")
+      .def(py::init<const std::string&, int, int64_t, int, const std::vector<std::string>&>())
+      .def("close", &VecEnvCore::close)
+      .def_property_readonly("closed", &VecEnvCore::closed)
+      .def("reset", &VecEnvCore::reset, py::arg("seed") = py::none())
+      .def("step", &VecEnvCore::step, py::arg("actions") = py::none())
+      .def_property_readonly("n_envs", &VecEnvCore::n_envs)
+      .def_property_readonly("obs_dim", &VecEnvCore::obs_dim)
+      .def_property_readonly("threads", &VecEnvCore::threads)
+      .def_property_readonly("world", &VecEnvCore::world)
+      .def_property_readonly("n_readings", &VecEnvCore::n_readings)
+      .def("state_hash", &VecEnvCore::state_hash)
+      .def("obs", &VecEnvCore::obs)
+      .def("final_obs", &VecEnvCore::final_obs)
+      .def("reward", &VecEnvCore::reward)
+      .def("terminated", &VecEnvCore::terminated)
+      .def("truncated", &VecEnvCore::truncated)
+      .def("outcome", &VecEnvCore::outcome)
+      .def("actions", &VecEnvCore::actions)
+      .def("pose", &VecEnvCore::pose)
+      .def("target", &VecEnvCore::target)
+      .def("ranges", &VecEnvCore::ranges);
+
+  py::class_<PolicyCore>(m, "PolicyCore")
+      .def(py::init<const std::string&>())
+      .def("act", &PolicyCore::act)
+      .def("evaluate", &PolicyCore::evaluate)
+      .def_property_readonly("obs_dim", &PolicyCore::obs_dim)
+      .def_property_readonly("world", &PolicyCore::world)
+      .def_property_readonly("algo", &PolicyCore::algo)
+      .def_property_readonly("env_steps", &PolicyCore::env_steps)
+      .def_property_readonly("dir", &PolicyCore::dir);
+
+  m.def("train", &train_run);
+  m.def("reference_rollout", &reference_rollout);
+}
