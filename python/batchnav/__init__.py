@@ -17,7 +17,8 @@ import numpy as _np
 
 from . import _core
 
-__all__ = ["VecEnv", "Box", "Policy", "train", "evaluate", "worlds", "presets"]
+__all__ = ["VecEnv", "Box", "Policy", "train", "evaluate", "evaluate_policy", "worlds",
+           "presets"]
 
 
 def _overrides(config, kwargs):
@@ -257,6 +258,22 @@ def evaluate(checkpoint_dir, episodes=200, seed=12345, world=None, threads=None,
     """`batchnav eval --checkpoint DIR --json`: the same fields, as a dict."""
     return Policy.load(checkpoint_dir).evaluate(episodes, seed, world, threads, config,
                                                 **overrides)
+
+
+def evaluate_policy(policy, world, episodes=200, seed=12345, threads=None, config=None,
+                    **overrides):
+    """batchnav's evaluator for a policy written in Python: each step ``policy(obs)`` gets the
+    observations of all ``episodes`` instances, (episodes, obs_dim) float32 (a copy), and
+    returns their actions, (episodes, 2) (clamped by the env; an ended episode's are not
+    used). The episodes, their targets and the fields are those of `batchnav eval`: one
+    episode per instance from the start pose, ending at the first arrival, collision,
+    timeout or impassable zone."""
+    if not callable(policy):
+        raise TypeError("evaluate_policy: policy must be callable (obs -> actions)")
+    text = _core.evaluate_callable(str(world), policy, int(episodes), int(seed),
+                                   _overrides(config, overrides),
+                                   -1 if threads is None else _threads(threads))
+    return _json.loads(text)
 
 
 def train(preset, out, callback=None, resume=False, force=False, threads=None, quiet=True,

@@ -322,6 +322,56 @@ class PolicyCore {
   std::mutex m_;
 };
 
+// A policy written in Python, for evaluate(): act_deterministic calls fn(obs) with the
+// observations as an (n, obs_dim) float32 array (a copy) and takes its (n, 2) result.
+class CallablePolicy final : public Agent {
+ public:
+  CallablePolicy(py::function fn, int obs_dim) : fn_(std::move(fn)), obs_dim_(obs_dim) {}
+  void act_deterministic(const float* obs, int n, float* actions) override {
+    py::array_t<float> o({py::ssize_t(n), py::ssize_t(obs_dim_)});
+    std::memcpy(o.mutable_data(), obs, sizeof(float) * size_t(n) * size_t(obs_dim_));
+    const py::object r = fn_(o);
+    py::array_t<float, py::array::c_style | py::array::forcecast> a;
+    try {
+      a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(r);
+    } catch (py::error_already_set&) {
+      a = {};
+    }
+    if (!a || a.ndim() != 2 || a.shape(0) != n || a.shape(1) != 2)
+      throw std::invalid_argument("evaluate_policy: the policy must return actions of shape (" +
+                                  std::to_string(n) + ", 2)");
+    std::memcpy(actions, a.data(), sizeof(float) * size_t(n) * 2);
+  }
+  void act(const BatchState&, float*, int64_t) override { unused(); }
+  void observe(const BatchState&, int64_t) override { unused(); }
+  bool update_due() const override { return false; }
+  UpdateStats update() override { unused(); }
+  int64_t updates() const override { return 0; }
+  void save(TensorFile&) const override { unused(); }
+  void load(const TensorFile&) override { unused(); }
+
+ private:
+  [[noreturn]] static void unused() {
+    throw std::logic_error("CallablePolicy only acts deterministically");
+  }
+  py::function fn_;
+  int obs_dim_;
+};
+
+std::string evaluate_callable(const std::string& world, py::function fn, int episodes, int64_t seed,
+                              const std::vector<std::string>& overrides, int threads) {
+  if (episodes < 1 || episodes > (1 << 20))
+    throw std::invalid_argument("episodes = " + std::to_string(episodes) +
+                                " is out of range [1, 1048576]");
+  if (seed < 0) throw std::invalid_argument("seed = " + std::to_string(seed) + " is negative");
+  Settings s = resolve_settings(world, "", overrides);
+  if (threads >= 0) s.threads = threads;
+  use_threads(s.threads);
+  CallablePolicy policy(std::move(fn), observation_dim(s));
+  const EvalResult r = evaluate(policy, s, episodes, uint64_t(seed));
+  return eval_json(r, s.world, "python");
+}
+
 // `batchnav train`: the preset (or none) with the overrides into `out`. The callback, if given,
 // sees each updates.csv row and selection result as a dict and may stop the run by returning
 // False. Returns the summary, with the final evaluation's JSON where one was made.
@@ -461,4 +511,5 @@ PYBIND11_MODULE(_core, m) {
 
   m.def("train", &train_run);
   m.def("reference_rollout", &reference_rollout);
+  m.def("evaluate_callable", &evaluate_callable);
 }

@@ -44,6 +44,25 @@ def test_train_load_act_evaluate_round_trip(tmp_path):
     r3 = p.evaluate(episodes=50, seed=7, env__test_arrival_radius=0.5)
     assert r3["arrival_radius_m"] == 0.5
 
+    # The evaluator with a Python callable: the policy's own act gives the same episodes.
+    calls = []
+
+    def fn(o):
+        calls.append(o.shape)
+        return p.act(np.ascontiguousarray(o))
+
+    r4 = batchnav.evaluate_policy(fn, "tb3_4x4_simple", episodes=50, seed=7)
+    assert calls and calls[0] == (50, p.obs_dim)
+    assert {k: v for k, v in r4.items() if k not in ("checkpoint", "wall_s")} == \
+        {k: v for k, v in r.items() if k not in ("checkpoint", "wall_s")}
+    with pytest.raises(ValueError, match=r"shape \(50, 2\)"):
+        batchnav.evaluate_policy(lambda o: np.zeros((3, 2), np.float32), "tb3_4x4_simple",
+                                 episodes=50)
+    with pytest.raises(TypeError, match="callable"):
+        batchnav.evaluate_policy(None, "tb3_4x4_simple")
+    with pytest.raises(ZeroDivisionError):
+        batchnav.evaluate_policy(lambda o: 1 / 0, "tb3_4x4_simple", episodes=4)
+
 
 def test_callback_stops_and_resume_finishes(tmp_path):
     out = tmp_path / "run"
