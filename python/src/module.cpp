@@ -142,6 +142,21 @@ class VecEnvCore {
       env.step(std::span<const float>(data, size_t(env.n_envs()) * 2));
   }
 
+  // k steps in C++ with the same actions each (copied in as step(actions) does), without
+  // returning to Python between them: the figure VecEnv.step is compared with.
+  void step_n(py::array_t<float, py::array::c_style> actions, int64_t k) {
+    auto c = live();
+    BatchEnv& env = *c->env;
+    if (actions.ndim() != 2 || actions.shape(0) != env.n_envs() || actions.shape(1) != 2)
+      throw std::invalid_argument("step_n: actions must have shape (" +
+                                  std::to_string(env.n_envs()) + ", 2)");
+    const std::span<const float> a(actions.data(), size_t(env.n_envs()) * 2);
+    py::gil_scoped_release nogil;
+    std::lock_guard<std::mutex> lock(c->m);
+    use_threads(threads_);
+    for (int64_t t = 0; t < k; ++t) env.step(a);
+  }
+
   int n_envs() { return live()->env->n_envs(); }
   int obs_dim() { return live()->env->obs_dim(); }
   int threads() const { return threads_; }
@@ -482,6 +497,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("closed", &VecEnvCore::closed)
       .def("reset", &VecEnvCore::reset, py::arg("seed") = py::none())
       .def("step", &VecEnvCore::step, py::arg("actions") = py::none())
+      .def("step_n", &VecEnvCore::step_n)
       .def_property_readonly("n_envs", &VecEnvCore::n_envs)
       .def_property_readonly("obs_dim", &VecEnvCore::obs_dim)
       .def_property_readonly("threads", &VecEnvCore::threads)
