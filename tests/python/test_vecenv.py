@@ -2,6 +2,7 @@
 own rollout (bit for bit), thread-count independence, and every error path."""
 
 import gc
+import warnings
 
 import numpy as np
 import pytest
@@ -82,8 +83,12 @@ def test_torch_from_numpy_shares_memory():
     torch = pytest.importorskip("torch")
     env = batchnav.VecEnv("tb3_4x4_simple", 4)
     obs, _ = env.reset()
-    t = torch.from_numpy(obs.copy())  # a read-only view warns in torch; its copy is shared
-    assert t.data_ptr() != obs.__array_interface__["data"][0]
+    with warnings.catch_warnings():  # PyTorch warns once that the view is read-only
+        warnings.simplefilter("ignore", UserWarning)
+        t = torch.from_numpy(obs)
+    assert t.data_ptr() == obs.__array_interface__["data"][0]  # no copy
+    env.step(np.full((4, 2), 0.5, np.float32))
+    assert torch.equal(t, torch.from_numpy(obs.copy()))  # the tensor sees each step's obs
     a = torch.from_numpy(env.actions)
     assert a.data_ptr() == env.actions.__array_interface__["data"][0]
     a[:, 0] = 1.0
