@@ -1103,6 +1103,19 @@ def _sweep_changed_spec():
     out, _ = run(["sweep", two, "--out", d, "--extend", "--progress", 0])
     check("sweep: --extend: 1 new points" in out, out)
     check(worker_lines(out)[0][1:3] == ("2", "reward.arrive=90"), out)
+    # The same spec text whose base config file changed (as a build with other config keys
+    # resolves it otherwise): refused with a message that says so.
+    base, _ = run(["train", "--preset", "tb3_4x4_simple_ppo_mlp_fast", "--print-config"])
+    with open(path("base.yaml"), "w") as f:
+        f.write(base)
+    spec = write_spec("filebase.yaml", f"base: {path('base.yaml')}\nset: {SWEEP_SET}\n"
+                      f"budget: {ROLLOUT}\nseeds: [1]\nmetric: eval.success_rate\n")
+    fd = path("filebase")
+    run(["sweep", spec, "--out", fd, "--quiet"])
+    with open(path("base.yaml"), "w") as f:
+        f.write(base.replace("collision: -100", "collision: -90"))
+    error_of(["sweep", spec, "--out", fd], "holds a sweep of the same spec text",
+             "resolves to another training config")
     out, _ = run(["sweep", "status", d])
     check(out.splitlines()[1].startswith("2/2 done, 0 running, 0 queued"), out)
     # --extend changes only the points.

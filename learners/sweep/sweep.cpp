@@ -300,6 +300,12 @@ SweepOutcome run_sweep(const SweepSpec& spec, const SweepOptions& opts) {
     store.init(spec, points);
   } else if (have->spec_hash != spec.hash) {
     const bool same_frame = have->frame_hash == spec.frame_hash && !spec.halving;
+    if (!opts.extend && have->spec_text == spec.text)
+      throw std::runtime_error(
+          opts.out_dir + " holds a sweep of the same spec text (" + have->spec_path +
+          "), but its base resolves to another training config: this build's config keys or "
+          "preset values differ from those of the build that started the sweep. Resume with "
+          "that build, or start the sweep again in another --out");
     if (!opts.extend)
       throw std::runtime_error(
           opts.out_dir + " holds a sweep of another spec (" + have->spec_path +
