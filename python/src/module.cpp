@@ -410,11 +410,16 @@ py::dict train_run(const std::string& preset, const std::string& out,
           "or overrides");
     o.threads = threads;
   }
+  // The report hook runs at every updates.csv row and selection: a pending Ctrl-C
+  // (KeyboardInterrupt) or an exception in the callback stops the run there, with a checkpoint,
+  // and is raised once the trainer has finished.
   std::exception_ptr callback_error;
-  if (!callback.is_none())
-    o.on_report = [&](const TrainReport& r) -> bool {
-      py::gil_scoped_acquire gil;
-      try {
+  o.on_report = [&](const TrainReport& r) -> bool {
+    py::gil_scoped_acquire gil;
+    try {
+      if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+      if (callback.is_none()) return true;
+      {
         py::dict d;
         d["env_steps"] = r.env_steps, d["episodes"] = r.episodes, d["updates"] = r.updates;
         if (r.row) {
@@ -434,11 +439,12 @@ py::dict train_run(const std::string& preset, const std::string& out,
         }
         const py::object ret = callback(d);
         return ret.is_none() || ret.cast<bool>();
-      } catch (py::error_already_set&) {
-        callback_error = std::current_exception();
-        return false;
       }
-    };
+    } catch (py::error_already_set&) {
+      callback_error = std::current_exception();
+      return false;
+    }
+  };
   TrainSummary s;
   {
     py::gil_scoped_release nogil;

@@ -131,3 +131,21 @@ def test_errors(tmp_path):
         p.evaluate(episodes=0)
     with pytest.raises(ValueError, match="gives"):
         p.evaluate(episodes=4, world="tb3_4x4_simple", sensor__n_rays=30)
+
+
+def test_ctrl_c_stops_the_run_with_a_checkpoint(tmp_path):
+    import _thread
+    import threading
+
+    out = tmp_path / "run"
+    timer = threading.Timer(1.0, _thread.interrupt_main)  # as a Ctrl-C would
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            batchnav.train("tb3_4x4_simple_ppo_mlp_fast", out, train__steps=10_000_000,
+                           run__n_envs=16)
+    finally:
+        timer.cancel()
+    assert (out / "checkpoint").is_dir()
+    p = batchnav.Policy.load(out)
+    assert 0 < p.env_steps < 10_000_000
