@@ -20,7 +20,12 @@ import sys
 import time
 
 # torch's BLAS threads as --threads (read before torch loads its BLAS).
-_threads = next((sys.argv[i + 1] for i, a in enumerate(sys.argv[:-1]) if a == "--threads"), "1")
+_threads = "1"
+for _i, _a in enumerate(sys.argv):
+    if _a == "--threads" and _i + 1 < len(sys.argv):
+        _threads = sys.argv[_i + 1]
+    elif _a.startswith("--threads="):
+        _threads = _a.split("=", 1)[1]
 os.environ.setdefault("OPENBLAS_NUM_THREADS", _threads)
 os.environ.setdefault("OMP_NUM_THREADS", _threads)
 
@@ -97,6 +102,8 @@ class Agent(nn.Module):
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.target and not args.eval_every:
+        raise SystemExit("cleanrl_ppo: --target needs --eval-every (the evaluations it stops at)")
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     batch_size = args.num_envs * args.num_steps
@@ -126,7 +133,7 @@ def main(argv=None):
         return batchnav.evaluate_policy(deterministic, args.world, episodes=args.eval_episodes,
                                         threads=args.threads)
 
-    global_step, train_s, evals = 0, 0.0, []
+    global_step, train_s, evals, last_eval = 0, 0.0, [], None
     next_obs = torch.from_numpy(envs.reset(seed=args.seed)[0].copy())
     next_eval = args.eval_every
     reached = None
@@ -188,7 +195,7 @@ def main(argv=None):
 
         if args.eval_every and global_step >= next_eval:
             next_eval += args.eval_every
-            e = evaluate()
+            e = last_eval = evaluate()
             evals.append((global_step, e["success_rate"]))
             print(f"step {global_step}: success {e['success_rate']:.3f} "
                   f"({train_s:.1f} s of training)", flush=True)
@@ -196,7 +203,8 @@ def main(argv=None):
                 reached = global_step
                 break
 
-    final = evaluate()
+    # The final evaluation: the last periodic one when it was made at this step.
+    final = last_eval if evals and evals[-1][0] == global_step else evaluate()
     summary = {"world": args.world, "env_steps": global_step, "train_s": train_s,
                "reached_target_at": reached, "evaluations": evals, "eval": final}
     print(f"done: {global_step} env steps in {train_s:.1f} s of training; deterministic success "

@@ -32,7 +32,8 @@ def parse_args(argv=None):
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--storage", default="sqlite:///optuna.db")
     p.add_argument("--study-name", default="batchnav-reward")
-    p.add_argument("--out", default="optuna-runs", help="a run folder per trial below this")
+    p.add_argument("--out", default="optuna-runs",
+                   help="a run folder per trial below this (OUT/STUDY_NAME/trialN)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--json", help="write the best trial here")
@@ -44,8 +45,11 @@ def main(argv=None):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=args.study_name, storage=args.storage, load_if_exists=True,
-        direction="maximize", sampler=optuna.samplers.TPESampler(seed=args.seed),
+        direction="maximize",
         pruner=optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0))
+    # Seeded by the trials already in the study, so that a rerun does not repeat the first
+    # run's draws.
+    study.sampler = optuna.samplers.TPESampler(seed=args.seed + len(study.trials))
 
     def objective(trial):
         rewards = {
@@ -64,7 +68,7 @@ def main(argv=None):
                 return False  # stops the run at this update boundary
             return True
 
-        out = os.path.join(args.out, f"trial{trial.number}")
+        out = os.path.join(args.out, args.study_name, f"trial{trial.number}")
         s = batchnav.train(args.preset, out, callback=report, force=True, threads=args.threads,
                            config=dict(rewards, **{
                                "train.steps": args.steps, "run.seed": args.seed,

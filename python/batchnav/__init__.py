@@ -11,6 +11,7 @@ Config keys are keyword arguments with ``__`` for the dot (``reward__arrive=150`
 """
 
 import json as _json
+import operator as _operator
 import os as _os
 
 import numpy as _np
@@ -39,12 +40,31 @@ def _overrides(config, kwargs):
     return out
 
 
-def _threads(threads):
-    if threads is None:
-        return 0
-    if isinstance(threads, bool) or not isinstance(threads, int):
-        raise TypeError(f"threads must be an int or None, got {type(threads).__name__}")
-    return threads
+def _int(name, value, lo, hi):
+    """An integer argument (an int or a NumPy integer, not a float) in [lo, hi]."""
+    if isinstance(value, bool):
+        raise TypeError(f"{name} must be an integer, got bool")
+    try:
+        v = _operator.index(value)
+    except TypeError:
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}") from None
+    if not lo <= v <= hi:
+        raise ValueError(f"{name} = {v} is out of range [{lo}, {hi}]")
+    return v
+
+
+def _threads(threads, default):
+    """threads=None -> default; else an integer in [0, 1024] (0: all hardware threads)."""
+    return default if threads is None else _int("threads", threads, 0, 1024)
+
+
+def _world(world):
+    if not isinstance(world, str) or not world:
+        raise ValueError(f"world must be a world preset's name (batchnav.worlds()), got {world!r}")
+    return world
+
+
+_SEED_MAX = 1 << 62
 
 
 try:  # gymnasium's Box where it is installed, else the small one below
@@ -111,44 +131,47 @@ class VecEnv:
     metadata = {"autoreset_mode": "same-step"}
 
     def __init__(self, world, num_envs, seed=0, threads=None, config=None, **overrides):
-        self._core = _core.VecEnvCore(str(world), int(num_envs), int(seed), _threads(threads),
-                                      _overrides(config, overrides))
+        o = _overrides(config, overrides)
+        for k, arg in (("run.seed", "seed"), ("run.n_envs", "num_envs"), ("run.threads", "threads")):
+            if any(x.startswith(k + "=") for x in o):
+                raise ValueError(f"VecEnv: {k} is VecEnv's {arg}= argument; pass it there")
+        self._core = _core.VecEnvCore(_world(world), _int("num_envs", num_envs, 1, 1 << 24),
+                                      _int("seed", seed, 0, _SEED_MAX), _threads(threads, 0), o)
         c = self._core
         self.num_envs = c.n_envs
         self.world = c.world
         self._obs, self._final_obs = c.obs(), c.final_obs()
         self._reward, self._terminated, self._truncated = c.reward(), c.terminated(), c.truncated()
         self._outcome, self._actions = c.outcome(), c.actions()
-        self._mask = _np.zeros(self.num_envs, dtype=bool)
+        self._mask = _np.zeros(self.num_envs, dtype=bool)  # written by step(); handed out
+        self._mask_view = self._mask.view()                 # read-only
+        self._mask_view.setflags(write=False)
         d = c.obs_dim
         self.single_observation_space = Box(-_np.inf, _np.inf, (d,))
         self.single_action_space = Box(_np.array([0.0, -1.0]), _np.array([1.0, 1.0]), (2,))
         self.observation_space = Box(-_np.inf, _np.inf, (self.num_envs, d))
         self.action_space = Box(_np.tile([0.0, -1.0], (self.num_envs, 1)),
                                 _np.tile([1.0, 1.0], (self.num_envs, 1)), (self.num_envs, 2))
-        self._mask.setflags(write=False)
 
     # -- Gymnasium's vector API
     def reset(self, seed=None, options=None):
         """Every instance at the start pose with a fresh target. ``seed`` seeds every random
-        stream; without one the first reset uses the constructor's seed and later ones the next
-        seed of its stream. ``options`` is accepted and must be None or empty."""
+        stream; without one, the first reset uses the constructor's seed (the state the
+        constructor made) and each later one the next seed of its stream. ``options`` is accepted and must be None or empty."""
         if options:
             raise ValueError(f"reset: options are not supported, got {options!r}")
-        self._core.reset(None if seed is None else int(seed))
+        self._core.reset(None if seed is None else _int("seed", seed, 0, _SEED_MAX))
         return self._obs, {}
 
     def step(self, actions=None):
         """``actions``: float32, shape (num_envs, 2), C-contiguous (a0 in [0, 1]: forward speed,
         a1 in [-1, 1]: turn rate; values outside are clamped; NaN or infinite values follow
-        ``env.nonfinite_action``: an error by default, the env left as it was). None: the
-        actions already written into ``env.actions``."""
+        the config key ``env.nonfinite_action``: an error by default, the env left as it was).
+        None: the actions already written into ``env.actions``."""
         self._core.step(actions)
-        m = self._mask
-        m.setflags(write=True)
-        _np.logical_or(self._terminated, self._truncated, out=m)
-        m.setflags(write=False)
-        info = {"final_obs": self._final_obs, "_final_obs": m, "outcome": self._outcome}
+        _np.logical_or(self._terminated, self._truncated, out=self._mask)
+        info = {"final_obs": self._final_obs, "_final_obs": self._mask_view,
+                "outcome": self._outcome}
         return self._obs, self._reward, self._terminated, self._truncated, info
 
     def close(self):
@@ -247,9 +270,10 @@ class Policy:
                  **overrides):
         """`batchnav eval`: ``episodes`` deterministic episodes, the same fields as
         ``eval --json`` as a dict."""
-        text = self._core.evaluate(int(episodes), int(seed), world or "",
-                                   _overrides(config, overrides),
-                                   -1 if threads is None else _threads(threads))
+        text = self._core.evaluate(_int("episodes", episodes, 1, 1 << 20),
+                                   _int("seed", seed, 0, _SEED_MAX),
+                                   "" if world is None else _world(world),
+                                   _overrides(config, overrides), _threads(threads, -1))
         return _json.loads(text)
 
 
@@ -270,15 +294,16 @@ def evaluate_policy(policy, world, episodes=200, seed=12345, threads=None, confi
     timeout or impassable zone."""
     if not callable(policy):
         raise TypeError("evaluate_policy: policy must be callable (obs -> actions)")
-    text = _core.evaluate_callable(str(world), policy, int(episodes), int(seed),
-                                   _overrides(config, overrides),
-                                   -1 if threads is None else _threads(threads))
+    text = _core.evaluate_callable(_world(world), policy, _int("episodes", episodes, 1, 1 << 20),
+                                   _int("seed", seed, 0, _SEED_MAX),
+                                   _overrides(config, overrides), _threads(threads, -1))
     return _json.loads(text)
 
 
 def train(preset, out, callback=None, resume=False, force=False, threads=None, quiet=True,
           config=None, **overrides):
-    """`batchnav train --preset PRESET --out OUT key=value...` in this process.
+    """`batchnav train --preset PRESET --out OUT key=value...` in this process (threads=None:
+    the config's run.threads).
 
     ``callback(report)``, if given, sees each updates.csv row (``report["kind"] ==
     "update"``) and each selection evaluation (``"selection"``) as a dict; returning False
@@ -287,11 +312,18 @@ def train(preset, out, callback=None, resume=False, force=False, threads=None, q
     dict: env_steps, episodes, updates, wall_s, env_steps_per_s, stopped, out, and eval (the
     final evaluation's ``eval --json`` fields, None when the run was stopped)."""
     o = _overrides(config, overrides)
-    s = _core.train("" if preset is None else str(preset), _os.fspath(out), o, bool(resume),
-                    bool(force), -1 if threads is None else _threads(threads), bool(quiet),
-                    callback)
-    text = s.pop("eval_json")
-    s["eval"] = None if text is None else _json.loads(text)
+    out = _os.fspath(out)
+    if resume and not _os.path.isdir(out):
+        raise FileNotFoundError(f"{out}: no such run folder to resume")
+    if callback is not None and not callable(callback):
+        raise TypeError("train: callback must be callable (report -> bool)")
+    s = _core.train("" if preset is None else str(preset), out, o, bool(resume), bool(force),
+                    _threads(threads, -1), bool(quiet), callback)
+    evaluated = s.pop("evaluated")
+    s["eval"] = None
+    if evaluated:  # what the trainer wrote: the evaluation's own world and checkpoint
+        with open(_os.path.join(out, "eval.json")) as f:
+            s["eval"] = _json.load(f)
     return s
 
 

@@ -32,7 +32,28 @@ using namespace batchnav;
 
 namespace {
 
-// thread budget n (0: all hardware threads) for the calls below; the budget is the process's.
+// Every call that runs the simulator or a learner takes this lock (with the GIL released):
+// the thread budget is the process's and is set between parallel loops, from one thread at a
+// time (core/parallel.hpp), so such calls run one at a time per process.
+// Recursive: a training callback or a Python policy may call back into batchnav on the
+// thread that holds it. Taken without holding the GIL (lock_compute), so that a thread waiting
+// for it never blocks the thread that holds it and needs the GIL for a callback.
+std::recursive_mutex g_compute;
+
+std::unique_lock<std::recursive_mutex> lock_compute() {
+  std::unique_lock<std::recursive_mutex> lock(g_compute, std::defer_lock);
+  if (PyGILState_Check()) {
+    py::gil_scoped_release nogil;
+    lock.lock();
+  } else {
+    lock.lock();
+  }
+  return lock;
+}
+
+// The thread budget n (0: all hardware threads) for the call that follows; changing it
+// resizes the pool, so envs stepped in turn should share one thread count. Call with
+// g_compute held.
 void use_threads(int n) {
   if (thread_budget() != (n > 0 ? n : int(std::thread::hardware_concurrency())))
     set_thread_budget(n);
@@ -40,8 +61,36 @@ void use_threads(int n) {
 
 struct EnvCore {
   std::unique_ptr<BatchEnv> env;
-  std::mutex m;  // one step or reset at a time
 };
+
+// An ndarray of native float32 (any dtype object equivalent to it), aligned and C-contiguous,
+// of the given shape; `what` names it in the messages. Returns its data.
+const float* checked_floats(const py::object& x, const char* what, py::ssize_t rows,
+                            py::ssize_t cols) {
+  const std::string want = "(" + (rows >= 0 ? std::to_string(rows) : std::string("n")) + ", " +
+                           std::to_string(cols) + ")";
+  if (!py::isinstance<py::array>(x))
+    throw py::type_error(std::string(what) + " must be a numpy.ndarray of float32, shape " + want +
+                         "; got " + std::string(py::str(py::type::of(x))));
+  const auto a = py::reinterpret_borrow<py::array>(x);
+  if (!py::isinstance<py::array_t<float>>(a))
+    throw py::type_error(std::string(what) + " must be float32; got " +
+                         std::string(py::str(a.dtype())) + " (use " + what +
+                         ".astype(numpy.float32))");
+  if (a.ndim() != 2 || (rows >= 0 && a.shape(0) != rows) || a.shape(1) != cols) {
+    std::string shape = "(";
+    for (py::ssize_t k = 0; k < a.ndim(); ++k)
+      shape += (k ? ", " : "") + std::to_string(a.shape(k));
+    shape += a.ndim() == 1 ? ",)" : ")";
+    throw std::invalid_argument(std::string(what) + " must have shape " + want + "; got " + shape);
+  }
+  constexpr int kAligned = py::detail::npy_api::NPY_ARRAY_ALIGNED_;
+  if (!(a.flags() & py::array::c_style) || !(a.flags() & kAligned))
+    throw std::invalid_argument(std::string(what) +
+                                " must be C-contiguous and aligned (use numpy.ascontiguousarray(" +
+                                what + "))");
+  return static_cast<const float*>(a.data());
+}
 
 // A NumPy array over `data` (shape, element strides) that keeps `owner` alive.
 template <class T>
@@ -78,6 +127,7 @@ class VecEnvCore {
     validate_settings(s);
     threads_ = threads;
     seed_ = uint64_t(seed);
+    auto lock = lock_compute();
     use_threads(threads_);
     core_ = std::make_shared<EnvCore>();
     core_->env = std::make_unique<BatchEnv>(s);
@@ -94,13 +144,13 @@ class VecEnvCore {
       seed_ = uint64_t(*seed);
       resets_ = 0;
     }
-    // The first reset after a seed uses it as it is (the env's own reset(seed)); later ones
-    // without a seed draw the next seed of its stream.
+    // The first reset after the constructor or a seed uses that seed as it is (the state the
+    // constructor made); later ones without a seed draw the next seed of its stream.
     const uint64_t s =
         resets_ == 0 ? seed_ : stream_key(seed_, 0x5245534554ull /* RESET */, uint64_t(resets_));
     ++resets_;
     py::gil_scoped_release nogil;
-    std::lock_guard<std::mutex> lock(c->m);
+    auto lock = lock_compute();
     use_threads(threads_);
     c->env->reset(s);
   }
@@ -110,31 +160,24 @@ class VecEnvCore {
     auto c = live();
     BatchEnv& env = *c->env;
     const float* data = nullptr;
-    py::array a;
     if (!actions.is_none()) {
-      if (!py::isinstance<py::array>(actions))
-        throw py::type_error("actions must be a numpy.ndarray of float32, shape (" +
-                             std::to_string(env.n_envs()) + ", 2); got " +
-                             std::string(py::str(py::type::of(actions))));
-      a = py::reinterpret_borrow<py::array>(actions);
-      if (!a.dtype().is(py::dtype::of<float>()))
-        throw py::type_error("actions must be float32; got " + std::string(py::str(a.dtype())) +
-                             " (use actions.astype(numpy.float32))");
-      if (a.ndim() != 2 || a.shape(0) != env.n_envs() || a.shape(1) != 2) {
-        std::string shape = "(";
-        for (py::ssize_t k = 0; k < a.ndim(); ++k)
-          shape += (k ? ", " : "") + std::to_string(a.shape(k));
-        shape += a.ndim() == 1 ? ",)" : ")";
-        throw std::invalid_argument("actions must have shape (" + std::to_string(env.n_envs()) +
-                                    ", 2); got " + shape);
-      }
-      if (!(a.flags() & py::array::c_style))
+      data = checked_floats(actions, "actions", env.n_envs(), 2);
+      // Memory the step writes, as the actions, would change under the step's copy.
+      const BatchState& st = env.state();
+      const auto* p = reinterpret_cast<const char*>(data);
+      const size_t bytes = sizeof(float) * size_t(env.n_envs()) * 2;
+      auto overlaps = [&](const void* col, size_t n) {
+        const auto* q = static_cast<const char*>(col);
+        return p < q + n && q < p + bytes;
+      };
+      const size_t obs_bytes = sizeof(float) * size_t(st.n) * size_t(st.obs_dim);
+      if (overlaps(st.obs.data(), obs_bytes) || overlaps(st.final_obs.data(), obs_bytes) ||
+          overlaps(st.reward.data(), sizeof(float) * size_t(st.n)))
         throw std::invalid_argument(
-            "actions must be C-contiguous (use numpy.ascontiguousarray(actions))");
-      data = static_cast<const float*>(a.data());
+            "actions overlap the env's own obs, final_obs or reward: pass a copy");
     }
     py::gil_scoped_release nogil;
-    std::lock_guard<std::mutex> lock(c->m);
+    auto lock = lock_compute();
     use_threads(threads_);
     if (data == nullptr || data == env.action_block())
       env.step();
@@ -152,7 +195,7 @@ class VecEnvCore {
                                   std::to_string(env.n_envs()) + ", 2)");
     const std::span<const float> a(actions.data(), size_t(env.n_envs()) * 2);
     py::gil_scoped_release nogil;
-    std::lock_guard<std::mutex> lock(c->m);
+    auto lock = lock_compute();
     use_threads(threads_);
     for (int64_t t = 0; t < k; ++t) env.step(a);
   }
@@ -162,7 +205,11 @@ class VecEnvCore {
   int threads() const { return threads_; }
   std::string world() { return live()->env->settings().world; }
   int n_readings() { return live()->env->lidar().n_readings(); }
-  uint64_t state_hash() { return live()->env->state().hash(); }
+  uint64_t state_hash() {
+    auto c = live();
+    auto lock = lock_compute();
+    return c->env->state().hash();
+  }
 
   py::array obs() {
     auto c = live();
@@ -202,6 +249,7 @@ class VecEnvCore {
   // Copies (the columns behind them are split in per-thread parts).
   py::array_t<float> pose() {
     auto c = live();
+    auto lock = lock_compute();
     const BatchState& st = c->env->state();
     py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(3)});
     auto o = out.mutable_unchecked<2>();
@@ -210,6 +258,7 @@ class VecEnvCore {
   }
   py::array_t<float> target() {
     auto c = live();
+    auto lock = lock_compute();
     const BatchState& st = c->env->state();
     py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(2)});
     auto o = out.mutable_unchecked<2>();
@@ -218,6 +267,7 @@ class VecEnvCore {
   }
   py::array_t<float> ranges() {
     auto c = live();
+    auto lock = lock_compute();
     const BatchState& st = c->env->state();
     const int rays = c->env->lidar().n_readings();
     py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(rays)});
@@ -239,7 +289,7 @@ class VecEnvCore {
   std::shared_ptr<EnvCore> core_;
   int threads_ = 0;
   uint64_t seed_ = 0;
-  int64_t resets_ = 1;  // the env's constructor reset with the seed
+  int64_t resets_ = 0;  // resets since the seed was set (the constructor's is not counted)
 };
 
 // The C++ env's own rollout of the same world, seed and actions (T, n, 2), for the tests:
@@ -252,6 +302,7 @@ py::dict reference_rollout(const std::string& world, int n, int64_t seed, int th
     throw std::invalid_argument("actions must have shape (T, n, 2)");
   Settings s = resolve_settings(world, "", overrides);
   s.n_envs = n, s.seed = seed, s.threads = threads;
+  auto lock = lock_compute();
   use_threads(threads);
   BatchEnv env(s);
   const py::ssize_t T = acts.shape(0), d = env.obs_dim();
@@ -286,20 +337,14 @@ class PolicyCore {
     env_steps_ = ck.env_steps;
     obs_dim_ = observation_dim(config_.env);
   }
-  py::array_t<float> act(py::array obs_in) {
-    if (!obs_in.dtype().is(py::dtype::of<float>()))
-      throw py::type_error("obs must be float32; got " + std::string(py::str(obs_in.dtype())));
-    if (obs_in.ndim() != 2 || obs_in.shape(1) != obs_dim_)
-      throw std::invalid_argument("obs must have shape (n, " + std::to_string(obs_dim_) + ")");
-    if (!(obs_in.flags() & py::array::c_style))
-      throw std::invalid_argument("obs must be C-contiguous (use numpy.ascontiguousarray(obs))");
-    const int n = int(obs_in.shape(0));
+  py::array_t<float> act(const py::object& obs_in) {
+    const float* o = checked_floats(obs_in, "obs", -1, obs_dim_);
+    const int n = int(py::reinterpret_borrow<py::array>(obs_in).shape(0));
     py::array_t<float> out({py::ssize_t(n), py::ssize_t(2)});
-    const float* o = static_cast<const float*>(obs_in.data());
     float* a = out.mutable_data();
     {
       py::gil_scoped_release nogil;
-      std::lock_guard<std::mutex> lock(m_);
+      auto lock = lock_compute();
       if (n > 0) agent_->act_deterministic(o, n, a);
     }
     return out;
@@ -314,7 +359,7 @@ class PolicyCore {
     Settings s = eval_settings(config_.env, *agent_, world, overrides, episodes);
     if (threads >= 0) s.threads = threads;
     py::gil_scoped_release nogil;
-    std::lock_guard<std::mutex> lock(m_);
+    auto lock = lock_compute();
     use_threads(s.threads);
     const EvalResult r = evaluate_fn(s, episodes, uint64_t(seed));
     return eval_json(r, s.world, dir_);
@@ -334,7 +379,6 @@ class PolicyCore {
   std::unique_ptr<Agent> agent_;
   int64_t env_steps_ = 0;
   int obs_dim_ = 0;
-  std::mutex m_;
 };
 
 // A policy written in Python, for evaluate(): act_deterministic calls fn(obs) with the
@@ -381,8 +425,12 @@ std::string evaluate_callable(const std::string& world, py::function fn, int epi
   if (seed < 0) throw std::invalid_argument("seed = " + std::to_string(seed) + " is negative");
   Settings s = resolve_settings(world, "", overrides);
   if (threads >= 0) s.threads = threads;
-  use_threads(s.threads);
+  s.n_envs = episodes;
+  validate_settings(s);
   CallablePolicy policy(std::move(fn), observation_dim(s));
+  auto lock = lock_compute();
+  use_threads(s.threads);
+  // The GIL stays held: the policy is Python, called every step.
   const EvalResult r = evaluate(policy, s, episodes, uint64_t(seed));
   return eval_json(r, s.world, "python");
 }
@@ -438,9 +486,12 @@ py::dict train_run(const std::string& preset, const std::string& out,
           d["timeout_rate"] = e.timeout_rate, d["mean_steps"] = e.mean_steps;
         }
         const py::object ret = callback(d);
-        return ret.is_none() || ret.cast<bool>();
+        if (ret.is_none()) return true;
+        const int truth = PyObject_IsTrue(ret.ptr());
+        if (truth < 0) throw py::error_already_set();
+        return truth != 0;
       }
-    } catch (py::error_already_set&) {
+    } catch (...) {
       callback_error = std::current_exception();
       return false;
     }
@@ -448,6 +499,7 @@ py::dict train_run(const std::string& preset, const std::string& out,
   TrainSummary s;
   {
     py::gil_scoped_release nogil;
+    auto lock = lock_compute();
     Trainer trainer(c, o);
     while (!trainer.done()) {
       trainer.step();
@@ -463,7 +515,7 @@ py::dict train_run(const std::string& preset, const std::string& out,
   d["wall_s"] = s.wall_s, d["env_steps_per_s"] = s.env_steps_per_s;
   d["stopped"] = s.stopped;
   d["out"] = out;
-  d["eval_json"] = s.evaluated ? py::object(py::str(eval_json(s.eval, "", out))) : py::none();
+  d["evaluated"] = s.evaluated;  // the trainer wrote OUT/eval.json (read by the package)
   return d;
 }
 
@@ -471,7 +523,6 @@ py::dict train_run(const std::string& preset, const std::string& out,
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "batchnav's C++ core (use the batchnav package)";
-  static py::exception<ConfigError> config_error(m, "ConfigError", PyExc_ValueError);
   py::register_exception_translator([](std::exception_ptr p) {
     try {
       if (p) std::rethrow_exception(p);

@@ -20,6 +20,8 @@ def test_train_load_act_evaluate_round_trip(tmp_path):
     assert s["env_steps"] == 8192 and s["updates"] >= 1 and not s["stopped"]
     assert s["eval"]["episodes"] == 20 and 0.0 <= s["eval"]["success_rate"] <= 1.0
     assert (out / "checkpoint").is_dir() and (out / "eval.json").is_file()
+    assert s["eval"] == json.load(open(out / "eval.json"))
+    assert s["eval"]["world"] == "tb3_4x4_simple"
 
     p = batchnav.Policy.load(out)
     assert p.world == "tb3_4x4_simple" and p.algo == "ppo" and p.env_steps == 8192
@@ -86,6 +88,20 @@ def test_callback_stops_and_resume_finishes(tmp_path):
     assert np.array_equal(pa.act(obs), pb.act(obs))
 
 
+@pytest.mark.parametrize("ret", ["stop", [], np.array([True, False])])
+def test_callback_returning_a_non_bool(tmp_path, ret):
+    # A value with a truth value counts as one ("stop" is True, [] False); one without (a
+    # 2-element array) raises, as an exception in the callback: the run kept, resumable.
+    out = tmp_path / "run"
+    if isinstance(ret, np.ndarray):
+        with pytest.raises(ValueError, match="truth value"):
+            batchnav.train("tb3_4x4_simple_ppo_mlp_fast", out, callback=lambda r: ret, **FAST)
+        assert (out / "checkpoint").is_dir()
+    else:
+        s = batchnav.train("tb3_4x4_simple_ppo_mlp_fast", out, callback=lambda r: ret, **FAST)
+        assert s["stopped"] == (not ret)
+
+
 def test_callback_exception_is_raised_and_the_run_kept(tmp_path):
     out = tmp_path / "run"
 
@@ -112,11 +128,18 @@ def test_errors(tmp_path):
         batchnav.train("nope", tmp_path / "a")
     with pytest.raises(ValueError, match="ppo.epochs"):
         batchnav.train("tb3_4x4_simple_ppo_mlp_fast", tmp_path / "b", ppo__epochs=0)
+    (tmp_path / "c").mkdir()
     with pytest.raises(ValueError, match="resume"):
         batchnav.train("tb3_4x4_simple_ppo_mlp_fast", tmp_path / "c", resume=True,
                        train__steps=10)
     with pytest.raises(FileNotFoundError):
         batchnav.Policy.load(tmp_path / "missing")
+    with pytest.raises(FileNotFoundError, match="no such run folder to resume"):
+        batchnav.train(None, tmp_path / "missing", resume=True)
+    with pytest.raises(ValueError, match="threads = 2000"):
+        batchnav.train("tb3_4x4_simple_ppo_mlp_fast", tmp_path / "d", threads=2000)
+    with pytest.raises(TypeError, match="callable"):
+        batchnav.train("tb3_4x4_simple_ppo_mlp_fast", tmp_path / "d", callback=3)
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="empty"):
         batchnav.Policy.load(tmp_path / "empty")
@@ -127,8 +150,11 @@ def test_errors(tmp_path):
         p.act(np.zeros((3, 5), np.float32))
     with pytest.raises(TypeError, match="float32"):
         p.act(np.zeros((3, 16)))
-    with pytest.raises(ValueError, match="episodes"):
+    with pytest.raises(ValueError, match="episodes = 0"):
         p.evaluate(episodes=0)
+    with pytest.raises(TypeError, match="episodes must be an integer"):
+        p.evaluate(episodes=2.5)
+    assert p.act(np.zeros((0, 16), np.float32)).shape == (0, 2)
     with pytest.raises(ValueError, match="gives"):
         p.evaluate(episodes=4, world="tb3_4x4_simple", sensor__n_rays=30)
 

@@ -2,6 +2,7 @@
 own rollout (bit for bit), thread-count independence, and every error path."""
 
 import gc
+import sys
 import warnings
 
 import numpy as np
@@ -151,6 +152,53 @@ def test_reset_seeds():
     assert not np.array_equal(c, b) and not np.array_equal(c, d)
 
 
+def test_float32_arrays_of_any_dtype_object():
+    # Arrays whose dtype is float32 but not numpy's own float32 object (unpickled, from
+    # another process) are float32.
+    import pickle
+    env = batchnav.VecEnv("tb3_4x4_simple", 4)
+    env.reset()
+    a = pickle.loads(pickle.dumps(np.full((4, 2), 0.5, np.float32)))
+    env.step(a)
+    env.step(np.array(a) + 0)
+
+
+def test_reset_without_seed_first_gives_the_constructors_state():
+    a = batchnav.VecEnv("tb3_4x4_simple", 4, seed=1)
+    h0 = a.state_hash()
+    a.reset()
+    assert a.state_hash() == h0
+    b = batchnav.VecEnv("tb3_4x4_simple", 4, seed=7)
+    b.reset(seed=1)
+    assert b.state_hash() == h0
+
+
+def test_two_python_threads_stepping_one_env():
+    import threading
+    env = batchnav.VecEnv("tb3_4x4_simple", 64)
+    env.reset()
+    a = np.full((64, 2), 0.5, np.float32)
+    errors = []
+
+    def loop():
+        try:
+            for _ in range(2000):
+                env.step(a)
+                env.pose
+        except Exception as e:  # noqa: BLE001 - any error fails the test
+            errors.append(e)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        ts = [threading.Thread(target=loop) for _ in range(4)]
+        [t.start() for t in ts]
+        [t.join() for t in ts]
+    finally:
+        sys.setswitchinterval(old)
+    assert not errors, errors
+
+
 def test_overrides_as_keywords_and_dict():
     env = batchnav.VecEnv("tb3_4x4_simple", 2, reward__arrive=150, config={"sensor.n_rays": 30})
     assert env.ranges.shape == (2, 30)
@@ -170,6 +218,13 @@ def test_errors():
         env.step([[0.0, 0.0]] * 4)
     with pytest.raises(ValueError, match="C-contiguous"):
         env.step(np.zeros((2, 4), np.float32).T)
+    with pytest.raises(ValueError, match="aligned"):
+        raw = np.zeros(4 * 2 * 4 + 1, np.uint8)[1:]
+        env.step(raw.view(np.float32).reshape(4, 2))
+    with pytest.raises(TypeError, match="float32; got >f4"):
+        env.step(np.zeros((4, 2), ">f4"))
+    with pytest.raises(ValueError, match="overlap"):
+        env.step(env._final_obs.reshape(-1)[:8].reshape(4, 2))
     bad = np.zeros((4, 2), np.float32)
     bad[2, 1] = np.nan
     with pytest.raises(ValueError, match="(?i)nan|finite"):
@@ -177,8 +232,10 @@ def test_errors():
     assert env.state_hash() == h  # the env is left as it was
     with pytest.raises(ValueError, match="options"):
         env.reset(options={"x": 1})
-    with pytest.raises(ValueError, match="negative"):
+    with pytest.raises(ValueError, match=r"seed = -1 is out of range"):
         env.reset(seed=-1)
+    with pytest.raises(TypeError, match="seed must be an integer"):
+        env.reset(seed=1.5)
     env.close()
     for call in (lambda: env.step(), lambda: env.reset(), lambda: env.pose, lambda: env.actions,
                  lambda: env.state_hash()):
@@ -192,8 +249,17 @@ def test_errors():
         batchnav.VecEnv("nope", 4)
     with pytest.raises(ValueError, match="num_envs = 0"):
         batchnav.VecEnv("tb3_4x4_simple", 0)
-    with pytest.raises(ValueError, match="threads"):
+    with pytest.raises(ValueError, match="num_envs = 4294967296 is out of range"):
+        batchnav.VecEnv("tb3_4x4_simple", 1 << 32)
+    with pytest.raises(TypeError, match="num_envs must be an integer"):
+        batchnav.VecEnv("tb3_4x4_simple", 2.7)
+    with pytest.raises(ValueError, match="threads = -2"):
         batchnav.VecEnv("tb3_4x4_simple", 4, threads=-2)
+    with pytest.raises(ValueError, match="world must be"):
+        batchnav.VecEnv("", 4)
+    with pytest.raises(ValueError, match="run.seed is VecEnv's seed= argument"):
+        batchnav.VecEnv("tb3_4x4_simple", 4, run__seed=5)
+    assert batchnav.VecEnv("tb3_4x4_simple", 4, threads=np.int64(1)).threads == 1
     with pytest.raises(TypeError):
         batchnav.VecEnv("tb3_4x4_simple", 4, config=[("a", 1)])
 
