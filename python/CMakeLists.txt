@@ -44,9 +44,20 @@ if(BATCHNAV_TESTS)
   file(GLOB BATCHNAV_PY_TESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/python/test_*.py)
   foreach(t IN LISTS BATCHNAV_PY_TESTS)
     get_filename_component(name ${t} NAME_WE)
+    set(env "PYTHONPATH=${CMAKE_BINARY_DIR}/python;BATCHNAV_BIN=$<TARGET_FILE:batchnav>")
+    if(BATCHNAV_SANITIZE)
+      # The interpreter is not instrumented: the sanitizer runtimes are preloaded for the
+      # module, and leak checking is off (CPython keeps its allocations at exit); memory errors
+      # and undefined behaviour in the module still stop the test.
+      execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so
+        OUTPUT_VARIABLE asan OUTPUT_STRIP_TRAILING_WHITESPACE)
+      execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libubsan.so
+        OUTPUT_VARIABLE ubsan OUTPUT_STRIP_TRAILING_WHITESPACE)
+      list(APPEND env "LD_PRELOAD=${asan} ${ubsan}" "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1"
+        "BATCHNAV_SANITIZED=1")
+    endif()
     add_test(NAME Python.${name}
              COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${t})
-    set_tests_properties(Python.${name} PROPERTIES TIMEOUT 900
-      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;BATCHNAV_BIN=$<TARGET_FILE:batchnav>;BATCHNAV_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    set_tests_properties(Python.${name} PROPERTIES TIMEOUT 900 ENVIRONMENT "${env}")
   endforeach()
 endif()

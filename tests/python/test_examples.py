@@ -22,7 +22,8 @@ def run(script, *args):
 def test_optuna_mini_study(tmp_path):
     pytest.importorskip("optuna")
     db = tmp_path / "study.db"
-    common = ["--steps", 20000, "--report-every", 4096, "--eval-episodes", 40,
+    steps = 8192 if os.environ.get("BATCHNAV_SANITIZED") else 20000  # a slower build
+    common = ["--steps", steps, "--report-every", 4096, "--eval-episodes", 40,
               "--storage", f"sqlite:///{db}", "--out", tmp_path / "runs"]
     out = run("optuna_sweep.py", "--trials", 6, "--json", tmp_path / "best.json", *common)
     best = json.load(open(tmp_path / "best.json"))
@@ -35,6 +36,8 @@ def test_optuna_mini_study(tmp_path):
     assert len(json.load(open(tmp_path / "best2.json"))["states"]) == 7
 
 
+@pytest.mark.skipif(bool(os.environ.get("BATCHNAV_SANITIZED")),
+                    reason="PyTorch is not loaded under the preloaded sanitizers")
 def test_cleanrl_ppo_short_budget(tmp_path):
     pytest.importorskip("torch")
     out = run("cleanrl_ppo.py", "--total-timesteps", 16384, "--eval-episodes", 20,

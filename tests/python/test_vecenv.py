@@ -2,6 +2,7 @@
 own rollout (bit for bit), thread-count independence, and every error path."""
 
 import gc
+import os
 import sys
 import warnings
 
@@ -80,6 +81,10 @@ def test_zero_copy_views_are_stable():
     assert env.state_hash() == env2.state_hash()
 
 
+SANITIZED = bool(os.environ.get("BATCHNAV_SANITIZED"))
+
+
+@pytest.mark.skipif(SANITIZED, reason="PyTorch is not loaded under the preloaded sanitizers")
 def test_torch_from_numpy_shares_memory():
     torch = pytest.importorskip("torch")
     env = batchnav.VecEnv("tb3_4x4_simple", 4)
