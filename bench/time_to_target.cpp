@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "bench/bench_learners.hpp"
 #include "core/parallel.hpp"
 #include "learners/learner_settings.hpp"
 #include "learners/progress_text.hpp"
@@ -39,13 +40,6 @@ struct TempRunDir {
     fs::remove_all(path, ec);
   }
 };
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 }  // namespace
 
@@ -165,7 +159,7 @@ bool steps_agree(const TimeToTargetRow& one, const TimeToTargetRow& row) {
 std::string with_range(const std::vector<double>& v, const char* fmt) {
   if (v.empty()) return "-";
   char a[32], lo[32], hi[32];
-  std::snprintf(a, sizeof a, fmt, median(v));
+  std::snprintf(a, sizeof a, fmt, median_of(v));
   std::snprintf(lo, sizeof lo, fmt, *std::min_element(v.begin(), v.end()));
   std::snprintf(hi, sizeof hi, fmt, *std::max_element(v.begin(), v.end()));
   return std::string(a) + " [" + lo + ", " + hi + "]";
@@ -219,9 +213,9 @@ nlohmann::ordered_json time_to_target_json(const std::vector<TimeToTargetRow>& r
     const RowFigures f = figures(row);
     j["reached"] = f.reached;
     j["median_env_steps"] =
-        f.steps.empty() ? nlohmann::ordered_json() : nlohmann::ordered_json(median(f.steps));
+        f.steps.empty() ? nlohmann::ordered_json() : nlohmann::ordered_json(median_of(f.steps));
     j["median_train_s"] =
-        f.train_s.empty() ? nlohmann::ordered_json() : nlohmann::ordered_json(median(f.train_s));
+        f.train_s.empty() ? nlohmann::ordered_json() : nlohmann::ordered_json(median_of(f.train_s));
     j["runs"] = nlohmann::ordered_json::array();
     for (const auto& r : row.runs)
       j["runs"].push_back({{"seed", r.seed},
