@@ -361,7 +361,7 @@ class PolicyCore {
     py::gil_scoped_release nogil;
     auto lock = lock_compute();
     use_threads(s.threads);
-    const EvalResult r = evaluate_fn(s, episodes, uint64_t(seed));
+    const EvalResult r = batchnav::evaluate(*agent_, s, episodes, uint64_t(seed));
     return eval_json(r, s.world, dir_);
   }
   int obs_dim() const { return obs_dim_; }
@@ -371,9 +371,6 @@ class PolicyCore {
   std::string dir() const { return dir_; }
 
  private:
-  EvalResult evaluate_fn(const Settings& s, int episodes, uint64_t seed) {
-    return batchnav::evaluate(*agent_, s, episodes, seed);
-  }
   std::string dir_;
   RunConfig config_;
   std::unique_ptr<Agent> agent_;
