@@ -109,6 +109,11 @@ def Box(low, high, shape, dtype=_np.float32):
     return _SmallBox(low, high, shape, dtype)
 
 
+def _read_only(a):
+    a.flags.writeable = False
+    return a
+
+
 class VecEnv:
     """``num_envs`` instances of one world stepped together in C++ (Gymnasium's vector-env
     shape, same-step autoreset).
@@ -210,18 +215,18 @@ class VecEnv:
 
     @property
     def pose(self):
-        """(num_envs, 3) float32 copy: x, y (m), yaw (rad)."""
-        return self._core.pose()
+        """(num_envs, 3) float32 copy: x, y (m), yaw (rad), read-only (a copy of this step's values)."""
+        return _read_only(self._core.pose())
 
     @property
     def target(self):
-        """(num_envs, 2) float32 copy: the current target's x, y (m)."""
-        return self._core.target()
+        """(num_envs, 2) float32 copy: the current target's x, y (m), read-only (a copy of this step's values)."""
+        return _read_only(self._core.target())
 
     @property
     def ranges(self):
-        """(num_envs, readings) float32 copy of the last LiDAR scan (m)."""
-        return self._core.ranges()
+        """(num_envs, readings) float32 copy of the last LiDAR scan (m), read-only (a copy of this step's values)."""
+        return _read_only(self._core.ranges())
 
     @property
     def threads(self):

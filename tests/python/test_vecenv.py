@@ -50,6 +50,9 @@ def test_api_shape_and_dtypes():
         assert env.pose.shape == (8, 3) and env.target.shape == (8, 2)
         assert env.ranges.shape == (8, 10) and env.ranges.dtype == np.float32
         assert np.all(env.ranges > 0)
+        for a in (env.pose, env.target, env.ranges, env.outcome, obs, rew):
+            with pytest.raises(ValueError):
+                a[0] = 0  # read-only
     assert env.closed
 
 
