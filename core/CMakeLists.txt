@@ -1,4 +1,8 @@
+find_package(PkgConfig REQUIRED)
 add_library(batchnav_core atomic_file.cpp folder_lock.cpp memory.cpp stop_signal.cpp
-  batch_state.cpp box2d_bridge.cpp collision.cpp config.cpp lidar.cpp map.cpp parallel.cpp)
+  batch_state.cpp box2d_bridge.cpp collision.cpp config.cpp lidar.cpp map.cpp map_file.cpp
+  occupancy.cpp parallel.cpp)
 target_include_directories(batchnav_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(batchnav_core PRIVATE box2d::box2d TBB::tbb yaml-cpp)
+# Cairo decodes the PNG images of map_server maps (core/map_file.cpp).
+pkg_check_modules(CORE_CAIRO REQUIRED IMPORTED_TARGET cairo cairo-png)
+target_link_libraries(batchnav_core PRIVATE box2d::box2d TBB::tbb yaml-cpp PkgConfig::CORE_CAIRO)

@@ -106,6 +106,9 @@ ConfigSchema bind_settings(Settings& s) {
 
   c.add("map.broadphase", &s.broadphase, {"auto", "on", "off"},
         "LiDAR broad-phase tree: auto = above 64 colliders");
+  c.add("map.file", &s.map_file, {},
+        "ROS map_server YAML map replacing the world's geometry (empty: the world's own)");
+  c.add("map.unknown", &s.map_unknown, {"obstacle", "free"}, "the map file's unknown cells");
   c.add("moving.omega", &s.moving_omega, -100.0, 100.0, "rotating obstacles' rate, rad/s");
   c.add("moving.speed", &s.moving_speed, 0.0, 100.0, "loop obstacles' speed, m/s");
   return c;

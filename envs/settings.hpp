@@ -100,6 +100,10 @@ struct Settings {
 
   // map
   std::string broadphase = "auto";  // auto | on | off: b2DynamicTree culling for the LiDAR
+  // A ROS map_server YAML file whose occupied cells replace the world's static geometry (its
+  // moving obstacles and goal list too); empty: the world's own. core/map_file.hpp.
+  std::string map_file;
+  std::string map_unknown = "obstacle";  // obstacle | free: the map's unknown cells
 
   // moving obstacles
   float moving_omega = 0.5f;  // rad/s, rotating obstacles (ROBOTIS stage 3)

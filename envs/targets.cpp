@@ -52,6 +52,9 @@ bool target_acceptable(const StepModel& m, Vec2 p, bool respawn, Vec2 prev) {
   const float c = m.target_clearance;
   if (m.has_zones && circle_hits_map(m.world.zones, p.x, p.y, std::max(c, m.radius)))
     return false;  // no target in (or at the edge of) an impassable zone
+  // A map file's obstacles are anywhere: no target where the robot would overlap one.
+  if (m.world.map_source && circle_hits_map(m.world.map, p.x, p.y, std::max(c, m.radius)))
+    return false;
   return !(c > 0.0f && m.world.map.squared_distance_to_nearest(p.x, p.y) < c * c);
 }
 

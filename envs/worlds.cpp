@@ -1,8 +1,11 @@
 #include "envs/worlds.hpp"
 
 #include <cmath>
+#include <sstream>
 
+#include "core/collision.hpp"
 #include "core/fastmath.hpp"
+#include "core/map_file.hpp"
 #include "core/rng.hpp"
 
 namespace batchnav {
@@ -328,12 +331,34 @@ World build_world(const Settings& s) {
   }
   World w;
   w.name = p->name;
-  p->build(w);
+  if (s.map_file.empty()) {
+    p->build(w);
+  } else {
+    OccupancyGrid g;
+    try {
+      g = load_map_yaml(s.map_file);
+    } catch (const MapFileError& e) {
+      throw ConfigError(std::string("map.file: ") + e.what());
+    }
+    const auto mask =
+        blocked_cells(g, s.map_unknown == "free" ? UnknownCells::kFree : UnknownCells::kObstacle);
+    World::MapSource src{s.map_file, g.width, g.height, 0, 0, 0, g.resolution};
+    for (size_t k = 0; k < mask.size(); ++k) src.blocked += mask[k], src.unknown += g.value[k] < 0;
+    src.boxes = add_cell_boxes(w.map, g, cover_rectangles(mask, g.width, g.height));
+    w.map_source = src;
+  }
   w.map.finalize(s.broadphase == "on"    ? Map::Broadphase::kOn
                  : s.broadphase == "off" ? Map::Broadphase::kOff
                                          : Map::Broadphase::kAuto,
                  s.sensor.range_max);
   w.zones.finalize(Map::Broadphase::kAuto, s.sensor.range_max);
+  if (w.map_source && circle_hits_map(w.map, s.start_x, s.start_y, s.radius)) {
+    std::ostringstream os;
+    os << "start.x = " << s.start_x << ", start.y = " << s.start_y << ": the robot (radius "
+       << s.radius << " m) overlaps an obstacle of map.file " << s.map_file
+       << "; set start.x and start.y to a free point of the map";
+    throw ConfigError(os.str());
+  }
   for (auto& m : w.moving) {
     const bool box = m.hx > 0.0f;
     w.moving_r.push_back(box ? std::hypot(m.hx, m.hy) : m.r);

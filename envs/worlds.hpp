@@ -2,6 +2,7 @@
 // section 9), plus benchmark scenes. A preset sets its Settings values and builds its World.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,14 @@ struct World {
   std::vector<Vec2> exclusion;              // target_reject = robotis: 0.4 m boxes around these
   bool has_first_goal = false;              // the ROBOTIS stages start with a fixed goal
   Vec2 first_goal;
+  // Where the static geometry came from when map.file replaced it: the file, its grid and the
+  // boxes its blocked cells were merged into.
+  struct MapSource {
+    std::string file;
+    int width = 0, height = 0, blocked = 0, unknown = 0, boxes = 0;
+    float resolution = 0.0f;
+  };
+  std::optional<MapSource> map_source;
 };
 
 struct WorldPreset {
