@@ -100,6 +100,21 @@ bool Box2DScene::circle_overlaps(float cx, float cy, float r) const {
   return false;
 }
 
+bool Box2DScene::box_overlaps(float cx, float cy, float hx, float hy) const {
+  b2PolygonShape cell;
+  cell.SetAsBox(hx, hy);
+  cell.m_radius = 0.0f;
+  b2Transform at, identity;
+  at.Set(b2Vec2(cx, cy), 0.0f);
+  identity.SetIdentity();
+  thread_local std::vector<int> near;
+  near.clear();
+  query({cx - hx, cy - hy, cx + hx, cy + hy}, near);
+  for (int i : near)
+    if (b2TestOverlap(impl_->shapes[size_t(i)].get(), 0, &cell, 0, identity, at)) return true;
+  return false;
+}
+
 bool Box2DScene::circle_overlaps_circle(float ax, float ay, float ar, float bx, float by,
                                         float br) {
   b2CircleShape a, b;

@@ -29,6 +29,9 @@ class Box2DScene {
 
   // Whether a circle overlaps any collider (b2TestOverlap; polygon skin radius set to 0).
   bool circle_overlaps(float cx, float cy, float r) const;
+  // Whether the solid axis-aligned box (cx, cy) +- (hx, hy) overlaps any collider (the tree
+  // finds the candidates, b2TestOverlap decides; shapes that only touch may count).
+  bool box_overlaps(float cx, float cy, float hx, float hy) const;
   // Adds a moving circle to the overlap test (for per-instance obstacles).
   static bool circle_overlaps_circle(float ax, float ay, float ar, float bx, float by, float br);
 

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <limits>
 
+#include "core/box2d_bridge.hpp"
+
 namespace batchnav {
 
 std::vector<uint8_t> blocked_cells(const OccupancyGrid& g, UnknownCells unknown) {
@@ -83,12 +85,14 @@ OccupancyGrid rasterize(const Map& map, float resolution, Aabb b) {
   g.width = std::max(1, int(std::ceil((b.max_x - g.origin_x) / resolution - 1e-4f)));
   g.height = std::max(1, int(std::ceil((b.max_y - g.origin_y) / resolution - 1e-4f)));
   g.value.assign(size_t(g.width) * size_t(g.height), 0);
-  const float reach = 0.5f * resolution * std::sqrt(2.0f);
+  const Box2DScene scene(map);
+  // The cell shrunk by a thousandth of its size: a collider that only touches it (a wall whose
+  // face lies on a cell edge) leaves it free.
+  const float h = 0.5f * resolution * (1.0f - 1e-3f);
   for (int j = 0; j < g.height; ++j)
     for (int i = 0; i < g.width; ++i) {
       const float cx = g.x_at(i) + 0.5f * resolution, cy = g.y_at(j) + 0.5f * resolution;
-      if (map.squared_distance_to_nearest(cx, cy) <= reach * reach)
-        g.value[size_t(j) * size_t(g.width) + size_t(i)] = 100;
+      if (scene.box_overlaps(cx, cy, h, h)) g.value[size_t(j) * size_t(g.width) + size_t(i)] = 100;
     }
   return g;
 }

@@ -58,9 +58,9 @@ double grid_ray_distance(const OccupancyGrid& g, const std::vector<uint8_t>& mas
                          double oy, double dx, double dy, double max_range);
 
 // The map's colliders drawn into a grid of `resolution` over `bounds` (enlarged to whole
-// cells): a cell is occupied (100) when a collider comes within half the cell's diagonal of
-// its centre (so that no collider, however thin, falls between cells; an obstacle grows by at
-// most that much), free (0) otherwise.
+// cells): a cell is occupied (100) when a collider overlaps its square (Box2D's b2TestOverlap;
+// touching is not overlapping), free (0) otherwise. A thin collider (a segment) marks every
+// cell it crosses.
 OccupancyGrid rasterize(const Map& map, float resolution, Aabb bounds);
 
 }  // namespace batchnav

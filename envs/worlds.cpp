@@ -342,10 +342,11 @@ World build_world(const Settings& s) {
     }
     const auto mask =
         blocked_cells(g, s.map_unknown == "free" ? UnknownCells::kFree : UnknownCells::kObstacle);
-    World::MapSource src{s.map_file, g.width, g.height, 0, 0, 0, g.resolution};
+    World::MapSource src{s.map_file, g.width, g.height, 0, 0, 0, g.resolution, {}};
     for (size_t k = 0; k < mask.size(); ++k) src.blocked += mask[k], src.unknown += g.value[k] < 0;
     src.boxes = add_cell_boxes(w.map, g, cover_rectangles(mask, g.width, g.height));
-    w.map_source = src;
+    src.grid = std::move(g);
+    w.map_source = std::move(src);
   }
   w.map.finalize(s.broadphase == "on"    ? Map::Broadphase::kOn
                  : s.broadphase == "off" ? Map::Broadphase::kOff

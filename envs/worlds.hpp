@@ -8,6 +8,7 @@
 
 #include "core/geometry.hpp"
 #include "core/map.hpp"
+#include "core/occupancy.hpp"
 #include "envs/settings.hpp"
 
 namespace batchnav {
@@ -46,6 +47,7 @@ struct World {
     std::string file;
     int width = 0, height = 0, blocked = 0, unknown = 0, boxes = 0;
     float resolution = 0.0f;
+    OccupancyGrid grid;  // as read (export writes it back unchanged)
   };
   std::optional<MapSource> map_source;
 };

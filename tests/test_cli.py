@@ -1464,6 +1464,46 @@ def repro_parallel_mpi():
           p.stderr[-2000:])
 
 
+@case
+def worlds_maps():
+    """`worlds --export` writes a map_server map that `map.file=` reads back into any command;
+    `worlds --info` reports the merged boxes; bad map files are errors naming the file."""
+    out, _ = run(["worlds", "--export", "tb3_8x8_complex", "maps", "--resolution", "0.05"])
+    check("maps/tb3_8x8_complex.yaml" in out and "168 x 168 cells" in out, out)
+    yaml_text = open(path("maps/tb3_8x8_complex.yaml")).read()
+    for line in ("image: tb3_8x8_complex.pgm", "resolution: 0.05", "mode: trinary", "negate: 0"):
+        check(line in yaml_text, f"{line!r} not in\n{yaml_text}")
+    data = open(path("maps/tb3_8x8_complex.pgm"), "rb").read()
+    header = re.match(rb"P5\s+(?:#[^\n]*\n\s*)*(\d+)\s+(\d+)\s+(\d+)\s", data)
+    check(header and header.group(1) == b"168" and header.group(3) == b"255", data[:40])
+    pixels = data[header.end():]
+    check(len(pixels) == 168 * 168 and set(pixels) == {0, 254}, f"{len(pixels)} {set(pixels)}")
+    # Top-left first: a free margin of two cells, the walls from the third (the room's outer
+    # corner is a notch: its walls end at +-4 m, 0.1 m short of the corner), the centre free.
+    check(pixels[84 * 168 + 84] == 254 and pixels[4 * 168 + 4] == 0 and pixels[2 * 168 + 2] == 254
+          and pixels[2 * 168 + 4] == 0, "centre / corner pixels")
+    # Read back: any command takes map.file; re-export writes the same grid.
+    out, _ = run(["worlds", "--info", "map.file=maps/tb3_8x8_complex.yaml"])
+    check("168 x 168 cells of 0.05 m" in out and "merged into" in out, out)
+    boxes = int(re.search(r"merged into (\d+) boxes", out).group(1))
+    check(0 < boxes < 40, out)
+    run(["rollout", "--world", "tb3_8x8_complex", "--steps", "20", "--envs", "4", "--out",
+         "map_rollout.csv", "map.file=maps/tb3_8x8_complex.yaml"])
+    check(os.path.getsize(path("map_rollout.csv")) > 0, "rollout wrote nothing")
+    run(["worlds", "--export", "tb3_8x8_complex", "again", "map.file=maps/tb3_8x8_complex.yaml"])
+    check(open(path("again/tb3_8x8_complex.pgm"), "rb").read() == data, "re-export differs")
+    # Errors.
+    error_of(["worlds", "--info", "map.file=maps/none.yaml"], "map.file", "maps/none.yaml")
+    with open(path("maps/bad.yaml"), "w") as f:
+        f.write("image: tb3_8x8_complex.pgm\nresolution: -1\norigin: [0, 0, 0]\n")
+    error_of(["worlds", "--info", "map.file=maps/bad.yaml"], "maps/bad.yaml", "resolution = -1")
+    error_of(["worlds", "--info", "map.file=maps/tb3_8x8_complex.yaml", "start.x=-4"],
+             "start.x = -4", "overlaps an obstacle")
+    _, err = run(["worlds", "--export", "tb3_8x8_complex"], rc=None)  # CLI11's usage error
+    check("--export" in err and "2 required" in err, err)
+    error_of(["worlds", "--export", "nowhere", "maps"], "unknown world")
+
+
 def main():
     global ARGS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

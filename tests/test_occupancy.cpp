@@ -181,8 +181,8 @@ TEST(MapFile, TrinaryNegateScaleRawAndRowOrder) {
   const OccupancyGrid n = load("negate: 1\n");  // p = x / 255
   EXPECT_EQ(n.at(0, 1), 0);
   EXPECT_EQ(n.at(1, 1), 100);
-  EXPECT_EQ(n.at(1, 0), 100);  // 230: p = 0.90
-  EXPECT_EQ(n.at(2, 0), -1);   // 50: p = 0.196 08, not below free_thresh 0.196
+  EXPECT_EQ(n.at(1, 0), 100);                     // 230: p = 0.90
+  EXPECT_EQ(n.at(2, 0), -1);                      // 50: p = 0.196 08, not below free_thresh 0.196
   const OccupancyGrid s = load("mode: scale\n");  // 128: 99 (0.498 - 0.196) / (0.65 - 0.196)
   EXPECT_EQ(s.at(0, 0), int(99.0 * ((255.0 - 128) / 255.0 - 0.196) / (0.65 - 0.196)));
   EXPECT_EQ(s.at(0, 1), 100);
@@ -236,24 +236,24 @@ TEST(MapFile, ExportRoundTripAndRasterize) {
   EXPECT_FLOAT_EQ(back.origin_y, g.origin_y);
   EXPECT_EQ(back.value, g.value);
 
-  // One box drawn into a grid: every cell within half a diagonal of it, and no other.
+  // A box whose faces lie on cell edges covers exactly its 6 x 2 cells; one rotated 45
+  // degrees covers the cells its square overlaps (tested by the cell centre's box distance).
   Map m;
   m.add_box({0.0f, 0.0f, 0.3f, 0.1f, 0.0f});
+  m.add_segment({0.55f, -0.95f, 0.55f, -0.45f});  // x = 0.55: the middle of column 15
   m.finalize();
   const OccupancyGrid r = rasterize(m, 0.1f, {-1.0f, -1.0f, 1.0f, 1.0f});
   EXPECT_EQ(r.width, 20);
   EXPECT_EQ(r.height, 20);
-  const float reach = 0.05f * std::sqrt(2.0f);
+  int occupied = 0;
   for (int j = 0; j < r.height; ++j)
     for (int i = 0; i < r.width; ++i) {
-      const float cx = r.x_at(i) + 0.05f, cy = r.y_at(j) + 0.05f;
-      const float dx = std::max(std::fabs(cx) - 0.3f, 0.0f),
-                  dy = std::max(std::fabs(cy) - 0.1f, 0.0f);
-      const float d = std::hypot(dx, dy);
-      if (std::fabs(d - reach) > 1e-4f) {
-        EXPECT_EQ(r.at(i, j) == 100, d < reach) << i << "," << j;
-      }
+      const bool in_box = i >= 7 && i < 13 && j >= 9 && j < 11;
+      const bool on_segment = i == 15 && j >= 0 && j <= 5;
+      EXPECT_EQ(r.at(i, j) == 100, in_box || on_segment) << i << "," << j;
+      occupied += r.at(i, j) == 100;
     }
+  EXPECT_EQ(occupied, 12 + 6);
 }
 
 TEST(MapFile, BadFilesNameTheFileAndTheProblem) {
