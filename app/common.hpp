@@ -30,6 +30,7 @@ Command add_train(CLI::App& app);
 Command add_eval(CLI::App& app);
 Command add_sweep(CLI::App& app);
 Command add_repro(CLI::App& app);
+Command add_plan(CLI::App& app);
 
 // Runs `python3 SCRIPT ARGS...` for a command's figures, SCRIPT being scripts/<name> of this
 // source tree or the file in the environment variable `env_override`; returns 0, or 1 with a

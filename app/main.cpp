@@ -15,7 +15,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "batchnav 0.1.0");
   const std::vector<Command> commands = {add_worlds(app), add_config(app), add_rollout(app),
                                          add_render(app), add_bench(app),  add_train(app),
-                                         add_eval(app),   add_sweep(app),  add_repro(app)};
+                                         add_eval(app),   add_sweep(app),  add_repro(app),  add_plan(app)};
   CLI11_PARSE(app, argc, argv);
   try {
     for (const Command& c : commands)

@@ -50,3 +50,8 @@ if(BATCHNAV_MPI)
   target_compile_definitions(batchnav_sweep PRIVATE BATCHNAV_MPI)
   target_link_libraries(batchnav_sweep PRIVATE MPI::MPI_CXX)
 endif()
+
+# The classical planners (learners/planners/): the baselines the learned policies are compared
+# with.
+add_library(batchnav_planners planners/grid.cpp)
+target_link_libraries(batchnav_planners PUBLIC batchnav_envs)

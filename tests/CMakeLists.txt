@@ -6,7 +6,7 @@ include(GoogleTest)
 file(GLOB BATCHNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
 # Cairo here reads the pictures back (tests/test_picture.cpp).
-target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_sweep batchnav_bench_lib batchnav_picture
+target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_planners batchnav_sweep batchnav_bench_lib batchnav_picture
   PkgConfig::TEST_CAIRO SQLite::SQLite3 GTest::gtest_main)
 # Under the sanitizers: LeakSanitizer ignores what fontconfig keeps for the process's life
 # (tests/lsan.supp).
@@ -19,7 +19,7 @@ gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT 
 # The program, batchnav_chunk_times and the scripts end to end (tests/test_cli.py): one test per
 # case, named Cli.<case>.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
-set(BATCHNAV_CLI_CASES basics worlds_maps rollout_columns rollout_actions_file rollout_actions_errors
+set(BATCHNAV_CLI_CASES basics worlds_maps plan_grid rollout_columns rollout_actions_file rollout_actions_errors
   rollout_bad_inputs render_png render_svg train_eval train_run_folder
   outputs_that_are_not_files train_ddpg bench_named_cases bench_markdown
   bench_bad_inputs bench_time_to_target bench_learners_script chunk_times_one_row_per_chunk chunk_times_split

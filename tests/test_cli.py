@@ -1504,6 +1504,34 @@ def worlds_maps():
     error_of(["worlds", "--export", "nowhere", "maps"], "unknown world")
 
 
+@case
+def plan_grid():
+    """`plan`: A* and Dijkstra on the same pairs give the same lengths; the JSON holds every
+    pair; a map file exported from the world gives the same pairs and about the same paths."""
+    out, err = run(["plan", "--world", "tb3_8x8_complex", "--pairs", "12", "--seed", "4",
+                    "--json", "plan.json"])
+    check("| astar | 1.000 |" in out and "| dijkstra | 1.000 |" in out, out)
+    j = json.load(open(path("plan.json")))
+    check(j["world"] == "tb3_8x8_complex" and j["pairs"] == 12 and len(j["start_goal"]) == 12, j)
+    a, d = j["planners"]["astar"]["results"], j["planners"]["dijkstra"]["results"]
+    for ra, rd in zip(a, d):
+        check(ra["found"] and abs(ra["length"] - rd["length"]) < 1e-6, (ra, rd))
+        check(ra["smoothed_length"] <= ra["length"] + 1e-9, ra)
+        check(ra["expanded"] <= rd["expanded"], (ra, rd))
+    run(["worlds", "--export", "tb3_8x8_complex", "maps"])
+    run(["plan", "--world", "tb3_8x8_complex", "--pairs", "12", "--seed", "4", "--planner", "astar",
+         "--json", "plan_map.json", "map.file=maps/tb3_8x8_complex.yaml"])
+    m = json.load(open(path("plan_map.json")))
+    check(m["start_goal"] == j["start_goal"], "the pairs differ with the exported map")
+    for rm, ra in zip(m["planners"]["astar"]["results"], a):
+        # The exported walls cover whole cells: at most a cell thicker on each face.
+        check(rm["found"] and abs(rm["length"] - ra["length"]) < 0.5, (rm, ra))
+    _, err = run(["plan", "--world", "tb3_8x8_complex", "--planner", "teleport"], rc=None)
+    check("teleport" in err, err)
+    _, err = run(["plan", "--world", "tb3_8x8_complex", "--pairs", "0"], rc=None)
+    check("--pairs" in err, err)
+
+
 def main():
     global ARGS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

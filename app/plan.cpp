@@ -1,0 +1,112 @@
+// `batchnav plan`: classical planners on start/target pairs drawn by the world's own rules
+// (learners/planners/): success, path length (grid and smoothed), planning time, expanded nodes.
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "app/common.hpp"
+#include "core/atomic_file.hpp"
+#include "learners/planners/grid.hpp"
+
+namespace batchnav {
+
+namespace {
+
+struct PlanArgs {
+  CommonArgs common;
+  std::vector<std::string> planners{"astar", "dijkstra"};
+  int pairs = 20;
+  int64_t seed = 0;
+  float resolution = 0.05f;
+  std::string json;
+};
+
+int run_plan(const PlanArgs& a) {
+  if (!a.json.empty()) check_writable(a.json);
+  std::vector<std::string> ov = a.common.overrides;
+  ov.push_back("run.n_envs=" + std::to_string(a.pairs));
+  ov.push_back("run.seed=" + std::to_string(a.seed));
+  CommonArgs c = a.common;
+  c.overrides = ov;
+  const Settings s = settings_of(c);
+  // The pairs: each instance's start and first target, as the env draws them for this seed.
+  const BatchEnv env(s);
+  const BatchState& st = env.state();
+  std::vector<std::pair<Vec2, Vec2>> pairs;
+  for (int i = 0; i < a.pairs; ++i)
+    pairs.push_back(
+        {{st.x[size_t(i)], st.y[size_t(i)]}, {st.target_x[size_t(i)], st.target_y[size_t(i)]}});
+  const PlanGrid grid = make_plan_grid(env.world().map, s.radius, a.resolution);
+  std::fprintf(
+      stderr, "plan: %s, %d pairs (seed %lld), grid %d x %d cells of %.3g m, robot radius %.3g m\n",
+      s.world.c_str(), a.pairs, static_cast<long long>(a.seed), grid.geometry.width,
+      grid.geometry.height, a.resolution, s.radius);
+
+  nlohmann::json out = {{"world", s.world},
+                        {"map_file", s.map_file},
+                        {"pairs", a.pairs},
+                        {"seed", a.seed},
+                        {"resolution", a.resolution},
+                        {"robot_radius", s.radius},
+                        {"grid", {grid.geometry.width, grid.geometry.height}}};
+  nlohmann::json& jp = out["start_goal"] = nlohmann::json::array();
+  for (const auto& [from, to] : pairs) jp.push_back({{from.x, from.y}, {to.x, to.y}});
+  std::printf(
+      "| planner | success | mean length m | mean smoothed m | mean ms per pair | mean expanded "
+      "|\n");
+  std::printf("|---|---|---|---|---|---|\n");
+  for (const std::string& name : a.planners) {
+    const GridSearch kind = name == "astar" ? GridSearch::kAStar : GridSearch::kDijkstra;
+    nlohmann::json rows = nlohmann::json::array();
+    int found = 0;
+    double len = 0, smooth = 0, ms = 0, expanded = 0;
+    for (const auto& [from, to] : pairs) {
+      const PlanResult r = grid_plan(grid, from, to, kind);
+      const double sl = r.found ? path_length(smooth_path(grid, r.path)) : 0.0;
+      rows.push_back({{"found", r.found},
+                      {"length", r.found ? nlohmann::json(r.length) : nlohmann::json(nullptr)},
+                      {"smoothed_length", r.found ? nlohmann::json(sl) : nlohmann::json(nullptr)},
+                      {"ms", 1e3 * r.seconds},
+                      {"expanded", r.expanded},
+                      {"why", r.why}});
+      ms += 1e3 * r.seconds;
+      expanded += double(r.expanded);
+      if (r.found) ++found, len += r.length, smooth += sl;
+    }
+    const double n = double(pairs.size());
+    std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.0f |\n", name.c_str(), found / n,
+                found ? len / found : 0.0, found ? smooth / found : 0.0, ms / n, expanded / n);
+    out["planners"][name] = {
+        {"success_rate", found / n},
+        {"mean_length", found ? nlohmann::json(len / found) : nlohmann::json(nullptr)},
+        {"mean_smoothed_length", found ? nlohmann::json(smooth / found) : nlohmann::json(nullptr)},
+        {"mean_ms", ms / n},
+        {"results", rows}};
+  }
+  if (!a.json.empty()) {
+    write_file_atomic(a.json, out.dump(1) + "\n");
+    std::fprintf(stderr, "plan: wrote %s\n", a.json.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+Command add_plan(CLI::App& app) {
+  auto a = std::make_shared<PlanArgs>();
+  CLI::App* cmd =
+      app.add_subcommand("plan", "classical planners (grid A*, Dijkstra) on start/target pairs");
+  add_common(cmd, a->common);
+  cmd->add_option("--planner", a->planners, "astar, dijkstra (several: each in turn)")
+      ->check(CLI::IsMember({"astar", "dijkstra"}))
+      ->delimiter(',');
+  cmd->add_option("--pairs", a->pairs, "start/target pairs (the env's instances' first targets)")
+      ->check(CLI::Range(1, 100000));
+  cmd->add_option("--seed", a->seed, "seed of the pairs")->check(kNonNegative);
+  cmd->add_option("--resolution", a->resolution, "grid cell, m")->check(CLI::Range(1e-3f, 10.0f));
+  cmd->add_option("--json", a->json, "write every pair's result as JSON");
+  return {cmd, [a] { return run_plan(*a); }};
+}
+
+}  // namespace batchnav

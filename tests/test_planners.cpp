@@ -1,0 +1,168 @@
+// learners/planners/grid.hpp: A* and Dijkstra against an independent shortest-path reference
+// (Bellman-Ford relaxation over the same 8-connected grid), hand-computed lengths, the smoothed
+// path's contract, and the failures.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "core/collision.hpp"
+#include "core/rng.hpp"
+#include "learners/planners/grid.hpp"
+
+using namespace batchnav;
+
+namespace {
+
+Map random_map(CounterRng& rng, int boxes) {
+  Map m;
+  // A 6 x 6 m room of 0.1 m walls, boxes inside.
+  m.add_box({0.0f, 3.0f, 3.1f, 0.05f, 0.0f});
+  m.add_box({0.0f, -3.0f, 3.1f, 0.05f, 0.0f});
+  m.add_box({3.0f, 0.0f, 0.05f, 3.1f, 0.0f});
+  m.add_box({-3.0f, 0.0f, 0.05f, 3.1f, 0.0f});
+  for (int k = 0; k < boxes; ++k)
+    m.add_box({rng.uniform(-2.5f, 2.5f), rng.uniform(-2.5f, 2.5f), rng.uniform(0.05f, 0.6f),
+               rng.uniform(0.05f, 0.6f), rng.uniform(-1.5f, 1.5f)});
+  m.finalize();
+  return m;
+}
+
+// Shortest 8-connected path costs (cells) from cell s by relaxation to a fixed point, with the
+// same move rules as the planner but none of its code.
+std::vector<double> bellman_ford(const PlanGrid& g, int si, int sj) {
+  const int w = g.geometry.width, h = g.geometry.height;
+  auto free_at = [&](int i, int j) {
+    return i >= 0 && j >= 0 && i < w && j < h && !g.blocked[size_t(j) * w + size_t(i)];
+  };
+  std::vector<double> d(size_t(w) * h, std::numeric_limits<double>::infinity());
+  d[size_t(sj) * w + size_t(si)] = 0.0;
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (int j = 0; j < h; ++j)
+      for (int i = 0; i < w; ++i) {
+        if (!free_at(i, j)) continue;
+        double& here = d[size_t(j) * w + size_t(i)];
+        for (int dj = -1; dj <= 1; ++dj)
+          for (int di = -1; di <= 1; ++di) {
+            if ((di == 0 && dj == 0) || !free_at(i + di, j + dj)) continue;
+            if (di != 0 && dj != 0 && (!free_at(i + di, j) || !free_at(i, j + dj))) continue;
+            const double c = d[size_t(j + dj) * w + size_t(i + di)] +
+                             (di != 0 && dj != 0 ? std::sqrt(2.0) : 1.0);
+            if (c < here - 1e-12) here = c, changed = true;
+          }
+      }
+  }
+  return d;
+}
+
+Vec2 centre(const PlanGrid& g, int i, int j) {
+  return {g.geometry.x_at(i) + 0.5f * g.geometry.resolution,
+          g.geometry.y_at(j) + 0.5f * g.geometry.resolution};
+}
+
+}  // namespace
+
+TEST(GridPlanner, AStarAndDijkstraAreOptimalAndAgree) {
+  CounterRng rng(stream_key(72, 1));
+  int compared = 0, unreachable = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    const Map m = random_map(rng, 4 + 2 * trial);
+    const PlanGrid g = make_plan_grid(m, 0.105f, 0.1f);
+    for (int pair = 0; pair < 6; ++pair) {
+      int si, sj, ti, tj;
+      do {
+        si = int(rng.below(uint32_t(g.geometry.width))),
+        sj = int(rng.below(uint32_t(g.geometry.height)));
+      } while (g.blocked[size_t(sj) * g.geometry.width + size_t(si)]);
+      do {
+        ti = int(rng.below(uint32_t(g.geometry.width))),
+        tj = int(rng.below(uint32_t(g.geometry.height)));
+      } while (g.blocked[size_t(tj) * g.geometry.width + size_t(ti)]);
+      // Start and goal at the cells' centres: the path length is the grid cost times the cell.
+      const Vec2 s = centre(g, si, sj), t = centre(g, ti, tj);
+      const PlanResult a = grid_plan(g, s, t, GridSearch::kAStar);
+      const PlanResult d = grid_plan(g, s, t, GridSearch::kDijkstra);
+      const double ref = bellman_ford(g, si, sj)[size_t(tj) * g.geometry.width + size_t(ti)];
+      ++compared;
+      ASSERT_EQ(a.found, d.found);
+      ASSERT_EQ(a.found, std::isfinite(ref)) << a.why;
+      if (!a.found) {
+        ++unreachable;
+        EXPECT_EQ(a.why, "no path");
+        continue;
+      }
+      EXPECT_NEAR(a.length, ref * 0.1, 1e-4) << "trial " << trial << " pair " << pair;
+      EXPECT_NEAR(d.length, ref * 0.1, 1e-4);
+      EXPECT_LE(a.expanded, d.expanded);
+      // Every cell of the path is traversable and each step one of the 8 moves.
+      for (size_t k = 1; k + 1 < a.path.size(); ++k) {
+        int i, j;
+        ASSERT_TRUE(g.cell_of(a.path[k], i, j));
+        EXPECT_FALSE(g.blocked[size_t(j) * g.geometry.width + size_t(i)]);
+        EXPECT_FALSE(circle_hits_map(m, a.path[k].x, a.path[k].y, 0.105f));
+      }
+      // Smoothed: same ends, never longer, at least the straight line.
+      const auto sm = smooth_path(g, a.path);
+      EXPECT_EQ(sm.front().x, s.x);
+      EXPECT_EQ(sm.back().y, t.y);
+      EXPECT_LE(path_length(sm), a.length + 1e-9);
+      EXPECT_GE(path_length(sm), std::hypot(double(t.x) - s.x, double(t.y) - s.y) - 1e-6);
+    }
+  }
+  EXPECT_LT(unreachable, compared);
+}
+
+TEST(GridPlanner, HandComputedLengthsInAnEmptyRoom) {
+  CounterRng rng(stream_key(72, 2));
+  const Map m = random_map(rng, 0);
+  const PlanGrid g = make_plan_grid(m, 0.1f, 0.1f);
+  // The same row: 3 cells to the right (0.3 m between the centres), plus the two ends.
+  const Vec2 s{0.01f, 0.02f}, t{0.33f, 0.04f};
+  const PlanResult r = grid_plan(g, s, t, GridSearch::kAStar);
+  ASSERT_TRUE(r.found);
+  int i0, j0, i1, j1;
+  g.cell_of(s, i0, j0), g.cell_of(t, i1, j1);
+  const Vec2 c0 = centre(g, i0, j0), c1 = centre(g, i1, j1);
+  const double expect = std::hypot(double(c0.x) - s.x, double(c0.y) - s.y) +
+                        0.1 * std::abs(i1 - i0) +
+                        std::hypot(double(t.x) - c1.x, double(t.y) - c1.y);
+  EXPECT_EQ(j0, j1);
+  EXPECT_NEAR(r.length, expect, 1e-5);
+  // A diagonal: 10 cells up and 10 right is 10 sqrt 2 cells.
+  const Vec2 a = centre(g, i0, j0), b = centre(g, i0 + 10, j0 + 10);
+  EXPECT_NEAR(grid_plan(g, a, b, GridSearch::kDijkstra).length, 1.0 * std::sqrt(2.0), 1e-5);
+  // 10 right and 4 up: 6 straight + 4 diagonal.
+  const Vec2 c = centre(g, i0 + 10, j0 + 4);
+  EXPECT_NEAR(grid_plan(g, a, c, GridSearch::kAStar).length, 0.6 + 0.4 * std::sqrt(2.0), 1e-5);
+  // Smoothing in an empty room gives the straight line.
+  const auto sm = smooth_path(g, grid_plan(g, a, c, GridSearch::kAStar).path);
+  EXPECT_EQ(sm.size(), 2u);
+  EXPECT_NEAR(path_length(sm), std::hypot(1.0, 0.4), 1e-5);
+}
+
+TEST(GridPlanner, BlockedEndsAndWalledOffGoals) {
+  Map m;
+  m.add_box({0.0f, 0.0f, 0.5f, 0.5f, 0.0f});
+  m.add_box({3.0f, 0.0f, 0.05f, 3.0f, 0.0f});  // a wall from y = -3 to 3 at x = 3
+  m.add_box({-3.0f, 0.0f, 0.05f, 3.0f, 0.0f});
+  m.add_box({0.0f, 3.0f, 3.0f, 0.05f, 0.0f});
+  m.add_box({0.0f, -3.0f, 3.0f, 0.05f, 0.0f});
+  // A closed 1 m pen around (-1.5, -1.5).
+  m.add_box({-1.5f, -1.0f, 0.55f, 0.05f, 0.0f});
+  m.add_box({-1.5f, -2.0f, 0.55f, 0.05f, 0.0f});
+  m.add_box({-1.0f, -1.5f, 0.05f, 0.55f, 0.0f});
+  m.add_box({-2.0f, -1.5f, 0.05f, 0.55f, 0.0f});
+  m.finalize();
+  const PlanGrid g = make_plan_grid(m, 0.105f, 0.05f);
+  EXPECT_EQ(grid_plan(g, {0.0f, 0.0f}, {1.5f, 1.5f}, GridSearch::kAStar).why, "start blocked");
+  EXPECT_EQ(grid_plan(g, {1.5f, 1.5f}, {0.55f, 0.0f}, GridSearch::kAStar).why, "goal blocked");
+  EXPECT_EQ(grid_plan(g, {1.5f, 1.5f}, {50.0f, 0.0f}, GridSearch::kAStar).why, "goal blocked");
+  const PlanResult out = grid_plan(g, {1.5f, 1.5f}, {-1.5f, -1.5f}, GridSearch::kDijkstra);
+  EXPECT_FALSE(out.found);
+  EXPECT_EQ(out.why, "no path");  // inside the pen
+  const PlanResult around = grid_plan(g, {-1.5f, 0.0f}, {1.5f, 0.0f}, GridSearch::kAStar);
+  ASSERT_TRUE(around.found);
+  EXPECT_GT(around.length, 3.0);  // around the block
+}
