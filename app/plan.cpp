@@ -8,6 +8,7 @@
 #include "app/common.hpp"
 #include "core/atomic_file.hpp"
 #include "learners/planners/grid.hpp"
+#include "learners/planners/sampling.hpp"
 
 namespace batchnav {
 
@@ -19,6 +20,7 @@ struct PlanArgs {
   int pairs = 20;
   int64_t seed = 0;
   float resolution = 0.05f;
+  double time_budget = 1.0;
   std::string json;
 };
 
@@ -38,6 +40,9 @@ int run_plan(const PlanArgs& a) {
     pairs.push_back(
         {{st.x[size_t(i)], st.y[size_t(i)]}, {st.target_x[size_t(i)], st.target_y[size_t(i)]}});
   const PlanGrid grid = make_plan_grid(env.world().map, s.radius, a.resolution);
+  const OccupancyGrid& gg = grid.geometry;
+  const Aabb bounds{gg.origin_x, gg.origin_y, gg.x_at(gg.width), gg.y_at(gg.height)};
+  set_sampling_seed(uint32_t(a.seed));
   std::fprintf(
       stderr, "plan: %s, %d pairs (seed %lld), grid %d x %d cells of %.3g m, robot radius %.3g m\n",
       s.world.c_str(), a.pairs, static_cast<long long>(a.seed), grid.geometry.width,
@@ -57,13 +62,20 @@ int run_plan(const PlanArgs& a) {
       "|\n");
   std::printf("|---|---|---|---|---|---|\n");
   for (const std::string& name : a.planners) {
-    const GridSearch kind = name == "astar" ? GridSearch::kAStar : GridSearch::kDijkstra;
     nlohmann::json rows = nlohmann::json::array();
     int found = 0;
     double len = 0, smooth = 0, ms = 0, expanded = 0;
     for (const auto& [from, to] : pairs) {
-      const PlanResult r = grid_plan(grid, from, to, kind);
-      const double sl = r.found ? path_length(smooth_path(grid, r.path)) : 0.0;
+      PlanResult r;
+      double sl = 0.0;
+      if (name == "astar" || name == "dijkstra") {
+        r = grid_plan(grid, from, to, name == "astar" ? GridSearch::kAStar : GridSearch::kDijkstra);
+        if (r.found) sl = path_length(smooth_path(grid, r.path));
+      } else {
+        r = sampling_plan(env.world().map, s.radius, bounds, from, to,
+                          name == "rrtstar" ? SamplingPlanner::kRRTStar : SamplingPlanner::kPRM,
+                          a.time_budget, sl);
+      }
       rows.push_back({{"found", r.found},
                       {"length", r.found ? nlohmann::json(r.length) : nlohmann::json(nullptr)},
                       {"smoothed_length", r.found ? nlohmann::json(sl) : nlohmann::json(nullptr)},
@@ -95,16 +107,19 @@ int run_plan(const PlanArgs& a) {
 
 Command add_plan(CLI::App& app) {
   auto a = std::make_shared<PlanArgs>();
-  CLI::App* cmd =
-      app.add_subcommand("plan", "classical planners (grid A*, Dijkstra) on start/target pairs");
+  CLI::App* cmd = app.add_subcommand(
+      "plan", "classical planners (grid A*, Dijkstra; OMPL RRT*, PRM) on start/target pairs");
   add_common(cmd, a->common);
-  cmd->add_option("--planner", a->planners, "astar, dijkstra (several: each in turn)")
-      ->check(CLI::IsMember({"astar", "dijkstra"}))
+  cmd->add_option("--planner", a->planners,
+                  "astar, dijkstra, rrtstar, prm (several, comma-separated: each in turn)")
+      ->check(CLI::IsMember({"astar", "dijkstra", "rrtstar", "prm"}))
       ->delimiter(',');
   cmd->add_option("--pairs", a->pairs, "start/target pairs (the env's instances' first targets)")
       ->check(CLI::Range(1, 100000));
   cmd->add_option("--seed", a->seed, "seed of the pairs")->check(kNonNegative);
   cmd->add_option("--resolution", a->resolution, "grid cell, m")->check(CLI::Range(1e-3f, 10.0f));
+  cmd->add_option("--time-budget", a->time_budget, "rrtstar / prm: seconds per pair")
+      ->check(CLI::Range(1e-3, 3600.0));
   cmd->add_option("--json", a->json, "write every pair's result as JSON");
   return {cmd, [a] { return run_plan(*a); }};
 }

@@ -53,5 +53,11 @@ endif()
 
 # The classical planners (learners/planners/): the baselines the learned policies are compared
 # with.
-add_library(batchnav_planners planners/grid.cpp)
-target_link_libraries(batchnav_planners PUBLIC batchnav_envs)
+# OMPL (libompl-dev) gives the sampling planners, RRT* and PRM (planners/sampling.cpp).
+find_package(ompl REQUIRED)
+add_library(batchnav_planners planners/grid.cpp planners/sampling.cpp)
+# libompl itself only: the Boost libraries OMPL_LIBRARIES also names come with it as its own
+# dependencies (and Debian's libompl-dev does not pull their -dev packages in).
+find_library(BATCHNAV_OMPL_LIBRARY ompl HINTS ${OMPL_LIBRARY_DIRS} REQUIRED)
+target_link_libraries(batchnav_planners PUBLIC batchnav_envs PRIVATE ${BATCHNAV_OMPL_LIBRARY})
+target_include_directories(batchnav_planners SYSTEM PRIVATE ${OMPL_INCLUDE_DIRS})

@@ -10,6 +10,7 @@
 #include "core/collision.hpp"
 #include "core/rng.hpp"
 #include "learners/planners/grid.hpp"
+#include "learners/planners/sampling.hpp"
 
 using namespace batchnav;
 
@@ -165,4 +166,42 @@ TEST(GridPlanner, BlockedEndsAndWalledOffGoals) {
   const PlanResult around = grid_plan(g, {-1.5f, 0.0f}, {1.5f, 0.0f}, GridSearch::kAStar);
   ASSERT_TRUE(around.found);
   EXPECT_GT(around.length, 3.0);  // around the block
+}
+
+// OMPL's RRT* and PRM with the simulator's collision test: a path that is valid state by state,
+// no shorter than the straight line, near smoothed A*'s length (a loose bound: the budget is
+// short here; docs/PLANNERS.md measures the default one).
+TEST(SamplingPlanner, RrtStarAndPrmFindValidNearShortestPaths) {
+  set_sampling_seed(5);
+  Map m;
+  m.add_box({0.0f, 2.0f, 2.1f, 0.05f, 0.0f});
+  m.add_box({0.0f, -2.0f, 2.1f, 0.05f, 0.0f});
+  m.add_box({2.0f, 0.0f, 0.05f, 2.1f, 0.0f});
+  m.add_box({-2.0f, 0.0f, 0.05f, 2.1f, 0.0f});
+  m.add_box({0.0f, 0.3f, 0.1f, 1.4f, 0.0f});  // a wall between start and goal, open below
+  m.finalize();
+  const PlanGrid g = make_plan_grid(m, 0.105f, 0.05f);
+  const OccupancyGrid& gg = g.geometry;
+  const Aabb bounds{gg.origin_x, gg.origin_y, gg.x_at(gg.width), gg.y_at(gg.height)};
+  const Vec2 s{-1.0f, 0.5f}, t{1.0f, 0.5f};
+  const PlanResult a = grid_plan(g, s, t, GridSearch::kAStar);
+  ASSERT_TRUE(a.found);
+  const double smoothed_astar = path_length(smooth_path(g, a.path));
+  for (SamplingPlanner kind : {SamplingPlanner::kRRTStar, SamplingPlanner::kPRM}) {
+    double smoothed = 0.0;
+    const PlanResult r = sampling_plan(m, 0.105f, bounds, s, t, kind, 0.3, smoothed);
+    ASSERT_TRUE(r.found) << r.why;
+    EXPECT_EQ(r.path.front().x, s.x);
+    EXPECT_EQ(r.path.back().x, t.x);
+    for (const Vec2& p : r.path) EXPECT_FALSE(circle_hits_map(m, p.x, p.y, 0.105f));
+    EXPECT_GE(r.length, 2.0 * std::hypot(1.0, 1.1) - 0.3);  // around the wall's end at y = -1.1
+    EXPECT_LE(smoothed, r.length + 1e-9);
+    EXPECT_LT(smoothed, 1.15 * smoothed_astar);
+    EXPECT_GT(r.expanded, 0);
+  }
+  double ignored;
+  EXPECT_EQ(
+      sampling_plan(m, 0.105f, bounds, {0.0f, 0.3f}, t, SamplingPlanner::kRRTStar, 0.1, ignored)
+          .why,
+      "start blocked");
 }
