@@ -27,11 +27,20 @@ void print_info(const World& w) {
               w.map.circles().size(), w.moving.size());
   const Aabb b = w.map.bounds();
   std::printf(", bounds [%.3g, %.3g] x [%.3g, %.3g] m\n", b.min_x, b.max_x, b.min_y, b.max_y);
-  if (const auto& m = w.map_source)
-    std::printf(
-        "map %s: %d x %d cells of %.4g m, %d blocked (%d unknown in the image), merged into "
-        "%d boxes\n",
-        m->file.c_str(), m->width, m->height, m->resolution, m->blocked, m->unknown, m->boxes);
+  if (const auto& m = w.map_source) {
+    if (m->grid.value.empty()) {
+      std::printf(
+          "map %s: %d models, %d boxes and %d circles in the scan plane, %zu collisions "
+          "not supported\n",
+          m->file.c_str(), m->models, m->boxes, m->circles, m->skipped.size());
+      for (const auto& n : m->notes) std::printf("  note: %s\n", n.c_str());
+    } else {
+      std::printf(
+          "map %s: %d x %d cells of %.4g m, %d blocked (%d unknown in the image), merged "
+          "into %d boxes\n",
+          m->file.c_str(), m->width, m->height, m->resolution, m->blocked, m->unknown, m->boxes);
+    }
+  }
 }
 
 int run_export(const WorldsArgs& a) {
@@ -45,7 +54,7 @@ int run_export(const WorldsArgs& a) {
   const std::string dir = a.export_to[1];
   create_directories_durable(dir);
   OccupancyGrid g;
-  if (w.map_source) {
+  if (w.map_source && !w.map_source->grid.value.empty()) {
     g = w.map_source->grid;  // a loaded map goes back out as it came in
   } else {
     if (w.map.n_colliders() == 0) throw ConfigError("world " + w.name + " has no static colliders");

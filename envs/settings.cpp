@@ -107,8 +107,12 @@ ConfigSchema bind_settings(Settings& s) {
   c.add("map.broadphase", &s.broadphase, {"auto", "on", "off"},
         "LiDAR broad-phase tree: auto = above 64 colliders");
   c.add("map.file", &s.map_file, {},
-        "ROS map_server YAML map replacing the world's geometry (empty: the world's own)");
+        "map_server YAML map or SDF .world replacing the world's geometry (empty: its own)");
   c.add("map.unknown", &s.map_unknown, {"obstacle", "free"}, "the map file's unknown cells");
+  c.add("map.model_path", &s.map_model_path, {},
+        "SDF worlds: folders for model:// URIs, ':'-separated (then GAZEBO_MODEL_PATH, SDF_PATH)");
+  c.add("map.scan_height", &s.map_scan_height, -100.0, 100.0,
+        "SDF worlds: height of the plane that cuts the collision geometry, m");
   c.add("moving.omega", &s.moving_omega, -100.0, 100.0, "rotating obstacles' rate, rad/s");
   c.add("moving.speed", &s.moving_speed, 0.0, 100.0, "loop obstacles' speed, m/s");
   return c;

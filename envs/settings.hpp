@@ -100,10 +100,15 @@ struct Settings {
 
   // map
   std::string broadphase = "auto";  // auto | on | off: b2DynamicTree culling for the LiDAR
-  // A ROS map_server YAML file whose occupied cells replace the world's static geometry (its
-  // moving obstacles and goal list too); empty: the world's own. core/map_file.hpp.
+  // A ROS map_server YAML file (core/map_file.hpp) or a Gazebo SDF world (.world, .sdf;
+  // core/sdf_world.hpp) whose obstacles replace the world's static geometry (its moving
+  // obstacles and goal list too); empty: the world's own.
   std::string map_file;
   std::string map_unknown = "obstacle";  // obstacle | free: the map's unknown cells
+  // SDF worlds (map.file=*.world or *.sdf): folders for model:// URIs (':'-separated), and the
+  // height of the scan plane that cuts the 3D collision geometry.
+  std::string map_model_path;
+  float map_scan_height = 0.15f;
 
   // moving obstacles
   float moving_omega = 0.5f;  // rad/s, rotating obstacles (ROBOTIS stage 3)

@@ -1,12 +1,14 @@
 #include "envs/worlds.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <sstream>
 
 #include "core/collision.hpp"
 #include "core/fastmath.hpp"
 #include "core/map_file.hpp"
 #include "core/rng.hpp"
+#include "core/sdf_world.hpp"
 
 namespace batchnav {
 
@@ -322,6 +324,14 @@ std::vector<std::string> world_names() {
   return out;
 }
 
+bool is_sdf_file(const std::string& path) {
+  auto ends = [&](const char* ext) {
+    const std::string e = ext;
+    return path.size() >= e.size() && path.compare(path.size() - e.size(), e.size(), e) == 0;
+  };
+  return ends(".world") || ends(".sdf");
+}
+
 World build_world(const Settings& s) {
   const WorldPreset* p = find_world(s.world);
   if (!p) {
@@ -333,6 +343,29 @@ World build_world(const Settings& s) {
   w.name = p->name;
   if (s.map_file.empty()) {
     p->build(w);
+  } else if (is_sdf_file(s.map_file)) {
+    SdfGeometry sdf;
+    std::vector<std::string> dirs;
+    std::stringstream ss(s.map_model_path);
+    for (std::string d; std::getline(ss, d, ':');)
+      if (!d.empty()) dirs.push_back(d);
+    try {
+      sdf = load_sdf_world(s.map_file, dirs, s.map_scan_height);
+    } catch (const MapFileError& e) {
+      throw ConfigError(std::string("map.file: ") + e.what());
+    }
+    for (const Box& b : sdf.boxes) w.map.add_box(b);
+    for (const Circle& c : sdf.circles) w.map.add_circle(c);
+    World::MapSource src;
+    src.file = s.map_file;
+    src.boxes = int(sdf.boxes.size());
+    src.circles = int(sdf.circles.size());
+    src.models = sdf.models;
+    src.skipped = sdf.skipped;
+    src.notes = sdf.notes;
+    for (const std::string& k : sdf.skipped)
+      std::fprintf(stderr, "warning: %s: %s; left out\n", s.map_file.c_str(), k.c_str());
+    w.map_source = std::move(src);
   } else {
     OccupancyGrid g;
     try {
@@ -342,7 +375,9 @@ World build_world(const Settings& s) {
     }
     const auto mask =
         blocked_cells(g, s.map_unknown == "free" ? UnknownCells::kFree : UnknownCells::kObstacle);
-    World::MapSource src{s.map_file, g.width, g.height, 0, 0, 0, g.resolution, {}};
+    World::MapSource src;
+    src.file = s.map_file;
+    src.width = g.width, src.height = g.height, src.resolution = g.resolution;
     for (size_t k = 0; k < mask.size(); ++k) src.blocked += mask[k], src.unknown += g.value[k] < 0;
     src.boxes = add_cell_boxes(w.map, g, cover_rectangles(mask, g.width, g.height));
     src.grid = std::move(g);

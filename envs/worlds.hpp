@@ -41,13 +41,16 @@ struct World {
   std::vector<Vec2> exclusion;              // target_reject = robotis: 0.4 m boxes around these
   bool has_first_goal = false;              // the ROBOTIS stages start with a fixed goal
   Vec2 first_goal;
-  // Where the static geometry came from when map.file replaced it: the file, its grid and the
-  // boxes its blocked cells were merged into.
+  // Where the static geometry came from when map.file replaced it. A map_server map: its grid,
+  // its blocked and unknown cells and the boxes they were merged into. An SDF world: its models,
+  // the boxes and circles, and what was left out (skipped: unsupported; notes: out of the scan
+  // plane, floors, non-static models).
   struct MapSource {
     std::string file;
-    int width = 0, height = 0, blocked = 0, unknown = 0, boxes = 0;
+    int width = 0, height = 0, blocked = 0, unknown = 0, boxes = 0, circles = 0, models = 0;
     float resolution = 0.0f;
-    OccupancyGrid grid;  // as read (export writes it back unchanged)
+    OccupancyGrid grid;  // map_server maps, as read (export writes it back unchanged)
+    std::vector<std::string> skipped, notes;
   };
   std::optional<MapSource> map_source;
 };
@@ -62,6 +65,9 @@ struct WorldPreset {
 const std::vector<WorldPreset>& world_presets();
 const WorldPreset* find_world(const std::string& name);  // nullptr if unknown
 std::vector<std::string> world_names();
+
+// Whether map.file names an SDF world (.world, .sdf) rather than a map_server YAML file.
+bool is_sdf_file(const std::string& path);
 
 // Builds the world named by s.world. Throws ConfigError for an unknown name.
 World build_world(const Settings& s);

@@ -5,6 +5,8 @@ pkg_check_modules(TEST_CAIRO REQUIRED IMPORTED_TARGET cairo cairo-png)
 include(GoogleTest)
 file(GLOB BATCHNAV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(batchnav_tests ${BATCHNAV_TEST_SOURCES})
+# The example files some tests read (examples/worlds/).
+target_compile_definitions(batchnav_tests PRIVATE BATCHNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # Cairo here reads the pictures back (tests/test_picture.cpp).
 target_link_libraries(batchnav_tests PRIVATE batchnav_learners batchnav_planners batchnav_sweep batchnav_bench_lib batchnav_picture
   PkgConfig::TEST_CAIRO SQLite::SQLite3 GTest::gtest_main)

@@ -1492,6 +1492,14 @@ def worlds_maps():
     check(os.path.getsize(path("map_rollout.csv")) > 0, "rollout wrote nothing")
     run(["worlds", "--export", "tb3_8x8_complex", "again", "map.file=maps/tb3_8x8_complex.yaml"])
     check(open(path("again/tb3_8x8_complex.pgm"), "rb").read() == data, "re-export differs")
+    # A Gazebo world (SDF) of the same room: its models, and map_server export of it.
+    sdf_world = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples",
+                             "worlds", "tb3_8x8_complex.world")
+    out, _ = run(["worlds", "--info", f"map.file={sdf_world}"])
+    check("3 models, 8 boxes and 0 circles" in out and "plane (a floor) left out" in out, out)
+    out, _ = run(["worlds", "--export", "tb3_8x8_complex", "from_sdf", f"map.file={sdf_world}"])
+    check("168 x 168 cells" in out, out)
+    check(open(path("from_sdf/tb3_8x8_complex.pgm"), "rb").read() == data, "SDF export differs")
     # Errors.
     error_of(["worlds", "--info", "map.file=maps/none.yaml"], "map.file", "maps/none.yaml")
     with open(path("maps/bad.yaml"), "w") as f:
