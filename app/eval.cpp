@@ -1,10 +1,13 @@
 // `batchnav eval`: a trained policy's deterministic evaluation (learners/trainer.hpp
 // evaluate), printed and optionally written as JSON, its paths optionally drawn.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "app/common.hpp"
 #include "app/picture.hpp"
@@ -19,7 +22,7 @@ namespace batchnav {
 namespace {
 
 struct EvalArgs {
-  std::string checkpoint, world, json, render;
+  std::string checkpoint, world, json, render, pairs_from;
   std::vector<std::string> overrides;
   int episodes = 200, threads = -1;
   long long seed = 12345;
@@ -35,6 +38,10 @@ void add_eval_options(CLI::App* cmd, EvalArgs& a) {
   cmd->add_option("--seed", a.seed, "seed of the evaluation targets")
       ->check(CLI::Range(0LL, 1LL << 62));
   cmd->add_option("--threads", a.threads, "thread budget")->check(CLI::Range(0, 1024));
+  cmd->add_option("--pairs-from", a.pairs_from,
+                  "a `batchnav plan --json` file: evaluate on its start/target pairs (its seed and "
+                  "count) and compare the path lengths with its planners'")
+      ->check(CLI::ExistingFile);
   cmd->add_option("overrides", a.overrides,
                   "env overrides, key=value (e.g. env.arrival_radius=0.3)");
 }
@@ -89,6 +96,92 @@ bool inside_run(const std::string& out, const std::string& dir) {
   return !ec && !rel.empty() && *rel.begin() != "..";
 }
 
+nlohmann::json read_plan_json(const std::string& file) {
+  std::ifstream in(file);
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    throw ConfigError("--pairs-from " + file + ": not JSON (" + e.what() + ")");
+  }
+  for (const char* k : {"pairs", "seed", "start_goal", "planners", "world"})
+    if (!j.contains(k))
+      throw ConfigError("--pairs-from " + file + ": no '" + k +
+                        "' (not a `batchnav plan --json` file)");
+  if (int(j["start_goal"].size()) != j["pairs"].get<int>())
+    throw ConfigError("--pairs-from " + file + ": start_goal does not hold 'pairs' pairs");
+  return j;
+}
+
+// eval.json plus, per pair, the policy's path length beside each planner's smoothed one less
+// the arrival radius (the policy's episode ends on the arrival circle), and the mean ratio over
+// the pairs both solved. The pairs must be the ones the evaluation met.
+std::string compare_with_plan(const std::string& eval_text, const nlohmann::json& plan,
+                              const std::string& file, const Settings& s, const EvalResult& r,
+                              const std::vector<std::vector<Vec2>>& paths,
+                              const std::vector<Vec2>& targets) {
+  nlohmann::json out = nlohmann::json::parse(eval_text);
+  const int n = plan["pairs"].get<int>();
+  const std::string pw = plan["world"].get<std::string>(),
+                    pm = plan.value("map_file", std::string());
+  if (pw != s.world || pm != s.map_file)
+    throw ConfigError("--pairs-from " + file + ": planned in world " + pw +
+                      (pm.empty() ? "" : " with map.file " + pm) +
+                      ", but this evaluation runs in " + s.world +
+                      (s.map_file.empty() ? "" : " with map.file " + s.map_file) +
+                      ": plan and eval must use the same world and target keys");
+  for (int i = 0; i < n; ++i) {
+    const auto& sg = plan["start_goal"][size_t(i)];
+    const float gx = sg[1][0].get<float>(), gy = sg[1][1].get<float>();
+    const float sx = sg[0][0].get<float>(), sy = sg[0][1].get<float>();
+    if (gx != targets[size_t(i)].x || gy != targets[size_t(i)].y || sx != s.start_x ||
+        sy != s.start_y)
+      throw ConfigError(
+          "--pairs-from " + file + ": pair " + std::to_string(i) + " is (" + std::to_string(sx) +
+          ", " + std::to_string(sy) + ") -> (" + std::to_string(gx) + ", " + std::to_string(gy) +
+          ") but this evaluation's episode " + std::to_string(i) + " goes to (" +
+          std::to_string(targets[size_t(i)].x) + ", " + std::to_string(targets[size_t(i)].y) +
+          "): plan and eval must use the same world and target keys (plan's world: " +
+          plan["world"].get<std::string>() + ")");
+  }
+  nlohmann::json rows = nlohmann::json::array();
+  nlohmann::json summary = nlohmann::json::object();
+  std::vector<double> policy_len(size_t(n), -1.0);
+  for (int i = 0; i < n; ++i) {
+    const auto& p = paths[size_t(i)];
+    const bool arrived = !p.empty() && std::hypot(p.back().x - targets[size_t(i)].x,
+                                                  p.back().y - targets[size_t(i)].y) <=
+                                           float(r.arrival_radius_m) + 1e-4f;
+    double len = 0.0;
+    for (size_t k = 1; k < p.size(); ++k)
+      len += std::hypot(double(p[k].x) - p[k - 1].x, double(p[k].y) - p[k - 1].y);
+    if (arrived) policy_len[size_t(i)] = len;
+    rows.push_back({{"arrived", arrived}, {"path_length", len}});
+  }
+  for (const auto& [name, pl] : plan["planners"].items()) {
+    double sum = 0.0;
+    int both = 0;
+    for (int i = 0; i < n; ++i) {
+      const auto& res = pl["results"][size_t(i)];
+      if (policy_len[size_t(i)] < 0.0 || !res["found"].get<bool>()) continue;
+      // The policy stops on the arrival circle: the planner's path is counted to it too.
+      const double ref = res["smoothed_length"].get<double>() - r.arrival_radius_m;
+      if (ref <= 1e-6) continue;
+      sum += policy_len[size_t(i)] / ref, ++both;
+      rows[size_t(i)][name + "_to_arrival_circle"] = ref;
+    }
+    summary[name] = {
+        {"pairs_both_solved", both},
+        {"mean_path_over_smoothed", both ? nlohmann::json(sum / both) : nlohmann::json(nullptr)}};
+  }
+  const double steps = r.mean_steps_all * r.episodes;
+  out["pairs_from"] = file;
+  out["against_planners"] = summary;
+  out["decision_ms_per_robot_step"] = steps > 0 ? 1e3 * r.wall_s / steps : 0.0;
+  out["pairs"] = rows;
+  return out.dump(2) + "\n";
+}
+
 int run_eval(const EvalArgs& a) {
   const std::string dir = run_folder_of(a.checkpoint);
   // The outputs are checked before the evaluation, which may take minutes.
@@ -102,15 +195,29 @@ int run_eval(const EvalArgs& a) {
     lock = std::make_unique<FolderLock>(dir, "an evaluation writing into the run");
   LoadedCheckpoint ck = load_checkpoint(dir);
   const bool draw = !a.render.empty();
-  Settings s = eval_settings(ck.config.env, *ck.agent, a.world, a.overrides, a.episodes, draw);
+  int episodes = a.episodes;
+  uint64_t seed = uint64_t(a.seed);
+  nlohmann::json plan;
+  if (!a.pairs_from.empty()) {
+    plan = read_plan_json(a.pairs_from);
+    episodes = plan["pairs"].get<int>();
+    seed = plan["seed"].get<uint64_t>();
+  }
+  const bool keep_paths = draw || !a.pairs_from.empty();
+  Settings s = eval_settings(ck.config.env, *ck.agent, a.world, a.overrides, episodes, keep_paths);
+  if (!a.pairs_from.empty() && s.target_count > 0)
+    throw ConfigError("--pairs-from: target.count = " + std::to_string(s.target_count) +
+                      " (tours); a plan's pairs hold one target each: add target.count=0");
   if (a.threads >= 0) s.threads = a.threads;
   set_thread_budget(s.threads);
   warn_on_observation_change(ck.config.env, s);
   std::vector<std::vector<Vec2>> paths;
   std::vector<Vec2> targets;
-  const EvalResult r = evaluate(*ck.agent, s, a.episodes, uint64_t(a.seed), draw ? &paths : nullptr,
-                                draw ? &targets : nullptr);
-  const std::string json = eval_json(r, s.world, dir);
+  const EvalResult r = evaluate(*ck.agent, s, episodes, seed, keep_paths ? &paths : nullptr,
+                                keep_paths ? &targets : nullptr);
+  std::string json = eval_json(r, s.world, dir);
+  if (!a.pairs_from.empty())
+    json = compare_with_plan(json, plan, a.pairs_from, s, r, paths, targets);
   std::cout << json;
   if (!a.json.empty()) write_file_atomic(a.json, json);
   if (draw) draw_paths(s, r, paths, targets, a.render);

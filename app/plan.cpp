@@ -7,6 +7,7 @@
 
 #include "app/common.hpp"
 #include "core/atomic_file.hpp"
+#include "learners/evaluate.hpp"
 #include "learners/planners/grid.hpp"
 #include "learners/planners/sampling.hpp"
 
@@ -31,9 +32,15 @@ int run_plan(const PlanArgs& a) {
   ov.push_back("run.seed=" + std::to_string(a.seed));
   CommonArgs c = a.common;
   c.overrides = ov;
-  const Settings s = settings_of(c);
-  // The pairs: each instance's start and first target, as the env draws them for this seed.
-  const BatchEnv env(s);
+  Settings s = settings_of(c);
+  if (s.target_count > 0)
+    throw ConfigError("target.count = " + std::to_string(s.target_count) +
+                      ": plan takes one target per pair; add target.count=0");
+  // The pairs: each instance's start and first target, drawn as `batchnav eval --seed` draws
+  // its episodes' (no fixed first goal, the evaluation's reset stream).
+  s.target_first_goal = false;
+  BatchEnv env(s);
+  env.reset(eval_reset_seed(uint64_t(a.seed)));
   const BatchState& st = env.state();
   std::vector<std::pair<Vec2, Vec2>> pairs;
   for (int i = 0; i < a.pairs; ++i)

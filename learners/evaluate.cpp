@@ -101,7 +101,7 @@ EvalResult evaluate(Agent& agent, Settings s, int episodes, uint64_t seed,
   r.arrival_radius_m = s.arrival_radius;
   r.targets_per_episode = std::max(1, s.target_count);
   BatchEnv env(s);
-  env.reset(stream_key(seed, 0x4556414Cull));  // "EVAL": streams apart from training
+  env.reset(eval_reset_seed(seed));
   const BatchState& st = env.state();
   EvalEpisodes ep(st, episodes, s.target_count > 0, paths);
   if (targets) list_targets(st, episodes, *targets);

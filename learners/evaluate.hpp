@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/geometry.hpp"
+#include "core/rng.hpp"
 #include "envs/settings.hpp"
 #include "learners/agent.hpp"
 
@@ -25,6 +26,12 @@ struct EvalResult {
   double wall_s = 0;
   double arrival_radius_m = 0;  // env.test_arrival_radius when set, else env.arrival_radius
 };
+
+// The seed evaluation resets its env with for `seed` (apart from training's streams): `batchnav
+// plan` draws its start/target pairs with it, so that `eval --pairs-from` meets the same ones.
+inline uint64_t eval_reset_seed(uint64_t seed) {
+  return stream_key(seed, 0x4556414Cull);
+}
 
 // Runs `episodes` evaluation episodes of the deterministic policy, one per instance, all in
 // parallel: each starts at the start pose with a fresh target and ends at its first arrival,

@@ -21,12 +21,13 @@ gtest_discover_tests(batchnav_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT 
 # The program, batchnav_chunk_times and the scripts end to end (tests/test_cli.py): one test per
 # case, named Cli.<case>.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
-set(BATCHNAV_CLI_CASES basics worlds_maps plan_grid rollout_columns rollout_actions_file rollout_actions_errors
+set(BATCHNAV_CLI_CASES basics rollout_columns rollout_actions_file rollout_actions_errors
   rollout_bad_inputs render_png render_svg train_eval train_run_folder
   outputs_that_are_not_files train_ddpg bench_named_cases bench_markdown
   bench_bad_inputs bench_time_to_target bench_learners_script chunk_times_one_row_per_chunk chunk_times_split
   chunk_times_step_times sweep_run_status_report sweep_bad_specs sweep_lock
-  sweep_failed_trial sweep_kill9 repro_kill9 sweep_mpi repro_study repro_parallel_mpi)
+  sweep_failed_trial sweep_kill9 repro_kill9 sweep_mpi repro_study repro_parallel_mpi
+  worlds_maps plan_grid plan_pairs_eval)
 foreach(cli_case IN LISTS BATCHNAV_CLI_CASES)
   add_test(NAME Cli.${cli_case}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py

@@ -1540,6 +1540,45 @@ def plan_grid():
     check("--pairs" in err, err)
 
 
+@case
+def plan_pairs_eval():
+    """`eval --pairs-from` runs a policy on a plan's pairs (checked to be the same start and
+    targets) and reports its path length over each planner's smoothed one."""
+    run_dir = path("run")
+    shutil.rmtree(run_dir, ignore_errors=True)
+    run(["train", "--preset", "tb3_4x4_simple_ppo_mlp_fast", "--steps", 40000, "--out", run_dir,
+         "--quiet", "train.eval_episodes=10"])
+    run(["plan", "--world", "tb3_4x4_simple", "--pairs", "30", "--seed", "7", "--json", "p.json"])
+    out, _ = run(["eval", "--checkpoint", run_dir, "--pairs-from", "p.json", "--json", "e.json"])
+    e = json.loads(out)
+    p = json.load(open(path("p.json")))
+    check(e["episodes"] == 30 and len(e["pairs"]) == 30 and e["pairs_from"] == "p.json", e)
+    arrived = [r for r in e["pairs"] if r["arrived"]]
+    check(abs(len(arrived) / 30 - e["success_rate"]) < 1e-9, (len(arrived), e["success_rate"]))
+    for name in ("astar", "dijkstra"):
+        s = e["against_planners"][name]
+        # Pairs whose target lies within the arrival radius of the start do not count.
+        both = [r for r in arrived if name + "_to_arrival_circle" in r]
+        check(s["pairs_both_solved"] == len(both) and len(both) >= len(arrived) - 5, (s, len(arrived)))
+        if both:
+            ratios = [r["path_length"] / r[name + "_to_arrival_circle"] for r in both]
+            check(abs(statistics.mean(ratios) - s["mean_path_over_smoothed"]) < 1e-9, s)
+            # A policy cannot beat the straight line to the arrival circle, which smoothed A*'s
+            # path less the radius is close to in this empty room.
+            check(min(ratios) > 0.9, ratios)
+    # The same seed without --pairs-from meets the same targets; another world's pairs do not.
+    run(["plan", "--world", "tb3_4x4_complex", "--pairs", "30", "--seed", "7", "--json", "q.json"])
+    error_of(["eval", "--checkpoint", run_dir, "--pairs-from", "q.json"], "q.json",
+             "planned in world tb3_4x4_complex", "same world and target keys")
+    run(["plan", "--world", "tb3_4x4_simple", "--pairs", "30", "--seed", "7", "--json", "r.json",
+         "target.x_max=1"])
+    error_of(["eval", "--checkpoint", run_dir, "--pairs-from", "r.json"], "r.json", "pair 0 is",
+             "same world and target keys")
+    with open(path("bad.json"), "w") as f:
+        f.write("{}")
+    error_of(["eval", "--checkpoint", run_dir, "--pairs-from", "bad.json"], "bad.json", "no 'pairs'")
+
+
 def main():
     global ARGS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
