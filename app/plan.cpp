@@ -9,6 +9,7 @@
 #include "core/atomic_file.hpp"
 #include "learners/evaluate.hpp"
 #include "learners/planners/grid.hpp"
+#include "learners/planners/meta.hpp"
 #include "learners/planners/sampling.hpp"
 
 namespace batchnav {
@@ -72,11 +73,19 @@ int run_plan(const PlanArgs& a) {
     nlohmann::json rows = nlohmann::json::array();
     int found = 0;
     double len = 0, smooth = 0, ms = 0, expanded = 0;
-    for (const auto& [from, to] : pairs) {
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      const auto& [from, to] = pairs[k];
       PlanResult r;
       double sl = 0.0;
       if (name == "astar" || name == "dijkstra") {
         r = grid_plan(grid, from, to, name == "astar" ? GridSearch::kAStar : GridSearch::kDijkstra);
+        if (r.found) sl = path_length(smooth_path(grid, r.path));
+      } else if (name == "qpso" || name == "ga" || name == "qlearning") {
+        const uint64_t key = stream_key(uint64_t(a.seed), k);
+        r = name == "qpso" ? qpso_plan(grid, from, to, SwarmSettings{}, key)
+            : name == "ga"
+                ? ga_plan(grid, from, to, SwarmSettings{}, key)
+                : qlearning_plan(env.world().map, s.radius, from, to, QLearningSettings{}, key);
         if (r.found) sl = path_length(smooth_path(grid, r.path));
       } else {
         r = sampling_plan(env.world().map, s.radius, bounds, from, to,
@@ -118,8 +127,9 @@ Command add_plan(CLI::App& app) {
       "plan", "classical planners (grid A*, Dijkstra; OMPL RRT*, PRM) on start/target pairs");
   add_common(cmd, a->common);
   cmd->add_option("--planner", a->planners,
-                  "astar, dijkstra, rrtstar, prm (several, comma-separated: each in turn)")
-      ->check(CLI::IsMember({"astar", "dijkstra", "rrtstar", "prm"}))
+                  "astar, dijkstra, rrtstar, prm, qpso, ga, qlearning (several, comma-separated: "
+                  "each in turn)")
+      ->check(CLI::IsMember({"astar", "dijkstra", "rrtstar", "prm", "qpso", "ga", "qlearning"}))
       ->delimiter(',');
   cmd->add_option("--pairs", a->pairs, "start/target pairs (the env's instances' first targets)")
       ->check(CLI::Range(1, 100000));

@@ -55,7 +55,7 @@ endif()
 # with.
 # OMPL (libompl-dev) gives the sampling planners, RRT* and PRM (planners/sampling.cpp).
 find_package(ompl REQUIRED)
-add_library(batchnav_planners planners/grid.cpp planners/sampling.cpp)
+add_library(batchnav_planners planners/grid.cpp planners/meta.cpp planners/sampling.cpp)
 # libompl itself only: the Boost libraries OMPL_LIBRARIES also names come with it as its own
 # dependencies (and Debian's libompl-dev does not pull their -dev packages in).
 find_library(BATCHNAV_OMPL_LIBRARY ompl HINTS ${OMPL_LIBRARY_DIRS} REQUIRED)

@@ -10,6 +10,7 @@
 #include "core/collision.hpp"
 #include "core/rng.hpp"
 #include "learners/planners/grid.hpp"
+#include "learners/planners/meta.hpp"
 #include "learners/planners/sampling.hpp"
 
 using namespace batchnav;
@@ -204,4 +205,91 @@ TEST(SamplingPlanner, RrtStarAndPrmFindValidNearShortestPaths) {
       sampling_plan(m, 0.105f, bounds, {0.0f, 0.3f}, t, SamplingPlanner::kRRTStar, 0.1, ignored)
           .why,
       "start blocked");
+}
+
+namespace {
+
+// The room with a wall between start and goal (open at both ends), as the OMPL test uses.
+Map walled_room() {
+  Map m;
+  m.add_box({0.0f, 2.0f, 2.1f, 0.05f, 0.0f});
+  m.add_box({0.0f, -2.0f, 2.1f, 0.05f, 0.0f});
+  m.add_box({2.0f, 0.0f, 0.05f, 2.1f, 0.0f});
+  m.add_box({-2.0f, 0.0f, 0.05f, 2.1f, 0.0f});
+  m.add_box({0.0f, 0.3f, 0.1f, 1.4f, 0.0f});
+  m.finalize();
+  return m;
+}
+
+// Every sample of the path, every quarter cell, in a traversable cell.
+bool path_in_free_cells(const PlanGrid& g, const std::vector<Vec2>& p) {
+  for (size_t k = 1; k < p.size(); ++k) {
+    const double dx = p[k].x - p[k - 1].x, dy = p[k].y - p[k - 1].y;
+    const int n = std::max(1, int(std::ceil(std::hypot(dx, dy) / (0.25 * g.geometry.resolution))));
+    for (int m = 0; m <= n; ++m) {
+      int i, j;
+      if (!g.cell_of({float(p[k - 1].x + dx * m / n), float(p[k - 1].y + dy * m / n)}, i, j) ||
+          g.blocked[size_t(j) * g.geometry.width + size_t(i)])
+        return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+TEST(SwarmPlanners, QpsoAndGaFindFreePathsDeterministically) {
+  const Map m = walled_room();
+  const PlanGrid g = make_plan_grid(m, 0.105f, 0.05f);
+  const Vec2 s{-1.0f, 0.5f}, t{1.0f, 0.5f};
+  const double astar = path_length(smooth_path(g, grid_plan(g, s, t, GridSearch::kAStar).path));
+  SwarmSettings set;
+  // Stochastic searches: over 10 seeds each finds a way round the wall in most, and every path
+  // it calls found is collision-free (cell by cell) and no shorter than going round.
+  for (int which = 0; which < 2; ++which) {
+    int found = 0;
+    for (uint64_t seed = 0; seed < 10; ++seed) {
+      const PlanResult a = which ? ga_plan(g, s, t, set, seed) : qpso_plan(g, s, t, set, seed);
+      if (!a.found) {
+        EXPECT_EQ(a.why, "no collision-free path found");
+        continue;
+      }
+      ++found;
+      EXPECT_EQ(a.path.size(), size_t(set.waypoints + 2));
+      EXPECT_TRUE(path_in_free_cells(g, a.path)) << which << " seed " << seed;
+      EXPECT_NEAR(a.length, path_length(a.path), 1e-9);
+      EXPECT_GE(a.length, astar - 0.05)
+          << which << " seed " << seed;  // any-angle A* is near-optimal
+      EXPECT_LT(a.length, 2.0 * astar) << which << " seed " << seed;
+      const PlanResult b = which ? ga_plan(g, s, t, set, seed) : qpso_plan(g, s, t, set, seed);
+      EXPECT_EQ(a.length, b.length) << "the same seed, another path";
+    }
+    EXPECT_GE(found, 5) << (which ? "GA" : "QPSO");
+  }
+  // Without a way through: not found, and said so.
+  Map closed = walled_room();
+  closed.add_box({0.0f, 1.85f, 0.1f, 0.15f, 0.0f});
+  closed.add_box({0.0f, -1.55f, 0.1f, 0.45f, 0.0f});
+  closed.finalize();
+  const PlanGrid cg = make_plan_grid(closed, 0.105f, 0.05f);
+  ASSERT_FALSE(grid_plan(cg, s, t, GridSearch::kAStar).found);
+  const PlanResult none = ga_plan(cg, s, t, set, 3);
+  EXPECT_FALSE(none.found);
+  EXPECT_EQ(none.why, "no collision-free path found");
+}
+
+TEST(QLearningPlanner, GreedyPathIsAGridPathNoShorterThanAStars) {
+  const Map m = walled_room();
+  QLearningSettings q;
+  const Vec2 s{-1.0f, 0.5f}, t{1.0f, 0.5f};
+  const PlanResult r = qlearning_plan(m, 0.105f, s, t, q, 9);
+  ASSERT_TRUE(r.found) << r.why;
+  // On the same coarse grid A* is optimal: Q-learning's path can only match or exceed it.
+  const PlanGrid coarse = make_plan_grid(m, 0.105f, q.cell);
+  const PlanResult a = grid_plan(coarse, s, t, GridSearch::kAStar);
+  ASSERT_TRUE(a.found);
+  EXPECT_GE(r.length, a.length - 1e-6);
+  EXPECT_LT(r.length, 1.3 * a.length);
+  EXPECT_TRUE(path_in_free_cells(coarse, std::vector<Vec2>(r.path.begin() + 1, r.path.end() - 1)));
+  EXPECT_EQ(qlearning_plan(m, 0.105f, s, t, q, 9).length, r.length);
 }
