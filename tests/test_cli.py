@@ -1534,6 +1534,21 @@ def plan_grid():
     for rm, ra in zip(m["planners"]["astar"]["results"], a):
         # The exported walls cover whole cells: at most a cell thicker on each face.
         check(rm["found"] and abs(rm["length"] - ra["length"]) < 0.5, (rm, ra))
+    # The other planners on the same pairs: never shorter than the grid's optimum by more than
+    # what any-angle paths save (smoothed A* is within a few percent of it here).
+    run(["plan", "--world", "tb3_4x4_complex", "--pairs", "4", "--seed", "4", "--json", "o.json",
+         "--planner", "astar,qpso,ga,qlearning,rrtstar,prm", "--time-budget", "0.2"])
+    o = json.load(open(path("o.json")))
+    ref = [r["smoothed_length"] for r in o["planners"]["astar"]["results"]]
+    for name in ("qpso", "ga", "qlearning", "rrtstar", "prm"):
+        rows = o["planners"][name]["results"]
+        check(len(rows) == 4 and sum(r["found"] for r in rows) >= 2, (name, rows))
+        for r, a in zip(rows, ref):
+            if r["found"]:
+                check(r["smoothed_length"] >= 0.9 * a and r["smoothed_length"] <= r["length"] + 1e-9,
+                      (name, r, a))
+            else:
+                check(r["why"], (name, r))
     _, err = run(["plan", "--world", "tb3_8x8_complex", "--planner", "teleport"], rc=None)
     check("teleport" in err, err)
     _, err = run(["plan", "--world", "tb3_8x8_complex", "--pairs", "0"], rc=None)

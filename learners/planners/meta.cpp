@@ -257,9 +257,9 @@ PlanResult qlearning_plan(const Map& map, float radius, Vec2 start, Vec2 goal,
     return best;
   };
   CounterRng rng(stream_key(seed, 0x514cull));  // "QL"
-  const int max_steps = 4 * w * h;
+  const int max_steps = 20 * (w + h);
   long long updates = 0;
-  for (int e = 0; e < s.episodes; ++e) {
+  for (int e = 0; e < s.episodes && updates < s.max_updates; ++e) {
     int i = si, j = sj;
     for (int t = 0; t < max_steps && !(i == gi && j == gj); ++t) {
       int a = greedy(i, j);

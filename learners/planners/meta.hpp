@@ -21,8 +21,9 @@
 // Q-learning (seed 000's baseline): states are the traversable cells of a grid of
 // `cell` metres (coarser than the planning grid: seed 000's grid world), actions the 8 moves
 // (no corner cutting), reward -move length per step and +goal_reward on reaching the goal cell,
-// epsilon-greedy episodes from the start cell, alpha / gamma as given; the path is the greedy
-// rollout (no path when it loops or leaves the budget).
+// epsilon-greedy episodes from the start cell (each at most 20 (width + height) steps, all of
+// them at most max_updates), alpha / gamma as given; the path is the greedy rollout (no path
+// when it loops: not converged within the budget).
 #pragma once
 
 #include <cstdint>
@@ -48,6 +49,7 @@ struct QLearningSettings {
   float cell = 0.2f;  // m
   int episodes = 3000;
   double alpha = 0.2, gamma = 0.99, epsilon = 0.2, goal_reward = 100.0;
+  long long max_updates = 20'000'000;  // in all episodes: a large map stops here
 };
 
 // `map` and `robot_radius` build the coarse grid.
