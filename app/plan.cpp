@@ -1,11 +1,13 @@
 // `batchnav plan`: classical planners on start/target pairs drawn by the world's own rules
 // (learners/planners/): success, path length (grid and smoothed), planning time, expanded nodes.
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
 
 #include "app/common.hpp"
+#include "app/picture.hpp"
 #include "core/atomic_file.hpp"
 #include "learners/evaluate.hpp"
 #include "learners/planners/grid.hpp"
@@ -23,11 +25,16 @@ struct PlanArgs {
   int64_t seed = 0;
   float resolution = 0.05f;
   double time_budget = 1.0;
-  std::string json;
+  std::string json, render;
+  int render_pairs = 3;
 };
+
+const char* const kColourNames[10] = {"blue",  "orange", "green", "red",   "purple",
+                                      "brown", "pink",   "grey",  "olive", "cyan"};
 
 int run_plan(const PlanArgs& a) {
   if (!a.json.empty()) check_writable(a.json);
+  if (!a.render.empty()) check_picture_path(a.render);
   std::vector<std::string> ov = a.common.overrides;
   ov.push_back("run.n_envs=" + std::to_string(a.pairs));
   ov.push_back("run.seed=" + std::to_string(a.seed));
@@ -69,6 +76,14 @@ int run_plan(const PlanArgs& a) {
       "| planner | success | mean length m | mean smoothed m | mean ms per pair | mean expanded "
       "|\n");
   std::printf("|---|---|---|---|---|---|\n");
+  Scene scene;
+  scene.world = &env.world();
+  scene.start = {s.start_x, s.start_y};
+  scene.robot_radius = s.radius;
+  scene.arrival_radius = s.arrival_radius;
+  for (int k = 0; k < std::min(a.render_pairs, a.pairs); ++k)
+    scene.targets.push_back({pairs[size_t(k)].second, 7});
+  int planner_index = 0;
   for (const std::string& name : a.planners) {
     nlohmann::json rows = nlohmann::json::array();
     int found = 0;
@@ -98,6 +113,7 @@ int run_plan(const PlanArgs& a) {
                       {"ms", 1e3 * r.seconds},
                       {"expanded", r.expanded},
                       {"why", r.why}});
+      if (r.found && int(k) < a.render_pairs) scene.paths.push_back({r.path, planner_index});
       ms += 1e3 * r.seconds;
       expanded += double(r.expanded);
       if (r.found) ++found, len += r.length, smooth += sl;
@@ -105,12 +121,21 @@ int run_plan(const PlanArgs& a) {
     const double n = double(pairs.size());
     std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.0f |\n", name.c_str(), found / n,
                 found ? len / found : 0.0, found ? smooth / found : 0.0, ms / n, expanded / n);
+    ++planner_index;
     out["planners"][name] = {
         {"success_rate", found / n},
         {"mean_length", found ? nlohmann::json(len / found) : nlohmann::json(nullptr)},
         {"mean_smoothed_length", found ? nlohmann::json(smooth / found) : nlohmann::json(nullptr)},
         {"mean_ms", ms / n},
         {"results", rows}};
+  }
+  if (!a.render.empty()) {
+    render_scene(scene, a.render);
+    std::string legend;
+    for (size_t k = 0; k < a.planners.size(); ++k)
+      legend += (k ? ", " : "") + a.planners[k] + " " + kColourNames[k % 10];
+    std::fprintf(stderr, "plan: drew the first %d pairs' paths -> %s (%s; targets grey)\n",
+                 std::min(a.render_pairs, a.pairs), a.render.c_str(), legend.c_str());
   }
   if (!a.json.empty()) {
     write_file_atomic(a.json, out.dump(1) + "\n");
@@ -137,6 +162,10 @@ Command add_plan(CLI::App& app) {
   cmd->add_option("--resolution", a->resolution, "grid cell, m")->check(CLI::Range(1e-3f, 10.0f));
   cmd->add_option("--time-budget", a->time_budget, "rrtstar / prm: seconds per pair")
       ->check(CLI::Range(1e-3, 3600.0));
+  cmd->add_option("--render", a->render,
+                  "draw the first pairs' paths, one colour per planner (.png, .svg)");
+  cmd->add_option("--render-pairs", a->render_pairs, "how many pairs --render draws")
+      ->check(CLI::Range(1, 64));
   cmd->add_option("--json", a->json, "write every pair's result as JSON");
   return {cmd, [a] { return run_plan(*a); }};
 }

@@ -1539,6 +1539,9 @@ def plan_grid():
     run(["plan", "--world", "tb3_4x4_complex", "--pairs", "4", "--seed", "4", "--json", "o.json",
          "--planner", "astar,qpso,ga,qlearning,rrtstar,prm", "--time-budget", "0.2"])
     o = json.load(open(path("o.json")))
+    run(["plan", "--world", "tb3_4x4_complex", "--pairs", "2", "--planner", "astar,ga",
+         "--render", path("paths.png")])
+    check(read_png(path("paths.png"))[:2] == (800, 800), "plan --render: not an 800 x 800 PNG")
     ref = [r["smoothed_length"] for r in o["planners"]["astar"]["results"]]
     for name in ("qpso", "ga", "qlearning", "rrtstar", "prm"):
         rows = o["planners"][name]["results"]
