@@ -278,3 +278,17 @@ def test_nonfinite_actions_as_zero_when_configured():
     a = np.array([[np.inf, 0.0], [0.5, np.nan]], np.float32)
     env.step(a)  # handled as documented: treated as 0
     assert np.all(np.isfinite(env.obs))
+
+
+def test_map_file_override():
+    office = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "examples",
+                          "maps", "office.yaml")
+    with batchnav.VecEnv("tb3_8x8_simple", 8, seed=1, threads=1, map__file=office,
+                         target__reject="none") as env:
+        env.reset()
+        for _ in range(20):
+            env.step(np.tile(np.float32([0.5, 0.3]), (8, 1)))
+        # The office's corridor and rooms are inside +-6 x +-4 m; targets keep off its walls.
+        assert np.all(np.abs(env.target[:, 0]) < 6) and np.all(np.abs(env.target[:, 1]) < 4)
+    with pytest.raises(ValueError, match="map.file: .*nope.yaml"):
+        batchnav.VecEnv("tb3_8x8_simple", 2, map__file="nope.yaml")
