@@ -54,6 +54,18 @@ int run_plan(const PlanArgs& a) {
   for (int i = 0; i < a.pairs; ++i)
     pairs.push_back(
         {{st.x[size_t(i)], st.y[size_t(i)]}, {st.target_x[size_t(i)], st.target_y[size_t(i)]}});
+  {
+    const Aabb b = env.world().map.bounds();
+    const double pad = 2.0 * (s.radius + a.resolution);
+    const double cells = (double(b.max_x - b.min_x) + pad) / a.resolution *
+                         ((double(b.max_y - b.min_y) + pad) / a.resolution);
+    constexpr double kMaxPlanCells = double(1 << 26);  // the search keeps ~13 bytes per cell
+    if (cells > kMaxPlanCells)
+      throw ConfigError("--resolution " + std::to_string(a.resolution) + " gives " +
+                        std::to_string(int64_t(cells)) + " grid cells for world " + s.world +
+                        " (at most " + std::to_string(int64_t(kMaxPlanCells)) +
+                        "): choose a coarser resolution");
+  }
   const PlanGrid grid = make_plan_grid(env.world().map, s.radius, a.resolution);
   const OccupancyGrid& gg = grid.geometry;
   const Aabb bounds{gg.origin_x, gg.origin_y, gg.x_at(gg.width), gg.y_at(gg.height)};
@@ -148,8 +160,9 @@ int run_plan(const PlanArgs& a) {
 
 Command add_plan(CLI::App& app) {
   auto a = std::make_shared<PlanArgs>();
-  CLI::App* cmd = app.add_subcommand(
-      "plan", "classical planners (grid A*, Dijkstra; OMPL RRT*, PRM) on start/target pairs");
+  CLI::App* cmd = app.add_subcommand("plan",
+                                     "classical planners (grid A*, Dijkstra; OMPL RRT*, PRM; QPSO, "
+                                     "GA, Q-learning) on start/target pairs");
   add_common(cmd, a->common);
   cmd->add_option("--planner", a->planners,
                   "astar, dijkstra, rrtstar, prm, qpso, ga, qlearning (several, comma-separated: "

@@ -1554,6 +1554,8 @@ def plan_grid():
                 check(r["why"], (name, r))
     _, err = run(["plan", "--world", "tb3_8x8_complex", "--planner", "teleport"], rc=None)
     check("teleport" in err, err)
+    error_of(["plan", "--world", "cleaning_park", "--resolution", "0.001", "target.count=0"],
+             "--resolution", "grid cells", "coarser")
     _, err = run(["plan", "--world", "tb3_8x8_complex", "--pairs", "0"], rc=None)
     check("--pairs" in err, err)
 
