@@ -48,33 +48,14 @@ int add_cell_boxes(Map& map, const OccupancyGrid& g, const std::vector<CellRect>
 
 double grid_ray_distance(const OccupancyGrid& g, const std::vector<uint8_t>& mask, double ox,
                          double oy, double dx, double dy, double max_range) {
-  const double inf = std::numeric_limits<double>::infinity();
-  const double res = g.resolution;
-  // Position in cell units.
-  const double px = (ox - g.origin_x) / res, py = (oy - g.origin_y) / res;
-  int i = int(std::floor(px)), j = int(std::floor(py));
-  const int si = dx > 0 ? 1 : -1, sj = dy > 0 ? 1 : -1;
-  // Ray parameter (metres) at the next vertical / horizontal cell boundary, and per cell.
-  const double tdx = dx != 0.0 ? res / std::fabs(dx) : inf;
-  const double tdy = dy != 0.0 ? res / std::fabs(dy) : inf;
-  double tx = dx != 0.0 ? ((dx > 0 ? std::floor(px) + 1.0 - px : px - std::floor(px)) * tdx) : inf;
-  double ty = dy != 0.0 ? ((dy > 0 ? std::floor(py) + 1.0 - py : py - std::floor(py)) * tdy) : inf;
-  double t = 0.0;
-  auto blocked = [&](int a, int b) {
-    return a >= 0 && b >= 0 && a < g.width && b < g.height &&
-           mask[size_t(b) * size_t(g.width) + size_t(a)] != 0;
-  };
-  // Outside the grid and moving away from it: nothing to hit.
-  const int far = g.width + g.height + 4;
-  while (t <= max_range) {
-    if (blocked(i, j)) return t;
-    if ((i < -far || i > g.width + far) || (j < -far || j > g.height + far)) return inf;
-    if (tx < ty)
-      t = tx, tx += tdx, i += si;
-    else
-      t = ty, ty += tdy, j += sj;
-  }
-  return inf;
+  double hit = std::numeric_limits<double>::infinity();
+  walk_cells(g, ox, oy, dx, dy, max_range, [&](int i, int j, double t0, double) {
+    const bool blocked = i >= 0 && j >= 0 && i < g.width && j < g.height &&
+                         mask[size_t(j) * size_t(g.width) + size_t(i)] != 0;
+    if (blocked) hit = t0;
+    return !blocked;
+  });
+  return hit;
 }
 
 OccupancyGrid rasterize(const Map& map, float resolution, Aabb b) {

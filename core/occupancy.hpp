@@ -14,7 +14,10 @@
 // grid itself, the reference the LiDAR against those boxes must equal.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -56,6 +59,33 @@ int add_cell_boxes(Map& map, const OccupancyGrid& g, const std::vector<CellRect>
 // are free.
 double grid_ray_distance(const OccupancyGrid& g, const std::vector<uint8_t>& mask, double ox,
                          double oy, double dx, double dy, double max_range);
+
+// The cells the ray (ox, oy) + t (dx, dy), (dx, dy) a unit vector, crosses for t in
+// [0, length], in order (Amanatides and Woo's traversal, in double): visit(i, j, t0, t1) for
+// each, t0 and t1 the ray parameter where it enters and leaves the cell (t1 capped at length);
+// cells outside the grid are visited too (i or j out of range). Stops when visit returns false.
+template <class Visit>
+void walk_cells(const OccupancyGrid& g, double ox, double oy, double dx, double dy, double length,
+                Visit&& visit) {
+  const double inf = std::numeric_limits<double>::infinity(), res = g.resolution;
+  const double px = (ox - g.origin_x) / res, py = (oy - g.origin_y) / res;  // in cells
+  int i = int(std::floor(px)), j = int(std::floor(py));
+  const int si = dx > 0 ? 1 : -1, sj = dy > 0 ? 1 : -1;
+  // Ray parameter at the next vertical / horizontal cell boundary, and per cell.
+  const double tdx = dx != 0.0 ? res / std::fabs(dx) : inf;
+  const double tdy = dy != 0.0 ? res / std::fabs(dy) : inf;
+  double tx = dx != 0.0 ? (dx > 0 ? std::floor(px) + 1.0 - px : px - std::floor(px)) * tdx : inf;
+  double ty = dy != 0.0 ? (dy > 0 ? std::floor(py) + 1.0 - py : py - std::floor(py)) * tdy : inf;
+  for (double t = 0.0; t <= length;) {
+    const double next = std::min(std::min(tx, ty), length);
+    if (!visit(i, j, t, next) || next >= length) return;
+    t = next;
+    if (tx < ty)
+      tx += tdx, i += si;
+    else
+      ty += tdy, j += sj;
+  }
+}
 
 // The map's colliders drawn into a grid of `resolution` over `bounds` (enlarged to whole
 // cells): a cell is occupied (100) when a collider overlaps its square (Box2D's b2TestOverlap;

@@ -51,27 +51,14 @@ struct Problem {
   double blocked_length(Vec2 a, Vec2 b, double len) const {
     if (len <= 0.0) return 0.0;
     const OccupancyGrid& o = g.geometry;
-    const double res = o.resolution, dx = (double(b.x) - a.x) / len, dy = (double(b.y) - a.y) / len;
-    const double px = (a.x - o.origin_x) / res, py = (a.y - o.origin_y) / res;
-    int i = int(std::floor(px)), j = int(std::floor(py));
-    const int si = dx > 0 ? 1 : -1, sj = dy > 0 ? 1 : -1;
-    const double inf = std::numeric_limits<double>::infinity();
-    const double tdx = dx != 0.0 ? res / std::fabs(dx) : inf,
-                 tdy = dy != 0.0 ? res / std::fabs(dy) : inf;
-    double tx = dx != 0.0 ? (dx > 0 ? std::floor(px) + 1.0 - px : px - std::floor(px)) * tdx : inf;
-    double ty = dy != 0.0 ? (dy > 0 ? std::floor(py) + 1.0 - py : py - std::floor(py)) * tdy : inf;
-    double t = 0.0, out = 0.0;
-    while (t < len) {
-      const double next = std::min({tx, ty, len});
-      const bool blocked = i < 0 || j < 0 || i >= o.width || j >= o.height ||
-                           g.blocked[size_t(j) * size_t(o.width) + size_t(i)] != 0;
-      if (blocked) out += next - t;
-      t = next;
-      if (tx < ty)
-        tx += tdx, i += si;
-      else
-        ty += tdy, j += sj;
-    }
+    double out = 0.0;
+    walk_cells(o, a.x, a.y, (double(b.x) - a.x) / len, (double(b.y) - a.y) / len, len,
+               [&](int i, int j, double t0, double t1) {
+                 if (i < 0 || j < 0 || i >= o.width || j >= o.height ||
+                     g.blocked[size_t(j) * size_t(o.width) + size_t(i)] != 0)
+                   out += t1 - t0;
+                 return true;
+               });
     return out;
   }
   double cost(const Genome& x) const {
