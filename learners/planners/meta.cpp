@@ -192,7 +192,8 @@ PlanResult ga_plan(const PlanGrid& g, Vec2 start, Vec2 goal, const SwarmSettings
     for (size_t i = 0; i < n; ++i) order[i] = i;
     std::stable_sort(order.begin(), order.end(),
                      [&](size_t a, size_t b) { return cost[a] < cost[b]; });
-    next[0] = pop[order[0]], next[1] = pop[order[1]];  // elites
+    next[0] = pop[order[0]], next[1] = pop[order[1]];  // elites, and their costs
+    const double elite0 = cost[order[0]], elite1 = cost[order[1]];
     const double sigma = extent * (0.1 + (0.01 - 0.1) * t / std::max(1, s.iterations - 1));
     for (size_t i = 2; i < n; ++i) {
       Genome child = tournament();
@@ -207,9 +208,8 @@ PlanResult ga_plan(const PlanGrid& g, Vec2 start, Vec2 goal, const SwarmSettings
       next[i] = std::move(child);
     }
     pop.swap(next);
-    for (size_t i = 0; i < n; ++i) cost[i] = i < 2 ? cost[i] : pr.cost(pop[i]);
-    // The elites' costs: recomputed (cheap) so that the order of `cost` matches `pop`.
-    cost[0] = pr.cost(pop[0]), cost[1] = pr.cost(pop[1]);
+    cost[0] = elite0, cost[1] = elite1;
+    for (size_t i = 2; i < n; ++i) cost[i] = pr.cost(pop[i]);
     evals += static_cast<long long>(n - 2);
   }
   const size_t best = size_t(std::min_element(cost.begin(), cost.end()) - cost.begin());
