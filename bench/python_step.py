@@ -9,7 +9,9 @@ included in both) alternate, `rounds` of each; each figure is the median of its 
 their range, the ratio the median of the rounds' ratios. The per-call overhead is the Python
 step's time minus the C++ step's, in microseconds. Also: a random-action loop through Python
 (actions drawn with NumPy every step) against bench/numpy_model.py's vectorised model of the
-same world (the alternative a user would write), both at 4096 envs.
+same world (the alternative a user would write), both at 4096 envs. And the cost of the
+pose/target/ranges views: the C++ loop of an env with all three turned on against one without,
+interleaved, at 4096 envs.
 """
 
 import argparse
@@ -67,6 +69,37 @@ def case(world, n, threads, rounds, seconds):
             "overhead_us": statistics.median(over), "overhead_us_range": [min(over), max(over)]}
 
 
+def views_case(world, n, threads, rounds, seconds):
+    envs = [batchnav.VecEnv(world, n, seed=1, threads=threads) for _ in range(2)]
+    for e in envs:
+        e.reset()
+    envs[1].pose, envs[1].target, envs[1].ranges  # turns the three view blocks on
+    rng = np.random.default_rng(0)
+    a = np.empty((n, 2), np.float32)
+    a[:, 0] = rng.uniform(0, 1, n)
+    a[:, 1] = rng.uniform(-1, 1, n)
+    k = max(1, 40000 // n)
+
+    def loop(e):
+        def f():
+            e._core.step_n(a, k)
+            return k * n
+        return f
+
+    off, on = loop(envs[0]), loop(envs[1])
+    off(), on()
+    a_off, a_on = [], []
+    for _ in range(rounds):
+        a_off.append(window(off, seconds))
+        a_on.append(window(on, seconds))
+    ratios = [b / c for b, c in zip(a_on, a_off)]
+    for e in envs:
+        e.close()
+    return {"world": world, "n_envs": n, "threads": threads, "without_views_steps_per_s": a_off,
+            "with_views_steps_per_s": a_on, "ratio": statistics.median(ratios),
+            "ratio_range": [min(ratios), max(ratios)]}
+
+
 def numpy_case(world, n, rounds, seconds):
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import numpy_model
@@ -121,6 +154,11 @@ def main():
               f"overhead {r['overhead_us']:.2f} us per call "
               f"({r['overhead_us_range'][0]:.2f}-{r['overhead_us_range'][1]:.2f})")
     out = {"machine": os.uname().machine, "rows": rows}
+    out["views"] = [views_case(args.world, 4096, t, args.rounds, args.seconds) for t in (1, 2)]
+    for r in out["views"]:
+        print(f"{r['world']} {r['n_envs']} envs {r['threads']} thread(s): with the pose, target "
+              f"and ranges views on, {r['ratio']:.3f} x the step rate without "
+              f"({r['ratio_range'][0]:.3f}-{r['ratio_range'][1]:.3f})")
     if not args.no_numpy:
         r = numpy_case(args.world, 4096, args.rounds, args.seconds)
         out["numpy"] = r

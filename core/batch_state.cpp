@@ -65,6 +65,12 @@ int BatchState::width(Width w) const {
       return n_moving;
     case Width::kStages:
       return n_stages;
+    case Width::kPoseView:
+      return views & kViewPose ? 3 : 0;
+    case Width::kTargetView:
+      return views & kViewTarget ? 2 : 0;
+    case Width::kReadingsView:
+      return views & kViewRanges ? n_readings : 0;
   }
   return 0;
 }
@@ -107,6 +113,23 @@ void BatchState::repart(int rows_per_part) {
   });
   for (auto& move : moves) move();
   part_rows = rows;
+}
+
+void BatchState::set_views(unsigned mask) {
+  mask &= kViewPose | kViewTarget | kViewRanges;
+  // Only the blocks whose bit changes are allocated or freed (a block kept stays where it is:
+  // its views stay valid). All of them first, then the swaps: a failed allocation leaves the
+  // state as it was.
+  const unsigned changed = mask ^ views;
+  auto fresh = [&](unsigned bit, int w) {
+    return Column<float>(changed & bit && mask & bit ? size_t(n) * size_t(w) : 0);
+  };
+  Column<float> pose = fresh(kViewPose, 3), target = fresh(kViewTarget, 2),
+                readings = fresh(kViewRanges, n_readings);
+  if (changed & kViewPose) pose_view.swap(pose);
+  if (changed & kViewTarget) target_view.swap(target);
+  if (changed & kViewRanges) ranges_view.swap(readings);
+  views = mask;
 }
 
 uint64_t BatchState::hash() const {

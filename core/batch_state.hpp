@@ -51,7 +51,16 @@ enum class Width : uint8_t {
   kZones,   // ranges_stride where zone_rows, else 0
   kMoving,  // n_moving
   kStages,  // n_stages
+  // The view blocks (below): their width where BatchState::views asks for them, else 0.
+  kPoseView,      // 3
+  kTargetView,    // 2
+  kReadingsView,  // n_readings
 };
+
+// BatchState::views: which view blocks the step keeps current.
+inline constexpr unsigned kViewPose = 1;    // pose_view (n x 3): x, y, yaw
+inline constexpr unsigned kViewTarget = 2;  // target_view (n x 2): target_x, target_y
+inline constexpr unsigned kViewRanges = 4;  // ranges_view (n x n_readings): the readings
 
 // The table: X(name, element type, width, flags). Hashed columns come first, in the order the
 // hash has always used (determinism hashes stay comparable across versions).
@@ -129,7 +138,12 @@ enum class Width : uint8_t {
   X(w_step, float, kOne, kSaved | kOptional)                                               \
   X(w_impassable, float, kOne, kSaved | kOptional)                                         \
   /* the key of each instance's sensor-noise stream, derived from the seed at reset */     \
-  X(noise_key, uint64_t, kOne, 0)
+  X(noise_key, uint64_t, kOne, 0)                                                          \
+  /* views for callers outside (Python): contiguous copies of split columns, written by */ \
+  /* the step for its rows after everything else, empty unless `views` asks for them */    \
+  X(pose_view, float, kPoseView, kExported)                                                \
+  X(target_view, float, kTargetView, kExported)                                            \
+  X(ranges_view, float, kReadingsView, kExported)
 
 template <class T, unsigned Flags>
 using StateColumn = std::conditional_t<(Flags & kExported) != 0, Column<T>, SplitColumn<T>>;
@@ -173,6 +187,7 @@ struct BatchState {
   int n_stages = 0;        // targets per episode (multi-stage episodes; 0: endless)
   bool zone_rows = false;  // `zone_ranges` holds readings of the impassable zones
   uint64_t seed = 0;       // the seed of the last reset (keys every random stream)
+  unsigned views = 0;      // kViewPose | kViewTarget | kViewRanges: the view blocks kept
   static constexpr int kActDim = 2;
 
 #define BATCHNAV_DECLARE_COLUMN(name, type, width, flags) StateColumn<type, flags> name;
@@ -186,6 +201,9 @@ struct BatchState {
               bool zones = false, int rows_per_part = 0);
   // The same contents in parts of rows_per_part instances (0: one part).
   void repart(int rows_per_part);
+  // Allocates the view blocks in `mask` that are not there yet (zeroed; write_views fills
+  // them) and frees those not in it; a block that stays is not moved.
+  void set_views(unsigned mask);
   int part_of(int i) const {
     return i / part_rows;
   }

@@ -45,6 +45,19 @@ BatchEnv::BatchEnv(const Settings& s) : settings_(s), model_(make_step_model(s))
 
 void BatchEnv::reset(uint64_t seed) {
   reset_all(model_, state_, seed);
+  refresh_views();
+}
+
+void BatchEnv::set_views(unsigned mask) {
+  state_.set_views(mask);
+  refresh_views();
+}
+
+void BatchEnv::refresh_views() {
+  if (!state_.views) return;
+  const int rows = std::max(state_.part_rows, 1);
+  for (int b = 0; b < state_.n; b += rows)
+    write_views(state_, {b, std::min(b + rows, state_.n), b / rows});
 }
 
 void BatchEnv::set_reward_weights(int i, const RewardWeights& w) {
@@ -87,6 +100,7 @@ void BatchEnv::step_chunk(Range r, const float* actions) {
   score_step(m, st, r, s);
   if (observed < r.end) observe_range(m, st, {observed, r.end, r.part});
   auto_reset(m, st, r);
+  if (st.views) write_views(st, r);
 }
 
 void BatchEnv::step_all(const float* checked, const float* actions) {
@@ -186,6 +200,7 @@ void BatchEnv::restore_state(uint64_t seed,
                                   "evaluated but not resumed)");
     });
     check_restored();
+    refresh_views();
   } catch (...) {
     reset(seed);  // never left half restored
     size_t k = 0;

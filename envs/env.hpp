@@ -81,6 +81,13 @@ class BatchEnv {
   // Observation of instance i computed from its current state into out (obs_dim floats).
   void observe(int i, float* out) const;
 
+  // Keeps the view blocks in `mask` (kViewPose | kViewTarget | kViewRanges) current: contiguous
+  // copies of the pose, the target and the readings, which live in split columns
+  // (core/split_column.hpp), for callers that want them as one array (the Python views). Every
+  // step writes its rows into them after everything else, in the same parallel pass; reset and
+  // restore_state fill them whole. 0 (the default) frees them and the step writes none.
+  void set_views(unsigned mask);
+
  private:
   friend struct EnvDiagnostics;  // bench/: per-chunk timings (envs/diagnostics.hpp)
   using ChunkProbe = void (*)(void* ctx, int begin, int end, bool done);
@@ -91,6 +98,7 @@ class BatchEnv {
   void step_chunk(Range r, const float* actions);
   void check_actions(const float* a) const;
   void check_restored() const;
+  void refresh_views();
   int grain_for(int n) const;
   int rows_per_part(int n) const;
 

@@ -9,6 +9,7 @@
 //         target relative to the robot in [-pi, pi), distance (m, x 1 / obs.dra_distance_norm).
 // With obs.round_angles the reference's integer-degree yaw and 0.1 m offsets (ref16) or its
 // rounding to 3 and 2 decimals (dra14). docs/ENVS.md lists every field.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -186,6 +187,26 @@ void tile_rows(const float* cols, int n_read, float none, float scale, int od, i
     const V16 r = is_reading ? m[g] : vnone, o = m[g] * vscale;
     std::memcpy(ranges + 16 * size_t(g), &r, sizeof r);
     store_first(obs + size_t(g) * od, o, od);
+  }
+}
+
+void write_views(BatchState& st, Range r) {
+  if (st.views & kViewPose) {
+    const float *x = view(st.x, r), *y = view(st.y, r), *yaw = view(st.yaw, r);
+    float* o = st.pose_view.data();
+    for (int i = r.begin; i < r.end; ++i)
+      o[3 * size_t(i)] = x[i], o[3 * size_t(i) + 1] = y[i], o[3 * size_t(i) + 2] = yaw[i];
+  }
+  if (st.views & kViewTarget) {
+    const float *tx = view(st.target_x, r), *ty = view(st.target_y, r);
+    float* o = st.target_view.data();
+    for (int i = r.begin; i < r.end; ++i) o[2 * size_t(i)] = tx[i], o[2 * size_t(i) + 1] = ty[i];
+  }
+  if (st.views & kViewRanges) {
+    const int n = st.n_readings;
+    const float* ranges = view(st.ranges, r);
+    for (int i = r.begin; i < r.end; ++i)
+      std::copy_n(ranges + size_t(i) * st.ranges_stride, n, st.ranges_view.data() + size_t(i) * n);
   }
 }
 

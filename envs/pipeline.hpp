@@ -9,6 +9,7 @@
 //   score_step         reward terms, outcome, termination                envs/rewards.cpp
 //   observe_range      the observations cast_lidar did not write         envs/observation.cpp
 //   auto_reset         final observations, new targets, start poses      envs/reset.cpp
+//   write_views        the view blocks asked for (BatchEnv::set_views)    envs/observation.cpp
 //
 // Targets (sampling, rejection zones, multi-stage order) are in envs/targets.cpp. A stage reads
 // and writes only the rows of its range, so chunks can run on any thread in any order.
@@ -59,6 +60,9 @@ void observation_features(const StepModel& m, const BatchState& st, Range r, flo
 // then `none`) and obs (stride od <= 16: the readings x scale, then the rest as they are).
 void tile_rows(const float* cols, int n_read, float none, float scale, int od, int count,
                float* ranges, float* obs);
+
+// The rows of r into the view blocks that st.views asks for.
+void write_views(BatchState& st, Range r);
 
 // targets.cpp
 Vec2 draw_target(const StepModel& m, BatchState& st, int i, bool respawn);

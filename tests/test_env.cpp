@@ -131,6 +131,70 @@ TEST(EnvDeterminism, SplitColumnsFollowTheThreadBudget) {
   EXPECT_EQ(restored->save_state(), saved);
 }
 
+// The view blocks (BatchEnv::set_views) hold exactly the split columns' values after every
+// step, on any thread budget, after a reset and after a restore; turning them on changes
+// nothing in the simulation, and a block that stays on does not move.
+TEST(EnvViews, ViewBlocksFollowTheColumns) {
+  const int n = 1000, steps = tst::scaled(60, 25);
+  const std::vector<std::string> extra = {"run.n_envs=" + std::to_string(n), "env.max_steps=20"};
+  tst::BudgetGuard budget(1);
+  auto ref = tst::make_env("robotis_stage3", extra);
+  auto env = tst::make_env("robotis_stage3", extra);
+  const BatchState& st = env->state();
+  const int rays = st.n_readings;
+  auto check = [&](const char* when, int k) {
+    for (int i = 0; i < n; ++i) {
+      if (st.views & kViewPose) {
+        ASSERT_EQ(st.pose_view[3 * size_t(i)], st.x[size_t(i)]) << when << k << " robot " << i;
+        ASSERT_EQ(st.pose_view[3 * size_t(i) + 1], st.y[size_t(i)]) << when << k;
+        ASSERT_EQ(st.pose_view[3 * size_t(i) + 2], st.yaw[size_t(i)]) << when << k;
+      }
+      if (st.views & kViewTarget) {
+        ASSERT_EQ(st.target_view[2 * size_t(i)], st.target_x[size_t(i)]) << when << k;
+        ASSERT_EQ(st.target_view[2 * size_t(i) + 1], st.target_y[size_t(i)]) << when << k;
+      }
+      if (st.views & kViewRanges) {
+        for (int r = 0; r < rays; ++r) {
+          ASSERT_EQ(st.ranges_view[size_t(i) * size_t(rays) + size_t(r)],
+                    st.ranges.row(size_t(i))[r])
+              << when << k << " robot " << i << " ray " << r;
+        }
+      }
+    }
+  };
+  EXPECT_TRUE(st.pose_view.empty() && st.ranges_view.empty());  // off by default
+  env->set_views(kViewPose);
+  ASSERT_EQ(st.pose_view.size(), size_t(n) * 3);
+  check("after set_views ", 0);
+  const float* pose = st.pose_view.data();
+  std::vector<float> a(size_t(n) * 2);
+  int ended = 0;
+  for (int k = 0; k < steps; ++k) {
+    CounterRng rng(stream_key(0x71e, uint64_t(k)));
+    for (float& v : a) v = rng.uniform(-0.2f, 1.2f);
+    if (k == 5) env->set_views(kViewPose | kViewTarget | kViewRanges);
+    set_thread_budget(1);
+    ref->step(a);
+    set_thread_budget(k % 3 == 0 ? 1 : 2);
+    env->step(a);
+    for (int i = 0; i < n; ++i) ended += st.outcome[size_t(i)] != 0;
+    ASSERT_EQ(st.hash(), ref->state().hash()) << "step " << k;
+    check("step ", k);
+  }
+  EXPECT_GT(ended, n / 10) << "the run should contain auto-resets";
+  EXPECT_EQ(st.pose_view.data(), pose) << "a block that stays on does not move";
+  set_thread_budget(1);
+  const auto saved = ref->save_state();
+  env->reset(99);
+  check("after reset ", 0);
+  env->restore_state(ref->seed(), saved);
+  check("after restore ", 0);
+  env->set_views(kViewRanges);
+  EXPECT_TRUE(st.pose_view.empty() && st.target_view.empty());
+  EXPECT_EQ(st.ranges_view.size(), size_t(n) * size_t(rays));
+  check("after turning two off ", 0);
+}
+
 TEST(EnvDeterminism, ChunkingDoesNotChangeResults) {
   // The chunk size follows the thread budget: with 360 rays, 200 instances split into chunks of
   // 64, 48 and 32 for 2, 3 and 4 threads (one thread: 112). Every split must give the same state.

@@ -109,11 +109,6 @@ def Box(low, high, shape, dtype=_np.float32):
     return _SmallBox(low, high, shape, dtype)
 
 
-def _read_only(a):
-    a.flags.writeable = False
-    return a
-
-
 class VecEnv:
     """``num_envs`` instances of one world stepped together in C++ (Gymnasium's vector-env
     shape, same-step autoreset).
@@ -129,8 +124,10 @@ class VecEnv:
     with no argument (or pass it) to step without a copy. A view keeps the buffers alive after
     ``close()``, with its last contents.
 
-    ``pose``, ``target`` and ``ranges`` are copies, made when read (those columns are stored in
-    per-thread parts).
+    ``pose``, ``target`` and ``ranges`` are read-only views too, of blocks the step fills only
+    once they have been asked for: the first read of one turns its block on, and from then on
+    every ``step()`` and ``reset()`` writes it (the columns behind them are stored in per-thread
+    parts, and pose and target join several columns).
     """
 
     metadata = {"autoreset_mode": "same-step"}
@@ -148,6 +145,7 @@ class VecEnv:
         self._obs, self._final_obs = c.obs(), c.final_obs()
         self._reward, self._terminated, self._truncated = c.reward(), c.terminated(), c.truncated()
         self._outcome, self._actions = c.outcome(), c.actions()
+        self._pose = self._target = self._ranges = None  # made on first read (their blocks too)
         self._mask = _np.zeros(self.num_envs, dtype=bool)  # written by step(); handed out
         self._mask_view = self._mask.view()                 # read-only
         self._mask_view.setflags(write=False)
@@ -215,18 +213,27 @@ class VecEnv:
 
     @property
     def pose(self):
-        """(num_envs, 3) float32 copy: x, y (m), yaw (rad), read-only (a copy of this step's values)."""
-        return _read_only(self._core.pose())
+        """(num_envs, 3) float32 read-only view: x, y (m), yaw (rad) after the last step."""
+        if self._pose is None:
+            self._pose = self._core.pose()
+        self._core.n_envs
+        return self._pose
 
     @property
     def target(self):
-        """(num_envs, 2) float32 copy: the current target's x, y (m), read-only (a copy of this step's values)."""
-        return _read_only(self._core.target())
+        """(num_envs, 2) float32 read-only view: the current target's x, y (m)."""
+        if self._target is None:
+            self._target = self._core.target()
+        self._core.n_envs
+        return self._target
 
     @property
     def ranges(self):
-        """(num_envs, readings) float32 copy of the last LiDAR scan (m), read-only (a copy of this step's values)."""
-        return _read_only(self._core.ranges())
+        """(num_envs, readings) float32 read-only view: the last LiDAR scan (m)."""
+        if self._ranges is None:
+            self._ranges = self._core.ranges()
+        self._core.n_envs
+        return self._ranges
 
     @property
     def threads(self):

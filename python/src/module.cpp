@@ -246,37 +246,21 @@ class VecEnvCore {
     return view(c, c->env->action_block(), {c->env->n_envs(), 2}, true);
   }
 
-  // Copies (the columns behind them are split in per-thread parts).
-  py::array_t<float> pose() {
+  // Views of the view blocks (BatchEnv::set_views): the first one asked for turns its block on,
+  // and from then on every step writes it (the columns behind them are split in per-thread
+  // parts, and pose and target join several columns).
+  py::array pose() {
     auto c = live();
-    auto lock = lock_compute();
-    const BatchState& st = c->env->state();
-    py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(3)});
-    auto o = out.mutable_unchecked<2>();
-    for (int i = 0; i < st.n; ++i) o(i, 0) = st.x[i], o(i, 1) = st.y[i], o(i, 2) = st.yaw[i];
-    return out;
+    return view(c, with_view(*c, kViewPose)->pose_view.data(), {c->env->n_envs(), 3}, false);
   }
-  py::array_t<float> target() {
+  py::array target() {
     auto c = live();
-    auto lock = lock_compute();
-    const BatchState& st = c->env->state();
-    py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(2)});
-    auto o = out.mutable_unchecked<2>();
-    for (int i = 0; i < st.n; ++i) o(i, 0) = st.target_x[i], o(i, 1) = st.target_y[i];
-    return out;
+    return view(c, with_view(*c, kViewTarget)->target_view.data(), {c->env->n_envs(), 2}, false);
   }
-  py::array_t<float> ranges() {
+  py::array ranges() {
     auto c = live();
-    auto lock = lock_compute();
-    const BatchState& st = c->env->state();
-    const int rays = c->env->lidar().n_readings();
-    py::array_t<float> out({py::ssize_t(st.n), py::ssize_t(rays)});
-    auto o = out.mutable_unchecked<2>();
-    for (int i = 0; i < st.n; ++i) {
-      const float* r = st.ranges.row(size_t(i));
-      for (int k = 0; k < rays; ++k) o(i, k) = r[k];
-    }
-    return out;
+    const py::ssize_t rays = c->env->lidar().n_readings();
+    return view(c, with_view(*c, kViewRanges)->ranges_view.data(), {c->env->n_envs(), rays}, false);
   }
 
  private:
@@ -285,6 +269,13 @@ class VecEnvCore {
     return core_;
   }
   static BatchState& state(EnvCore& c) { return const_cast<BatchState&>(c.env->state()); }
+  static const BatchState* with_view(EnvCore& c, unsigned bit) {
+    if (!(c.env->state().views & bit)) {
+      auto lock = lock_compute();
+      c.env->set_views(c.env->state().views | bit);
+    }
+    return &c.env->state();
+  }
 
   std::shared_ptr<EnvCore> core_;
   int threads_ = 0;
@@ -293,8 +284,8 @@ class VecEnvCore {
 };
 
 // The C++ env's own rollout of the same world, seed and actions (T, n, 2), for the tests:
-// every step's obs, final_obs, reward, terminated, truncated and outcome stacked, and the
-// state hash at the end.
+// every step's obs, final_obs, reward, terminated, truncated and outcome stacked, the pose,
+// target and readings read from the state's own columns, and the state hash at the end.
 py::dict reference_rollout(const std::string& world, int n, int64_t seed, int threads,
                            const std::vector<std::string>& overrides,
                            py::array_t<float, py::array::c_style | py::array::forcecast> acts) {
@@ -310,6 +301,11 @@ py::dict reference_rollout(const std::string& world, int n, int64_t seed, int th
       rew({T, py::ssize_t(n)});
   py::array_t<uint8_t> term({T, py::ssize_t(n)}), trunc({T, py::ssize_t(n)}),
       outc({T, py::ssize_t(n)});
+  const int rays = env.lidar().n_readings();
+  py::array_t<float> pose({T, py::ssize_t(n), py::ssize_t(3)}),
+      target({T, py::ssize_t(n), py::ssize_t(2)}), ranges({T, py::ssize_t(n), py::ssize_t(rays)});
+  auto po = pose.mutable_unchecked<3>(), ta = target.mutable_unchecked<3>(),
+       ra = ranges.mutable_unchecked<3>();
   const BatchState& st = env.state();
   for (py::ssize_t t = 0; t < T; ++t) {
     env.step(std::span<const float>(acts.data(t, 0, 0), size_t(n) * 2));
@@ -319,10 +315,16 @@ py::dict reference_rollout(const std::string& world, int n, int64_t seed, int th
     std::memcpy(term.mutable_data(t), st.terminated.data(), size_t(n));
     std::memcpy(trunc.mutable_data(t), st.truncated.data(), size_t(n));
     std::memcpy(outc.mutable_data(t), st.outcome.data(), size_t(n));
+    for (int i = 0; i < n; ++i) {
+      po(t, i, 0) = st.x[size_t(i)], po(t, i, 1) = st.y[size_t(i)], po(t, i, 2) = st.yaw[size_t(i)];
+      ta(t, i, 0) = st.target_x[size_t(i)], ta(t, i, 1) = st.target_y[size_t(i)];
+      for (int k = 0; k < rays; ++k) ra(t, i, k) = st.ranges.row(size_t(i))[k];
+    }
   }
   py::dict out;
   out["obs"] = obs, out["final_obs"] = fin, out["reward"] = rew;
   out["terminated"] = term, out["truncated"] = trunc, out["outcome"] = outc;
+  out["pose"] = pose, out["target"] = target, out["ranges"] = ranges;
   out["hash"] = st.hash();
   return out;
 }

@@ -292,3 +292,31 @@ def test_map_file_override():
         assert np.all(np.abs(env.target[:, 0]) < 6) and np.all(np.abs(env.target[:, 1]) < 4)
     with pytest.raises(ValueError, match="map.file: .*nope.yaml"):
         batchnav.VecEnv("tb3_8x8_simple", 2, map__file="nope.yaml")
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_pose_target_ranges_are_views_the_step_keeps_current(threads):
+    n, steps = 600, 60
+    acts = random_actions(np.random.default_rng(3), steps, n)
+    ref = _core.reference_rollout("tb3_8x8_complex", n, 4, threads, [], acts)
+    env = batchnav.VecEnv("tb3_8x8_complex", n, seed=4, threads=threads)
+    env.reset(seed=4)
+    pose = env.pose  # turned on before the first step ...
+    start = pose.copy()
+    ptr = pose.__array_interface__["data"][0]
+    target = ranges = None
+    for t in range(steps):
+        env.step(acts[t])
+        if t == 20:  # ... and after twenty: filled at once
+            target, ranges = env.target, env.ranges
+        assert env.pose is pose and pose.__array_interface__["data"][0] == ptr
+        assert np.array_equal(pose, ref["pose"][t])
+        if target is not None:
+            assert env.target is target and env.ranges is ranges
+            assert np.array_equal(target, ref["target"][t])
+            assert np.array_equal(ranges, ref["ranges"][t])
+    assert not pose.flags.writeable and not target.flags.writeable
+    assert not ranges.flags.writeable
+    assert env.state_hash() == ref["hash"]  # the views change nothing in the simulation
+    env.reset(seed=4)
+    assert np.array_equal(pose, start)
