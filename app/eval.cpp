@@ -15,6 +15,7 @@
 #include "core/folder_lock.hpp"
 #include "core/memory.hpp"
 #include "core/parallel.hpp"
+#include "learners/sweep/repro.hpp"  // tail_median
 #include "learners/trainer.hpp"
 
 namespace batchnav {
@@ -158,21 +159,29 @@ std::string compare_with_plan(const std::string& eval_text, const nlohmann::json
     if (arrived) policy_len[size_t(i)] = len;
     rows.push_back({{"arrived", arrived}, {"path_length", len}});
   }
+  // Per planner, over the pairs both solved: the median of the pairs' ratios and the ratio of
+  // the total lengths. (Not the mean ratio: a target just outside the arrival circle gives a
+  // reference of millimetres, and its ratio of hundreds would outweigh every other pair.)
   for (const auto& [name, pl] : plan["planners"].items()) {
-    double sum = 0.0;
-    int both = 0;
+    std::vector<double> ratios;
+    double policy_sum = 0.0, ref_sum = 0.0;
     for (int i = 0; i < n; ++i) {
       const auto& res = pl["results"][size_t(i)];
       if (policy_len[size_t(i)] < 0.0 || !res["found"].get<bool>()) continue;
       // The policy stops on the arrival circle: the planner's path is counted to it too.
       const double ref = res["smoothed_length"].get<double>() - r.arrival_radius_m;
       if (ref <= 1e-6) continue;
-      sum += policy_len[size_t(i)] / ref, ++both;
+      ratios.push_back(policy_len[size_t(i)] / ref);
+      policy_sum += policy_len[size_t(i)], ref_sum += ref;
       rows[size_t(i)][name + "_to_arrival_circle"] = ref;
     }
+    const bool any = !ratios.empty();
     summary[name] = {
-        {"pairs_both_solved", both},
-        {"mean_path_over_smoothed", both ? nlohmann::json(sum / both) : nlohmann::json(nullptr)}};
+        {"pairs_both_solved", ratios.size()},
+        {"median_path_over_smoothed",
+         any ? nlohmann::json(tail_median(ratios, ratios.size())) : nlohmann::json(nullptr)},
+        {"total_path_over_smoothed",
+         any ? nlohmann::json(policy_sum / ref_sum) : nlohmann::json(nullptr)}};
   }
   const double steps = r.mean_steps_all * r.episodes;
   out["pairs_from"] = file;

@@ -1582,7 +1582,10 @@ def plan_pairs_eval():
         check(s["pairs_both_solved"] == len(both) and len(both) >= len(arrived) - 5, (s, len(arrived)))
         if both:
             ratios = [r["path_length"] / r[name + "_to_arrival_circle"] for r in both]
-            check(abs(statistics.mean(ratios) - s["mean_path_over_smoothed"]) < 1e-9, s)
+            check(abs(statistics.median(ratios) - s["median_path_over_smoothed"]) < 1e-9, s)
+            total = sum(r["path_length"] for r in both) / sum(r[name + "_to_arrival_circle"]
+                                                             for r in both)
+            check(abs(total - s["total_path_over_smoothed"]) < 1e-9, s)
             # A policy cannot beat the straight line to the arrival circle, which smoothed A*'s
             # path less the radius is close to in this empty room.
             check(min(ratios) > 0.9, ratios)
