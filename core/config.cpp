@@ -110,6 +110,11 @@ void ConfigSchema::set(const std::string& name, const std::string& value,
       const size_t d = edit_distance(name, c.name);
       if (d < best_d) best_d = d, best = c.name;
     }
+    // Names a user may bring from elsewhere, and the key that does their job here.
+    static const std::pair<const char*, const char*> kKnownAs[] = {{"world.map", "map.file"},
+                                                                   {"world.file", "map.file"}};
+    for (const auto& [other, ours] : kKnownAs)
+      if (name == other && find(ours)) best = ours, best_d = 0;
     std::string msg = where + ": unknown config key '" + name + "'";
     if (best_d <= 3) msg += " (did you mean '" + best + "'?)";
     msg +=

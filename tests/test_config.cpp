@@ -119,6 +119,11 @@ TEST(ConfigSchema, UnknownKeySuggestsNearest) {
   const std::string far = config_error([&] { c.set("completely.different", "1", "x"); });
   EXPECT_CONTAINS(far, "unknown config key");
   EXPECT_EQ(far.find("did you mean"), std::string::npos) << far;
+  // A name from elsewhere for a map file points at ours.
+  std::string file;
+  c.add("map.file", &file, {}, "");
+  const std::string map = config_error([&] { c.set("world.map", "office.yaml", "x"); });
+  EXPECT_CONTAINS(map, "unknown config key 'world.map' (did you mean 'map.file'?)");
 }
 
 TEST(ConfigSchema, MalformedOverrides) {
