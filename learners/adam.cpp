@@ -19,6 +19,12 @@ float grad_norm(const std::vector<float>& g) {
 }
 
 float Adam::step(std::vector<float>& params, std::vector<float>& grads) {
+  const float norm = begin(params, grads);
+  apply(params, grads, 0, int64_t(m.size()));
+  return norm;
+}
+
+float Adam::begin(std::vector<float>& params, std::vector<float>& grads) {
   if (params.size() != m.size() || grads.size() != m.size())
     throw std::invalid_argument("adam: parameter count differs from the optimiser's");
   float norm = 0.0f;
@@ -29,6 +35,11 @@ float Adam::step(std::vector<float>& params, std::vector<float>& grads) {
       for (float& g : grads) g *= coef;
   }
   ++t;
+  return norm;
+}
+
+void Adam::apply(std::vector<float>& params, const std::vector<float>& grads, int64_t lo,
+                 int64_t hi) {
   const float b1 = settings.beta1, b2 = settings.beta2;
   // torch: step_size = lr / (1 - b1^t); denom = sqrt(v) / sqrt(1 - b2^t) + eps
   const float bc1 = 1.0f - float(std::pow(double(b1), double(t)));
@@ -39,14 +50,13 @@ float Adam::step(std::vector<float>& params, std::vector<float>& grads) {
   const float* g = grads.data();
   float* pm = m.data();
   float* pv = v.data();
-  for (size_t i = 0, n = m.size(); i < n; ++i) {
+  for (size_t i = size_t(lo), n = size_t(hi); i < n; ++i) {
     const float gi = wd != 0.0f ? g[i] + wd * p[i] : g[i];
     pm[i] = b1 * pm[i] + (1.0f - b1) * gi;
     pv[i] = b2 * pv[i] + (1.0f - b2) * gi * gi;
     const float denom = std::sqrt(pv[i]) / bc2_sqrt + eps;
     p[i] -= step_size * pm[i] / denom;
   }
-  return norm;
 }
 
 }  // namespace batchnav

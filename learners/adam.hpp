@@ -27,6 +27,12 @@ class Adam {
   // One step on params from grads (grads are read, and scaled when clipped). Returns the
   // gradient norm before clipping (0 if clipping is off and not asked for).
   float step(std::vector<float>& params, std::vector<float>& grads);
+  // The same step in two parts, for callers that run the element loop on several threads:
+  // begin() clips grads (the norm over all of them) and counts the step, returning the norm;
+  // apply() then updates elements [lo, hi). Each element is updated on its own, so any split
+  // of [0, n) into apply() calls gives the bits of step().
+  float begin(std::vector<float>& params, std::vector<float>& grads);
+  void apply(std::vector<float>& params, const std::vector<float>& grads, int64_t lo, int64_t hi);
 
   AdamSettings settings;
   std::vector<float> m, v;  // first and second moments, one contiguous array each

@@ -67,6 +67,29 @@ class GradientChunks {
   std::vector<float> buffers_;
 };
 
+// f(k, lo, hi) for every block [lo, hi) of at most kBlock elements of arrays k = 0 .. count - 1
+// (sizes(k) elements each), all blocks tasks of one parallel loop: for element-wise work over
+// parameter arrays (Adam, soft updates, sums of gradient buffers), whose bits do not depend on
+// how the elements are split.
+inline constexpr int64_t kBlock = 1 << 15;
+template <class Sizes, class F>
+void for_blocks(int count, Sizes&& sizes, F&& f) {
+  int tasks = 0;
+  for (int k = 0; k < count; ++k) tasks += int((sizes(k) + kBlock - 1) / kBlock);
+  parallel_for_chunks(tasks, 1, [&](int b, int e) {
+    int k = 0, first = 0;  // array k's blocks are tasks [first, first + its block count)
+    for (int t = b; t < e; ++t) {
+      for (;;) {
+        const int blocks = int((sizes(k) + kBlock - 1) / kBlock);
+        if (t < first + blocks) break;
+        first += blocks, ++k;
+      }
+      const int64_t lo = int64_t(t - first) * kBlock;
+      f(k, lo, std::min(sizes(k), lo + kBlock));
+    }
+  });
+}
+
 // Each thread slot's buffers for the chunk widths in use (a run has a few: its batches' full
 // chunks and shorter last ones), so that a slot's workspaces keep their shape from one chunk
 // to the next and nothing reallocates. B has a member `width` (0: unused).

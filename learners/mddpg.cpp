@@ -100,7 +100,6 @@ Mddpg::Mddpg(const DdpgSettings& d, const MddpgSettings& m, int n_envs, int obs_
   pending_obs_.resize(obs_dim, n_envs);
   pending_act_.assign(size_t(n_envs) * 2, 0.0f);
   act_ws_.resize(size_t(n));
-  ws_actor_t_.resize(size_t(n));
 }
 
 int64_t Mddpg::stored() const {
@@ -225,18 +224,25 @@ UpdateStats Mddpg::gradient_step() {
 
   // Critic: y = r + gamma (1 - done) Q'(s', mu'_k(s')) with k the actor that made the
   // transition; L = mean over the minibatch = eq. 11's mean over actors (equal shares).
+  const auto [n_chunks, width] = chunking(b);
+  const auto [share_chunks, share_width] = chunking(m);  // of each actor's share
+  const int tasks = n * share_chunks;                    // (actor, chunk of its share)
+  chunks_.reserve(std::max(GradientChunks::slots(std::max(n_chunks, share_chunks)),
+                           parallel_threads(tasks, 1)));
+  // mu'_k(s') for each actor's share, in the chunks of the actor step below: tasks of one
+  // parallel loop, each chunk's columns its own.
   a2_.resize(2, b);
-  parallel_for_chunks(n, 1, [&](int k0, int k1) {  // each target actor its own workspace
-    for (int k = k0; k < k1; ++k) {
-      const ConstMatrixMap s2k(s2_.data() + size_t(k) * m * obs_dim_, obs_dim_, m);
-      a2_.middleCols(k * m, m) = actor_targets_[size_t(k)].forward(ws_actor_t_[size_t(k)], &s2k);
+  parallel_for_chunks(tasks, 1, [&](int t0, int t1) {
+    for (int t = t0; t < t1; ++t) {
+      const int k = t / share_chunks, c = t % share_chunks;
+      const Eigen::Index c0 = c * share_width, cols = std::min(share_width, Eigen::Index(m) - c0);
+      ChunkBuffers& cb = chunks_.get(worker_index(), cols);
+      const ConstMatrixMap s2k(s2_.data() + (size_t(k) * m + c0) * obs_dim_, obs_dim_, cols);
+      a2_.middleCols(k * m + c0, cols) = actor_targets_[size_t(k)].forward(cb.actor, &s2k);
     }
   });
   // The minibatch in fixed chunks on the pool's threads, each chunk's gradient into a buffer
   // of its own, added in chunk order (GradientChunks): the same bits for any thread count.
-  const auto [n_chunks, width] = chunking(b);
-  const auto [share_chunks, share_width] = chunking(m);  // the actor step's, below
-  chunks_.reserve(GradientChunks::slots(std::max(n_chunks, share_chunks)));
   chunk_loss_.assign(size_t(std::max(n_chunks, share_chunks)), 0.0);
   const float inv_b = 1.0f / float(b), gamma = settings_.gamma;
   grad_chunks_.run(
@@ -258,7 +264,14 @@ UpdateStats Mddpg::gradient_step() {
   double critic_loss = 0.0;
   for (int c = 0; c < n_chunks; ++c) critic_loss += chunk_loss_[size_t(c)];
   critic_loss *= inv_b;
-  critic_opt_.step(critic_.params, critic_.grads);
+  // Adam's element loop in blocks on the pool's threads (the bits of one loop: for_blocks).
+  const int64_t nc = critic_.n_params(), np = actors_[0].n_params();
+  critic_opt_.begin(critic_.params, critic_.grads);
+  for_blocks(
+      1, [nc](int) { return nc; },
+      [&](int, int64_t lo, int64_t hi) {
+        critic_opt_.apply(critic_.params, critic_.grads, lo, hi);
+      });
 
   // Each actor: L_k = -mean Q(s, mu_k(s)) over its own share, through the updated critic; the
   // critic's own parameter gradients are not needed here, only d(Q)/d(a). The share in fixed
@@ -266,8 +279,6 @@ UpdateStats Mddpg::gradient_step() {
   // (actor k's chunk 0 straight into its grads, the others into buffers of their own), and
   // each actor's sum adds them in chunk order, as GradientChunks does: the same bits as one
   // actor after another, for any thread count.
-  const int64_t np = actors_[0].n_params();
-  const int tasks = n * share_chunks;
   if (actor_buffers_.size() < size_t(n) * size_t(share_chunks - 1) * size_t(np))
     actor_buffers_.resize(size_t(n) * size_t(share_chunks - 1) * size_t(np));
   auto buffer = [&](int k, int c) {
@@ -275,7 +286,6 @@ UpdateStats Mddpg::gradient_step() {
                   : actor_buffers_.data() +
                         (size_t(k) * size_t(share_chunks - 1) + size_t(c - 1)) * size_t(np);
   };
-  chunks_.reserve(parallel_threads(tasks, 1));
   chunk_loss_.resize(std::max(chunk_loss_.size(), size_t(tasks)));
   parallel_for_chunks(tasks, 1, [&](int t0, int t1) {
     for (int t = t0; t < t1; ++t) {
@@ -293,15 +303,21 @@ UpdateStats Mddpg::gradient_step() {
       actor.backward_to(cb.actor, cb.critic_pi.grad(1), buffer(k, c), false, false, true);
     }
   });
-  parallel_for_chunks(n, 1, [&](int k0, int k1) {  // each actor's sum and Adam step
-    for (int k = k0; k < k1; ++k) {
+  // Each actor's sum of its chunks in chunk order, then its Adam step: element-wise work, in
+  // blocks of every actor's parameters on the pool's threads.
+  auto actor_size = [np](int) { return np; };
+  if (share_chunks > 1)
+    for_blocks(n, actor_size, [&](int k, int64_t lo, int64_t hi) {
       float* out = actors_[size_t(k)].grads.data();
       for (int c = 1; c < share_chunks; ++c) {
         const float* g = buffer(k, c);
-        for (int64_t i = 0; i < np; ++i) out[i] += g[i];
+        for (int64_t i = lo; i < hi; ++i) out[i] += g[i];
       }
-      actor_opts_[size_t(k)].step(actors_[size_t(k)].params, actors_[size_t(k)].grads);
-    }
+    });
+  for (int k = 0; k < n; ++k)
+    actor_opts_[size_t(k)].begin(actors_[size_t(k)].params, actors_[size_t(k)].grads);
+  for_blocks(n, actor_size, [&](int k, int64_t lo, int64_t hi) {
+    actor_opts_[size_t(k)].apply(actors_[size_t(k)].params, actors_[size_t(k)].grads, lo, hi);
   });
   double actor_loss = 0.0;
   for (int k = 0; k < n; ++k) {
@@ -310,9 +326,15 @@ UpdateStats Mddpg::gradient_step() {
     actor_loss += share_loss * inv_m;
   }
 
-  soft_update(critic_target_.params, critic_.params, settings_.tau);
-  for (int k = 0; k < n; ++k)
-    soft_update(actor_targets_[size_t(k)].params, actors_[size_t(k)].params, settings_.tau);
+  // The soft updates: the critic's (array 0) and every actor's, in blocks of one loop.
+  for_blocks(
+      n + 1, [&](int k) { return k == 0 ? nc : np; },
+      [&](int k, int64_t lo, int64_t hi) {
+        Network& target = k == 0 ? critic_target_ : actor_targets_[size_t(k - 1)];
+        const Network& online = k == 0 ? critic_ : actors_[size_t(k - 1)];
+        soft_update(target.params.data() + lo, online.params.data() + lo, size_t(hi - lo),
+                    settings_.tau);
+      });
   ++sched_.gradient_steps;
   UpdateStats u;
   u.policy_loss = actor_loss / n;

@@ -109,7 +109,7 @@ class Mddpg : public Agent {
   std::vector<float> ou_;
   Matrix pending_obs_;
   std::vector<float> pending_act_;
-  std::vector<Workspace> act_ws_, ws_actor_t_;  // per actor
+  std::vector<Workspace> act_ws_;  // per actor
   ChunkedForward det_forward_;  // act_deterministic (its own workspaces: another batch than act's)
   // A gradient step's chunk buffers, per thread slot and chunk width (a run has at most two
   // widths per minibatch: its full chunks and a shorter last one; the actors' shares two more).

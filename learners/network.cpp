@@ -478,10 +478,12 @@ void Network::backward_to(Workspace& ws, const Matrix& d_out, float* param_grad,
 }
 
 void soft_update(std::vector<float>& target, const std::vector<float>& online, float tau) {
+  soft_update(target.data(), online.data(), target.size(), tau);
+}
+
+void soft_update(float* t, const float* o, size_t n, float tau) {
   const float keep = 1.0f - tau;
-  float* t = target.data();
-  const float* o = online.data();
-  for (size_t i = 0, n = target.size(); i < n; ++i) t[i] = keep * t[i] + tau * o[i];
+  for (size_t i = 0; i < n; ++i) t[i] = keep * t[i] + tau * o[i];
 }
 
 // ---- the seed networks ------------------------------------------------------------------

@@ -132,8 +132,10 @@ class Workspace {
 // network buffer): for memory estimates (core/memory.hpp).
 double workspace_bytes(const Network& net, double batch);
 
-// Soft target update (Polyak): target = (1 - tau) * target + tau * online. One loop.
+// Soft target update (Polyak): target = (1 - tau) * target + tau * online. One loop; the
+// pointer form over n elements (a block of the arrays: any split gives the same bits).
 void soft_update(std::vector<float>& target, const std::vector<float>& online, float tau);
+void soft_update(float* target, const float* online, size_t n, float tau);
 
 // Network builders for the seed networks (spec section 5).
 struct MlpSpec {

@@ -8,6 +8,8 @@
 #include <vector>
 
 #include "learners/adam.hpp"
+#include "learners/data_parallel.hpp"
+#include "test_helpers.hpp"
 
 using namespace batchnav;
 
@@ -216,4 +218,49 @@ TEST(AdamMisc, GradNormResetAndSizeCheck) {
   EXPECT_EQ(opt.t, 0);
   EXPECT_EQ(opt.m, std::vector<float>(2, 0.0f));
   EXPECT_EQ(opt.v, std::vector<float>(2, 0.0f));
+}
+
+// begin() then apply() over any split of the elements is step(): the same bits, clipping and
+// weight decay included; and for_blocks (learners/data_parallel.hpp) visits every element of
+// every array exactly once, on one thread or two.
+TEST(AdamSplit, BeginAndApplyInBlocksIsStep) {
+  const int64_t n = 3 * kBlock + 17;
+  AdamSettings s;
+  s.lr = 3e-3f, s.weight_decay = 1e-2f, s.max_grad_norm = 0.5f;
+  Adam whole(n, s), split(n, s);
+  std::vector<float> p1(static_cast<size_t>(n)), p2, g1(static_cast<size_t>(n)), g2;
+  for (int64_t i = 0; i < n; ++i) p1[size_t(i)] = std::sin(0.37f * float(i));
+  p2 = p1;
+  for (int step = 0; step < 3; ++step) {
+    for (int64_t i = 0; i < n; ++i) g1[size_t(i)] = std::cos(0.11f * float(i * (step + 1)));
+    g2 = g1;
+    const float norm1 = whole.step(p1, g1);
+    const float norm2 = split.begin(p2, g2);
+    EXPECT_EQ(norm1, norm2);
+    split.apply(p2, g2, 0, 5);  // uneven pieces, in no particular order
+    split.apply(p2, g2, kBlock + 3, n);
+    split.apply(p2, g2, 5, kBlock + 3);
+    ASSERT_EQ(p1, p2) << "step " << step;
+    ASSERT_EQ(whole.m, split.m);
+    ASSERT_EQ(whole.v, split.v);
+    EXPECT_EQ(whole.t, split.t);
+  }
+}
+
+TEST(AdamSplit, ForBlocksVisitsEveryElementOnce) {
+  const std::vector<int64_t> sizes = {0, 1, kBlock, kBlock + 1, 3 * kBlock - 5, 7};
+  for (int threads : {1, 2}) {
+    tst::BudgetGuard budget(threads);
+    std::vector<std::vector<int>> seen(sizes.size());
+    for (size_t k = 0; k < sizes.size(); ++k) seen[k].assign(size_t(sizes[k]), 0);
+    for_blocks(
+        int(sizes.size()), [&](int k) { return sizes[size_t(k)]; },
+        [&](int k, int64_t lo, int64_t hi) {
+          EXPECT_LE(hi - lo, kBlock);
+          for (int64_t i = lo; i < hi; ++i) ++seen[size_t(k)][size_t(i)];
+        });
+    for (size_t k = 0; k < sizes.size(); ++k)
+      for (int64_t i = 0; i < sizes[k]; ++i)
+        ASSERT_EQ(seen[k][size_t(i)], 1) << "array " << k << " element " << i << ", " << threads;
+  }
 }
