@@ -52,12 +52,10 @@ PlanResult grid_plan(const PlanGrid& p, Vec2 start, Vec2 goal, GridSearch kind) 
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return r;
   };
-  auto blocked = [&](int i, int j) {
-    return i < 0 || j < 0 || i >= w || j >= g.height ||
-           p.blocked[size_t(j) * size_t(w) + size_t(i)];
-  };
-  if (!p.cell_of(start, si, sj) || blocked(si, sj)) return done("start blocked");
-  if (!p.cell_of(goal, gi, gj) || blocked(gi, gj)) return done("goal blocked");
+  auto blocked = [&](int i, int j) { return p.blocked_cell(i, j); };
+  if (p.blocked_at(start)) return done("start blocked");
+  if (p.blocked_at(goal)) return done("goal blocked");
+  p.cell_of(start, si, sj), p.cell_of(goal, gi, gj);
 
   const double inf = std::numeric_limits<double>::infinity(), diag = std::sqrt(2.0);
   const size_t n = size_t(w) * size_t(g.height);

@@ -29,6 +29,15 @@ struct PlanGrid {
   OccupancyGrid geometry;        // width, height, resolution, origin (values unused)
   std::vector<uint8_t> blocked;  // 1 where the robot centred there would overlap a collider
   int cell_of(Vec2 p, int& i, int& j) const;  // 1 when p lies in the grid
+  // Cell (i, j) is blocked, or outside the grid; the cell of p, the same.
+  bool blocked_cell(int i, int j) const {
+    return i < 0 || j < 0 || i >= geometry.width || j >= geometry.height ||
+           blocked[size_t(j) * size_t(geometry.width) + size_t(i)] != 0;
+  }
+  bool blocked_at(Vec2 p) const {
+    int i, j;
+    return !cell_of(p, i, j) || blocked_cell(i, j);
+  }
 };
 
 // The grid over the map's bounds (plus one robot radius and a cell each side).

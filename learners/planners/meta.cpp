@@ -26,11 +26,7 @@ struct Problem {
     lo_x = o.origin_x, lo_y = o.origin_y, hi_x = o.x_at(o.width), hi_y = o.y_at(o.height);
   }
   double diagonal() const { return std::hypot(hi_x - lo_x, hi_y - lo_y); }
-  bool blocked_at(double x, double y) const {
-    int i, j;
-    if (!g.cell_of({float(x), float(y)}, i, j)) return true;
-    return g.blocked[size_t(j) * size_t(g.geometry.width) + size_t(i)] != 0;
-  }
+  bool blocked_at(double x, double y) const { return g.blocked_at({float(x), float(y)}); }
   std::vector<Vec2> path(const Genome& x) const {
     std::vector<Vec2> p{start};
     for (size_t k = 0; k + 1 < x.size(); k += 2) p.push_back({float(x[k]), float(x[k + 1])});
@@ -110,13 +106,9 @@ struct Problem {
 
 PlanResult blocked_end(const PlanGrid& g, Vec2 start, Vec2 goal, Clock::time_point t0) {
   PlanResult r;
-  int i, j;
-  auto blocked = [&](Vec2 p) {
-    return !g.cell_of(p, i, j) || g.blocked[size_t(j) * size_t(g.geometry.width) + size_t(i)];
-  };
-  if (blocked(start))
+  if (g.blocked_at(start))
     r.why = "start blocked";
-  else if (blocked(goal))
+  else if (g.blocked_at(goal))
     r.why = "goal blocked";
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return r;
@@ -225,9 +217,7 @@ PlanResult qlearning_plan(const Map& map, float radius, Vec2 start, Vec2 goal,
   const int w = g.geometry.width, h = g.geometry.height;
   int si, sj, gi, gj;
   g.cell_of(start, si, sj), g.cell_of(goal, gi, gj);
-  auto free_at = [&](int i, int j) {
-    return i >= 0 && j >= 0 && i < w && j < h && !g.blocked[size_t(j) * size_t(w) + size_t(i)];
-  };
+  auto free_at = [&](int i, int j) { return !g.blocked_cell(i, j); };
   static const int kDi[8] = {1, -1, 0, 0, 1, 1, -1, -1}, kDj[8] = {0, 0, 1, -1, 1, -1, 1, -1};
   auto allowed = [&](int i, int j, int a) {
     const int x = i + kDi[a], y = j + kDj[a];

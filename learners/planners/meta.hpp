@@ -4,8 +4,8 @@
 // QPSO and GA search paths start -> w_1 ... w_K -> goal (K free waypoints, 2K numbers) for the
 // least cost = length + penalty * (the length of the path lying in blocked cells of the
 // PlanGrid, cell by cell), plus ten map diagonals for any path with a blocked part (so that every
-// collision-free path ranks above every other). A path is feasible when that blocked length is 0; the
-// best feasible path found is returned ("no collision-free path found" otherwise).
+// collision-free path ranks above every other). A path is feasible when that blocked length is 0;
+// the best feasible path found is returned ("no collision-free path found" otherwise).
 //  - QPSO (seed 003 eq. 8): x_i <- p_i + lambda * sign(g - x_i) * L_i * ln(1 / u), per
 //    coordinate, u ~ U(0, 1); L_i = kappa * |g - x_i| / (|g - p_i| + eps) (eq. 11), capped at
 //    the map's diagonal. The DRL/GRU weight of eq. 10 is replaced by its static part: lambda is
