@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The trained policies beside A* (docs/PLANNERS.md): one `batchnav plan` of A* on N pairs, then
 `batchnav eval --pairs-from` of every checkpoint on those pairs, and per policy (its seeds'
-checkpoints) the success rate, the median over pairs of the policy's path length over smoothed
+checkpoints) the success rate, the mean path length of its arrivals, the median over pairs of the policy's path length over smoothed
 A*'s (to the arrival circle), the ratio of the total lengths, and the decision time per robot
 step, each as the median of the seeds with their range.
 
@@ -49,9 +49,9 @@ def main():
     print(f"{a.world}: {a.pairs} pairs (seed {a.seed}); A* solved "
           f"{sum(r['found'] for r in p['results'])}, mean smoothed length "
           f"{p['mean_smoothed_length']:.3g} m, {p['mean_ms']:.3g} ms per pair", file=sys.stderr)
-    print("| policy | seeds | success | path over smoothed A*, median of pairs | "
-          "total path over total smoothed A* | decision us per robot step |")
-    print("|---|---|---|---|---|---|")
+    print("| policy | seeds | success | mean path m (arrivals) | path over smoothed A*, median of "
+          "pairs | total path over total smoothed A* | decision us per robot step |")
+    print("|---|---|---|---|---|---|---|")
     for spec in a.policy:
         label, _, pattern = spec.partition("=")
         runs = sorted(glob.glob(pattern))
@@ -67,6 +67,7 @@ def main():
             rows.append(json.load(open(out)))
         s = [r["against_planners"]["astar"] for r in rows]
         print(f"| {label} | {len(rows)} | {med_range([r['success_rate'] for r in rows])} | "
+              f"{med_range([r['mean_path_length_m'] for r in rows])} | "
               f"{med_range([x['median_path_over_smoothed'] for x in s])} | "
               f"{med_range([x['total_path_over_smoothed'] for x in s])} | "
               f"{med_range([1e3 * r['decision_ms_per_robot_step'] for r in rows])} |")
