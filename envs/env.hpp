@@ -50,7 +50,7 @@ class BatchEnv {
   // the first step after a new thread budget, on the calling thread before the state's split
   // columns move to the new thread shares).
   // `actions` may be action_block() itself, but no other memory the env writes (obs, rewards,
-  // ...).
+  // the view blocks, ...).
   void step(std::span<const float> actions);
   // Steps with the actions already written into action_block().
   void step();

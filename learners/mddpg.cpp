@@ -19,9 +19,9 @@ constexpr uint64_t kSample = 0x44534D50ull;  // "DSMP"
 constexpr uint64_t kInit = 0x444450ull;      // "DDP"
 
 // The replay rings (n actors x `rings` rings of `cap` transitions: s, s', a, r, done) and the
-// minibatch (its columns, the target actors' workspaces over each actor's share, and per
-// thread the chunk workspaces of the gradient step) against the memory available, before
-// they are allocated: a ddpg.buffer or ddpg.batch in range may still not fit.
+// minibatch (its columns, and per thread the chunk workspaces of the gradient step, which the
+// target actors' forward uses too) against the memory available, before they are allocated: a
+// ddpg.buffer or ddpg.batch in range may still not fit.
 void check_ddpg_memory(const DdpgSettings& d, int n, int rings, int64_t cap, int obs_dim,
                        const Network& actor, const Network& critic) {
   const double f = sizeof(float), b = d.batch, share = double(d.batch / n);
@@ -32,8 +32,8 @@ void check_ddpg_memory(const DdpgSettings& d, int n, int rings, int64_t cap, int
   // The actor step's chunk gradients past each actor's chunk 0 (gradient_step).
   const double actor_chunks = double(n) * (std::ceil(share / double(Mddpg::kTrainChunk)) - 1.0) *
                               double(actor.n_params()) * f;
-  const double batch = b * (2.0 * obs_dim + 8) * f + n * workspace_bytes(actor, share) +
-                       actor_chunks + std::max(1, thread_budget()) * per_thread;
+  const double batch =
+      b * (2.0 * obs_dim + 8) * f + actor_chunks + std::max(1, thread_budget()) * per_thread;
   check_memory(replay + batch, "ddpg.buffer = " + std::to_string(d.buffer) + " (replay memory, " +
                                    gib_text(replay) +
                                    " GiB) with ddpg.batch = " + std::to_string(d.batch) +

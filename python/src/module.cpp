@@ -171,10 +171,15 @@ class VecEnvCore {
         return p < q + n && q < p + bytes;
       };
       const size_t obs_bytes = sizeof(float) * size_t(st.n) * size_t(st.obs_dim);
+      auto block = [&](const Column<float>& c) {
+        return overlaps(c.data(), sizeof(float) * c.size());
+      };
       if (overlaps(st.obs.data(), obs_bytes) || overlaps(st.final_obs.data(), obs_bytes) ||
-          overlaps(st.reward.data(), sizeof(float) * size_t(st.n)))
+          overlaps(st.reward.data(), sizeof(float) * size_t(st.n)) || block(st.pose_view) ||
+          block(st.target_view) || block(st.ranges_view))
         throw std::invalid_argument(
-            "actions overlap the env's own obs, final_obs or reward: pass a copy");
+            "actions overlap the env's own obs, final_obs, reward, pose, target or ranges: pass "
+            "a copy");
     }
     py::gil_scoped_release nogil;
     auto lock = lock_compute();

@@ -233,6 +233,9 @@ def test_errors():
         env.step(np.zeros((4, 2), ">f4"))
     with pytest.raises(ValueError, match="overlap"):
         env.step(env._final_obs.reshape(-1)[:8].reshape(4, 2))
+    for view in (env.pose, env.ranges):  # blocks the step writes too, once they are on
+        with pytest.raises(ValueError, match="overlap"):
+            env.step(view.reshape(-1)[:8].reshape(4, 2))
     bad = np.zeros((4, 2), np.float32)
     bad[2, 1] = np.nan
     with pytest.raises(ValueError, match="(?i)nan|finite"):
