@@ -115,8 +115,9 @@ nlohmann::json read_plan_json(const std::string& file) {
 }
 
 // eval.json plus, per pair, the policy's path length beside each planner's smoothed one less
-// the arrival radius (the policy's episode ends on the arrival circle), and the mean ratio over
-// the pairs both solved. The pairs must be the ones the evaluation met.
+// the arrival radius (the policy's episode ends on the arrival circle), and per planner the
+// median ratio and the ratio of the total lengths over the pairs both solved. The pairs must be the
+// ones the evaluation met.
 std::string compare_with_plan(const std::string& eval_text, const nlohmann::json& plan,
                               const std::string& file, const Settings& s, const EvalResult& r,
                               const std::vector<std::vector<Vec2>>& paths,
