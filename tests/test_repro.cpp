@@ -165,6 +165,29 @@ TEST(Repro, TheTableReadsEachExperimentsRuns) {
     const SweepOutcome r = run_sweep(parse_sweep_spec(text, dir + ".yaml"), o);
     EXPECT_EQ(r.counts.at("done"), 2) << e.id;
   }
+  // A run killed and resumed from its checkpoint: the store counts only the time since the
+  // resume, the trainer's elapsed_s the whole run. Stand-in: a larger elapsed_s in the last row
+  // of the first DDPG run's updates.csv.
+  const fs::path killed = d / "fast/4x4_simple_ddpg/trials/1/updates.csv";
+  {
+    std::ifstream in(killed);
+    ASSERT_TRUE(in) << killed;
+    std::stringstream all;
+    all << in.rdbuf();
+    std::string text = all.str(), header = text.substr(0, text.find('\n'));
+    ASSERT_NE(text.find('\n', header.size() + 1), std::string::npos) << "no update row";
+    std::stringstream hs(header);
+    int col = 0, elapsed = -1;
+    for (std::string h; std::getline(hs, h, ','); ++col)
+      if (h == "elapsed_s") elapsed = col;
+    ASSERT_GE(elapsed, 0);
+    const size_t last = text.rfind('\n', text.size() - 2) + 1;
+    std::stringstream ls(text.substr(last));
+    std::string row, c;
+    for (int k = 0; std::getline(ls, c, ','); ++k)
+      row += (k ? "," : "") + (k == elapsed ? "12345" : c);
+    std::ofstream(killed) << text.substr(0, last) << row;
+  }
   const auto rows = repro_rows(s, d.path, true);
   int seen = 0;
   for (const ReproRow& r : rows) {
@@ -201,6 +224,15 @@ TEST(Repro, TheTableReadsEachExperimentsRuns) {
     EXPECT_EQ(r.reward_min, std::min(r.reward[0], r.reward[1]));
     EXPECT_EQ(r.reward_median, 0.5 * (r.reward[0] + r.reward[1]));
     EXPECT_EQ(r.threads, 1);
+    for (size_t i = 0; i < 2; ++i) {
+      const bool was_killed = r.folders[i] == "fast/4x4_simple_ddpg/trials/1";
+      if (was_killed) {
+        EXPECT_EQ(r.wall_s[i], 12345.0);  // the trainer's elapsed_s, not the store's wall
+      } else {
+        EXPECT_GT(r.wall_s[i], 0.0);
+        EXPECT_LT(r.wall_s[i], 1000.0);
+      }
+    }
   }
   EXPECT_EQ(seen, 2);
   const std::string md = write_repro_report(s, d.path, true);

@@ -297,6 +297,19 @@ std::string repro_spec_text(const ReproExperiment& e, int seeds, bool fast,
   return o.str();
 }
 
+namespace {
+// The trainer's own wall time at its last update row (updates.csv's elapsed_s, which a resumed
+// run carries on from its checkpoint), 0 without one. The store's wall_s counts only the
+// attempts that ended in the store: a run killed (kill -9, a lost machine) and resumed from its
+// checkpoint would otherwise show the time since the resume.
+double trainer_elapsed(const fs::path& updates_csv) {
+  std::error_code ec;
+  if (!fs::exists(updates_csv, ec)) return 0.0;
+  const std::vector<double> e = segment_columns(updates_csv, {"elapsed_s"})[0];
+  return e.empty() ? 0.0 : e.back();
+}
+}  // namespace
+
 std::vector<double> run_metric_values(const ReproStudy& study, const std::string& episodes_csv) {
   if (!study.per_episode) return segment_columns(episodes_csv, {study.metric_column})[0];
   const auto c = segment_columns(episodes_csv, {study.metric_column, "instance", "episode_end"});
@@ -348,7 +361,7 @@ std::vector<ReproRow> repro_rows(const ReproStudy& study, const std::string& dir
             tail_median(run_metric_values(study, (folder / "episodes.csv").string())));
         r.success.push_back(t.metric);
         r.collision.push_back(eval_collision_rate(folder / "eval.json"));
-        r.wall_s.push_back(t.wall_s);
+        r.wall_s.push_back(std::max(t.wall_s, trainer_elapsed(folder / "updates.csv")));
         r.env_steps = std::max(r.env_steps, t.env_steps);
         try {
           const YAML::Node c = YAML::LoadFile((folder / "config.yaml").string());
