@@ -36,13 +36,29 @@ def window(fn, seconds):
             return done / t
 
 
-def case(world, n, threads, rounds, seconds):
-    env = batchnav.VecEnv(world, n, seed=1, threads=threads)
-    env.reset()
+def interleaved(f, g, rounds, seconds):
+    """One warm-up call of each, then `rounds` windows of f and g in turn: their rates."""
+    f(), g()
+    a, b = [], []
+    for _ in range(rounds):
+        a.append(window(f, seconds))
+        b.append(window(g, seconds))
+    return a, b
+
+
+def fixed_actions(n):
+    """The (n, 2) float32 actions every step of a case repeats: v in [0, 1), w in [-1, 1)."""
     rng = np.random.default_rng(0)
     a = np.empty((n, 2), np.float32)
     a[:, 0] = rng.uniform(0, 1, n)
     a[:, 1] = rng.uniform(-1, 1, n)
+    return a
+
+
+def case(world, n, threads, rounds, seconds):
+    env = batchnav.VecEnv(world, n, seed=1, threads=threads)
+    env.reset()
+    a = fixed_actions(n)
     k = max(1, 40000 // n)
 
     def py_loop():
@@ -54,11 +70,7 @@ def case(world, n, threads, rounds, seconds):
         env._core.step_n(a, k)
         return k * n
 
-    py_loop(), cpp_loop()  # warm-up
-    py, cpp = [], []
-    for _ in range(rounds):
-        py.append(window(py_loop, seconds))
-        cpp.append(window(cpp_loop, seconds))
+    py, cpp = interleaved(py_loop, cpp_loop, rounds, seconds)
     ratios = [p / c for p, c in zip(py, cpp)]
     over = [1e6 * n / p - 1e6 * n / c for p, c in zip(py, cpp)]  # us per call
     env.close()
@@ -74,10 +86,7 @@ def views_case(world, n, threads, rounds, seconds):
     for e in envs:
         e.reset()
     envs[1].pose, envs[1].target, envs[1].ranges  # turns the three view blocks on
-    rng = np.random.default_rng(0)
-    a = np.empty((n, 2), np.float32)
-    a[:, 0] = rng.uniform(0, 1, n)
-    a[:, 1] = rng.uniform(-1, 1, n)
+    a = fixed_actions(n)
     k = max(1, 40000 // n)
 
     def loop(e):
@@ -86,12 +95,7 @@ def views_case(world, n, threads, rounds, seconds):
             return k * n
         return f
 
-    off, on = loop(envs[0]), loop(envs[1])
-    off(), on()
-    a_off, a_on = [], []
-    for _ in range(rounds):
-        a_off.append(window(off, seconds))
-        a_on.append(window(on, seconds))
+    a_off, a_on = interleaved(loop(envs[0]), loop(envs[1]), rounds, seconds)
     ratios = [b / c for b, c in zip(a_on, a_off)]
     for e in envs:
         e.close()
@@ -125,11 +129,7 @@ def numpy_case(world, n, rounds, seconds):
             model.step(draw())
         return k * n
 
-    bn_loop(), np_loop()
-    bn, nm = [], []
-    for _ in range(rounds):
-        bn.append(window(bn_loop, seconds))
-        nm.append(window(np_loop, seconds))
+    bn, nm = interleaved(bn_loop, np_loop, rounds, seconds)
     ratios = [b / m for b, m in zip(bn, nm)]
     return {"world": world, "n_envs": n, "threads": 1, "batchnav_steps_per_s": bn,
             "numpy_steps_per_s": nm, "median_batchnav": statistics.median(bn),
